@@ -1,0 +1,1 @@
+"""The ``collabslam`` command line: one small module per subcommand (see app.py)."""

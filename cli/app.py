@@ -1,0 +1,49 @@
+"""The ``collabslam`` typer app: registers one module per subcommand.
+
+Subcommand modules import heavy libraries (numpy, OpenCV, pymunk) inside their command
+functions, so ``collabslam --help`` stays instant.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from collabslam.cli import detect, info, merge, plan, render, simulate, slam, sweep
+
+app = typer.Typer(
+    name="collabslam",
+    help="Multi-robot collaborative exploration and mapping in 2D simulation. "
+    "Subcommands read and write ROS map_server maps (YAML + PGM/PNG) and JSON logs.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_show_locals=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        from collabslam import __version__
+
+        typer.echo(f"collabslam {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_version, is_eager=True, help="Print the version."),
+    ] = False,
+) -> None:
+    """Multi-robot collaborative exploration and mapping in 2D simulation."""
+
+
+for _module in (simulate, detect, merge, plan, sweep, render, slam, info):
+    _module.register(app)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()

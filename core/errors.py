@@ -1,0 +1,49 @@
+"""The collabslam error family.
+
+Core code raises only these for bad input or impossible requests; the CLI catches exactly
+this family, prints ``str(error)`` as one line on stderr and exits 1. Anything else escaping
+core is a bug and keeps its traceback.
+
+Messages name the file (when there is one), the key or field, and the bad value.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class CollabslamError(Exception):
+    """Base of every error core raises on purpose."""
+
+    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+        self.path = None if path is None else Path(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}" if self.path is not None else message)
+
+
+class MapFormatError(CollabslamError):
+    """A map YAML or image that cannot be read the way ROS map_server reads it."""
+
+
+class ScenarioError(CollabslamError):
+    """A scenario file with unknown keys or impossible values."""
+
+
+class LogFormatError(CollabslamError):
+    """A JSON Lines log that is truncated, malformed or not a collabslam log."""
+
+
+class MergeError(CollabslamError):
+    """Maps or hints that cannot be merged at all (not: merged without confidence)."""
+
+
+class NoPathError(CollabslamError):
+    """A planning request with no path or no frontier (the CLI exits 3 for this one)."""
+
+
+class BagError(CollabslamError):
+    """A ROS bag without the topics, frames or messages a command needs."""
+
+
+class OutputExistsError(CollabslamError):
+    """An output file that exists where the command was not allowed to overwrite it."""

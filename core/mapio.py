@@ -1,0 +1,374 @@
+"""ROS map_server map files: YAML + PGM (P5/P2, 8 or 16 bit) or PNG (or any OpenCV image).
+
+Reading follows ROS 2's nav2_map_server (``map_io.cpp``) exactly:
+
+- ``shade`` = mean of the pixel's R, G, B (grey images count as R = G = B), on 0..1; in
+  ``trinary`` mode an alpha channel is averaged in too (nav2 "preserves existing behaviour");
+- ``occ = shade`` if ``negate`` else ``1 - shade``;
+- ``trinary``: 100 if ``occ > occupied_thresh``, 0 if ``occ < free_thresh``, else -1;
+- ``scale``: as trinary at the ends, -1 where alpha is not opaque, otherwise
+  ``rint((occ - free) / (occupied - free) * 100)``;
+- ``raw``: ``round(shade * 255)`` when it lies in 0..100, else -1.
+
+``origin`` is the pose of the image's lower-left pixel corner; image row 0 is the top, and
+this module is the only place rows are flipped (see :mod:`collabslam.grid`).
+
+Writing emits PGM P5 with 0 (occupied), 205 (unknown), 254 (free) and a YAML with
+``mode: trinary``, ``negate: 0``, ``occupied_thresh: 0.65``, ``free_thresh: 0.196``
+(map_saver's trinary output), via temporary files renamed into place.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from collabslam.errors import MapFormatError, OutputExistsError
+from collabslam.geometry import Pose2D
+from collabslam.grid import FREE_MAX, OCCUPIED_MIN, OccupancyGrid
+
+#: Pixel values written for each class (map_saver's trinary encoding).
+PIXEL_OCCUPIED = 0
+PIXEL_UNKNOWN = 205
+PIXEL_FREE = 254
+
+
+class MapMode(str, enum.Enum):
+    """map_server's ``mode`` key."""
+
+    TRINARY = "trinary"
+    SCALE = "scale"
+    RAW = "raw"
+
+
+@dataclass(frozen=True, slots=True)
+class MapMetadata:
+    """The YAML's interpretation settings, as read (defaults filled in)."""
+
+    image: Path
+    resolution: float
+    origin: Pose2D
+    negate: bool = False
+    occupied_thresh: float = 0.65
+    free_thresh: float = 0.196
+    mode: MapMode = MapMode.TRINARY
+
+
+# --------------------------------------------------------------------------------------
+# YAML
+# --------------------------------------------------------------------------------------
+def _number(doc: dict[str, Any], key: str, path: Path) -> float:
+    value = doc[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise MapFormatError(f"'{key}' must be a number, got {value!r}", path=path)
+    if not math.isfinite(value):
+        raise MapFormatError(f"'{key}' must be finite, got {value!r}", path=path)
+    return float(value)
+
+
+def read_metadata(yaml_path: str | Path) -> MapMetadata:
+    """Parse and validate a map_server YAML (does not open the image)."""
+    path = Path(yaml_path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MapFormatError("file not found", path=path) from None
+    except IsADirectoryError:
+        raise MapFormatError("is a directory, expected a map YAML", path=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MapFormatError(f"cannot read map YAML ({exc})", path=path) from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise MapFormatError(f"not valid YAML{where}", path=path) from None
+    if not isinstance(doc, dict):
+        raise MapFormatError(
+            f"map YAML must be a mapping with image/resolution/origin, got {type(doc).__name__}",
+            path=path,
+        )
+    for key in ("image", "resolution", "origin"):
+        if key not in doc:
+            raise MapFormatError(f"missing required key '{key}'", path=path)
+    if not isinstance(doc["image"], str) or not doc["image"].strip():
+        raise MapFormatError(f"'image' must be a file name, got {doc['image']!r}", path=path)
+    resolution = _number(doc, "resolution", path)
+    if resolution <= 0:
+        raise MapFormatError(f"'resolution' must be positive, got {resolution}", path=path)
+    origin = doc["origin"]
+    if (not isinstance(origin, list) or len(origin) != 3
+            or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                       and math.isfinite(v) for v in origin)):
+        raise MapFormatError(f"'origin' must be [x, y, yaw] numbers, got {origin!r}", path=path)
+    negate_raw = doc.get("negate", 0)
+    if negate_raw not in (0, 1, True, False):
+        raise MapFormatError(f"'negate' must be 0 or 1, got {negate_raw!r}", path=path)
+    occ = _number(doc, "occupied_thresh", path) if "occupied_thresh" in doc else 0.65
+    free = _number(doc, "free_thresh", path) if "free_thresh" in doc else 0.196
+    for key, value in (("occupied_thresh", occ), ("free_thresh", free)):
+        if not 0.0 <= value <= 1.0:
+            raise MapFormatError(f"'{key}' must lie in [0, 1], got {value}", path=path)
+    if free > occ:
+        raise MapFormatError(
+            f"'free_thresh' ({free}) must not exceed 'occupied_thresh' ({occ})", path=path
+        )
+    mode_raw = doc.get("mode", "trinary")
+    try:
+        mode = MapMode(str(mode_raw).lower())
+    except ValueError:
+        raise MapFormatError(
+            f"'mode' must be trinary, scale or raw, got {mode_raw!r}", path=path
+        ) from None
+    image = Path(doc["image"]).expanduser()
+    if not image.is_absolute():
+        image = path.parent / image
+    return MapMetadata(
+        image=image,
+        resolution=resolution,
+        origin=Pose2D(float(origin[0]), float(origin[1]), float(origin[2])),
+        negate=bool(negate_raw),
+        occupied_thresh=occ,
+        free_thresh=free,
+        mode=mode,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# images
+# --------------------------------------------------------------------------------------
+def _pgm_tokens(buf: bytes, path: Path) -> tuple[str, int, int, int, int]:
+    """Parse a PGM header: returns (magic, width, height, maxval, data_offset)."""
+    pos = 2
+    tokens: list[int] = []
+    n = len(buf)
+    while len(tokens) < 3:
+        while pos < n and buf[pos : pos + 1].isspace():
+            pos += 1
+        if pos < n and buf[pos : pos + 1] == b"#":
+            while pos < n and buf[pos : pos + 1] not in (b"\n", b"\r"):
+                pos += 1
+            continue
+        start = pos
+        while pos < n and buf[pos : pos + 1].isdigit():
+            pos += 1
+        if start == pos:
+            raise MapFormatError("truncated or malformed PGM header", path=path)
+        tokens.append(int(buf[start:pos]))
+    if pos >= n or not buf[pos : pos + 1].isspace():
+        raise MapFormatError("truncated or malformed PGM header", path=path)
+    width, height, maxval = tokens
+    if width <= 0 or height <= 0:
+        raise MapFormatError(f"PGM size {width}x{height} is empty", path=path)
+    if not 0 < maxval < 65536:
+        raise MapFormatError(f"PGM maxval must be 1..65535, got {maxval}", path=path)
+    return buf[:2].decode(), width, height, maxval, pos + 1
+
+
+def _read_pgm(buf: bytes, path: Path) -> tuple[NDArray[np.float64], None]:
+    magic, width, height, maxval, offset = _pgm_tokens(buf, path)
+    count = width * height
+    if magic == "P5":
+        itemsize = 1 if maxval < 256 else 2
+        need = count * itemsize
+        have = len(buf) - offset
+        if have < need:
+            raise MapFormatError(
+                f"truncated PGM: header says {width}x{height} ({need} bytes of pixels), "
+                f"file has {have}",
+                path=path,
+            )
+        if buf[offset + need :].strip():
+            raise MapFormatError(
+                f"PGM has {have - need} bytes after the {width}x{height} pixels its header "
+                "declares (wrong size in header?)",
+                path=path,
+            )
+        dtype = np.uint8 if itemsize == 1 else np.dtype(">u2")
+        pix = np.frombuffer(buf, dtype=dtype, count=count, offset=offset).astype(np.float64)
+    else:
+        try:
+            values = [int(t) for t in buf[offset:].split()]
+        except ValueError:
+            raise MapFormatError("P2 PGM pixel data is not all integers", path=path) from None
+        if len(values) != count:
+            raise MapFormatError(
+                f"P2 PGM header says {width}x{height} ({count} pixels), file has {len(values)}",
+                path=path,
+            )
+        pix = np.asarray(values, dtype=np.float64)
+    if pix.max(initial=0) > maxval:
+        raise MapFormatError(f"PGM pixel value exceeds maxval {maxval}", path=path)
+    return (pix / maxval).reshape(height, width), None
+
+
+def _read_other(buf: bytes, path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise MapFormatError("not a readable image (PGM, PNG or another OpenCV format)", path=path)
+    scale = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
+    arr = img.astype(np.float64) / scale
+    if arr.ndim == 2:
+        return arr, None
+    channels = arr.shape[2]
+    if channels == 1:
+        return arr[:, :, 0], None
+    if channels == 2:  # grey + alpha
+        return arr[:, :, 0], arr[:, :, 1]
+    shade = arr[:, :, :3].mean(axis=2)
+    return shade, (arr[:, :, 3] if channels >= 4 else None)
+
+
+def read_image(image_path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """Read an image as (shade, alpha): (H, W) float64 in [0, 1], image row 0 at the top.
+
+    ``shade`` is the mean of the colour channels; ``alpha`` is None without an alpha channel.
+    """
+    path = Path(image_path)
+    try:
+        buf = path.read_bytes()
+    except FileNotFoundError:
+        raise MapFormatError("image file not found", path=path) from None
+    except IsADirectoryError:
+        raise MapFormatError("image path is a directory", path=path) from None
+    except OSError as exc:
+        raise MapFormatError(f"cannot read image ({exc.strerror})", path=path) from None
+    if len(buf) == 0:
+        raise MapFormatError("image file is empty", path=path)
+    if buf[:2] in (b"P5", b"P2"):
+        return _read_pgm(buf, path)
+    if path.suffix.lower() == ".pgm":
+        raise MapFormatError(f"not a PGM file (starts with {buf[:8]!r})", path=path)
+    return _read_other(buf, path)
+
+
+def interpret(shade: NDArray[np.float64], alpha: NDArray[np.float64] | None,
+              meta: MapMetadata) -> NDArray[np.int8]:
+    """Apply map_server's rules to an image: (H, W) shade/alpha -> (H, W) int8, image rows."""
+    if meta.mode is MapMode.TRINARY and alpha is not None:
+        shade = (3.0 * shade + alpha) / 4.0
+    occ = shade if meta.negate else 1.0 - shade
+    out = np.full(shade.shape, -1, dtype=np.int8)
+    if meta.mode is MapMode.RAW:
+        value = np.round(shade * 255.0)
+        ok = (value >= 0) & (value <= 100)
+        out[ok] = value[ok].astype(np.int8)
+        return out
+    occupied = occ > meta.occupied_thresh
+    free = occ < meta.free_thresh
+    if meta.mode is MapMode.SCALE:
+        span = meta.occupied_thresh - meta.free_thresh
+        mid = ~occupied & ~free
+        if span > 0:
+            out[mid] = np.rint((occ[mid] - meta.free_thresh) / span * 100.0).astype(np.int8)
+        if alpha is not None:
+            opaque = alpha >= 1.0
+            occupied &= opaque
+            free &= opaque
+            out[~opaque] = -1
+    out[occupied] = 100
+    out[free] = 0
+    return out
+
+
+def read(yaml_path: str | Path) -> OccupancyGrid:
+    """Read a map_server map (YAML + image) into an :class:`OccupancyGrid` (row 0 = low y).
+
+    Raises
+    ------
+    MapFormatError
+        Naming the file and the problem, for any YAML or image that map_server would reject.
+    """
+    meta = read_metadata(yaml_path)
+    shade, alpha = read_image(meta.image)
+    cells = interpret(shade, alpha, meta)
+    return OccupancyGrid(np.ascontiguousarray(cells[::-1]), meta.resolution, meta.origin)
+
+
+# --------------------------------------------------------------------------------------
+# writing
+# --------------------------------------------------------------------------------------
+def encode_pgm(grid: OccupancyGrid) -> bytes:
+    """PGM P5 bytes (0 occupied, 205 unknown, 254 free) with image row 0 = highest y."""
+    data = grid.data[::-1]
+    pix = np.full(data.shape, PIXEL_UNKNOWN, dtype=np.uint8)
+    pix[(data >= 0) & (data <= FREE_MAX)] = PIXEL_FREE
+    pix[data >= OCCUPIED_MIN] = PIXEL_OCCUPIED
+    header = f"P5\n# CREATOR: collabslam {grid.resolution:.3f} m/pix\n{grid.width} {grid.height}\n255\n"
+    return header.encode("ascii") + pix.tobytes()
+
+
+def yaml_text(grid: OccupancyGrid, image_name: str) -> str:
+    """The map_server YAML for ``grid`` stored in ``image_name`` (beside the YAML)."""
+    o = grid.origin
+    return (
+        f"image: {image_name}\n"
+        f"mode: trinary\n"
+        f"resolution: {grid.resolution!r}\n"
+        f"origin: [{o.x!r}, {o.y!r}, {o.theta!r}]\n"
+        f"negate: 0\n"
+        f"occupied_thresh: 0.65\n"
+        f"free_thresh: 0.196\n"
+    )
+
+
+@contextmanager
+def atomic_path(target: str | Path, *, overwrite: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``target``; rename it onto ``target`` on success.
+
+    Nothing is left behind if the body raises. With ``overwrite=False`` an existing target
+    raises :class:`OutputExistsError` before anything is written.
+    """
+    target = Path(target)
+    if not overwrite and target.exists():
+        raise OutputExistsError("exists (pass --overwrite to replace it)", path=target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_bytes_atomic(target: str | Path, payload: bytes, *, overwrite: bool = True) -> None:
+    """Write ``payload`` to ``target`` via a temporary file and a rename."""
+    with atomic_path(target, overwrite=overwrite) as tmp:
+        tmp.write_bytes(payload)
+
+
+def write(yaml_path: str | Path, grid: OccupancyGrid, *, overwrite: bool = True) -> Path:
+    """Write ``grid`` as ``<stem>.pgm`` + ``yaml_path``; returns the image path.
+
+    Both files are written to temporaries and renamed into place (image first), so a reader
+    never sees a YAML pointing at a half-written image. Round trip: ``read(write(g))`` equals
+    ``g`` for trinary grids (values -1, 0, 100); other values collapse to those classes by
+    map_saver's thresholds (>= 65 occupied, <= 19 free, else unknown).
+    """
+    ypath = Path(yaml_path)
+    if ypath.suffix.lower() not in (".yaml", ".yml"):
+        raise MapFormatError("map output must end in .yaml or .yml", path=ypath)
+    image = ypath.with_suffix(".pgm")
+    if not overwrite:
+        for p in (ypath, image):
+            if p.exists():
+                raise OutputExistsError("exists (pass --overwrite to replace it)", path=p)
+    write_bytes_atomic(image, encode_pgm(grid))
+    write_bytes_atomic(ypath, yaml_text(grid, image.name).encode("utf-8"))
+    return image
