@@ -21,14 +21,20 @@ def info(map_yaml: MapArg, as_json: JsonOpt = False) -> None:
 
     total = stats.width * stats.height
     table = Table(title=str(map_yaml), show_header=False)
-    table.add_row("size", f"{stats.width} x {stats.height} cells "
-                          f"({stats.width * stats.resolution:.2f} x "
-                          f"{stats.height * stats.resolution:.2f} m)")
+    table.add_row(
+        "size",
+        f"{stats.width} x {stats.height} cells "
+        f"({stats.width * stats.resolution:.2f} x "
+        f"{stats.height * stats.resolution:.2f} m)",
+    )
     table.add_row("resolution", f"{stats.resolution:g} m/cell")
     o = stats.origin
     table.add_row("origin", f"x {o.x:g} m, y {o.y:g} m, yaw {o.theta:g} rad")
-    for name, count in (("free", stats.free), ("occupied", stats.occupied),
-                        ("unknown", stats.unknown)):
+    for name, count in (
+        ("free", stats.free),
+        ("occupied", stats.occupied),
+        ("unknown", stats.unknown),
+    ):
         table.add_row(name, f"{count} ({100.0 * count / total:.1f}%)")
     if stats.known_cells is None or stats.known_world is None:
         table.add_row("known bbox", "none (every cell is unknown)")

@@ -28,9 +28,7 @@ SeedOpt = Annotated[int | None, typer.Option("--seed", help="Random seed (record
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object to stdout.")]
 VerboseOpt = Annotated[int, typer.Option("--verbose", "-v", count=True, help="More messages.")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summaries.")]
-OverwriteOpt = Annotated[
-    bool, typer.Option("--overwrite", help="Replace existing output files.")
-]
+OverwriteOpt = Annotated[bool, typer.Option("--overwrite", help="Replace existing output files.")]
 MapArg = Annotated[
     Path, typer.Argument(help="Map YAML (ROS map_server format).", show_default=False)
 ]

@@ -147,16 +147,28 @@ class OccupancyGrid:
     def in_bounds(self, cells: IntArray) -> NDArray[np.bool_]:
         """(N,) bool: which (row, col) cells lie inside the grid."""
         rc = np.asarray(cells).reshape(-1, 2)
-        return (rc[:, 0] >= 0) & (rc[:, 0] < self.height) & (rc[:, 1] >= 0) & (rc[:, 1] < self.width)
+        return (
+            (rc[:, 0] >= 0) & (rc[:, 0] < self.height) & (rc[:, 1] >= 0) & (rc[:, 1] < self.width)
+        )
 
     def extent(self) -> tuple[float, float, float, float]:
         """Axis-aligned bounds (xmin, ymin, xmax, ymax) of the whole grid, metres."""
         corners = self.cell_to_world(
-            np.array([[-0.5, -0.5], [-0.5, self.width - 0.5], [self.height - 0.5, -0.5],
-                      [self.height - 0.5, self.width - 0.5]])
+            np.array(
+                [
+                    [-0.5, -0.5],
+                    [-0.5, self.width - 0.5],
+                    [self.height - 0.5, -0.5],
+                    [self.height - 0.5, self.width - 0.5],
+                ]
+            )
         )
-        return (float(corners[:, 0].min()), float(corners[:, 1].min()),
-                float(corners[:, 0].max()), float(corners[:, 1].max()))
+        return (
+            float(corners[:, 0].min()),
+            float(corners[:, 1].min()),
+            float(corners[:, 0].max()),
+            float(corners[:, 1].max()),
+        )
 
     def known_bbox(self) -> tuple[int, int, int, int] | None:
         """(row_min, col_min, row_max, col_max), inclusive, of known cells; None if none."""
@@ -192,9 +204,13 @@ class GridStats:
             "origin": [self.origin.x, self.origin.y, self.origin.theta],
             "size_m": [self.width * self.resolution, self.height * self.resolution],
             "counts": {"free": self.free, "occupied": self.occupied, "unknown": self.unknown},
-            "known_bbox_cells": None if self.known_cells is None else {
-                "row_min": self.known_cells[0], "col_min": self.known_cells[1],
-                "row_max": self.known_cells[2], "col_max": self.known_cells[3],
+            "known_bbox_cells": None
+            if self.known_cells is None
+            else {
+                "row_min": self.known_cells[0],
+                "col_min": self.known_cells[1],
+                "row_max": self.known_cells[2],
+                "col_max": self.known_cells[3],
             },
             "known_bbox_m": None if self.known_world is None else list(self.known_world),
         }
@@ -206,14 +222,32 @@ def grid_stats(grid: OccupancyGrid) -> GridStats:
     world = None
     if bbox is not None:
         r0, c0, r1, c1 = bbox
-        corners = grid.cell_to_world(np.array([[r0 - 0.5, c0 - 0.5], [r0 - 0.5, c1 + 0.5],
-                                               [r1 + 0.5, c0 - 0.5], [r1 + 0.5, c1 + 0.5]]))
-        world = (float(corners[:, 0].min()), float(corners[:, 1].min()),
-                 float(corners[:, 0].max()), float(corners[:, 1].max()))
+        corners = grid.cell_to_world(
+            np.array(
+                [
+                    [r0 - 0.5, c0 - 0.5],
+                    [r0 - 0.5, c1 + 0.5],
+                    [r1 + 0.5, c0 - 0.5],
+                    [r1 + 0.5, c1 + 0.5],
+                ]
+            )
+        )
+        world = (
+            float(corners[:, 0].min()),
+            float(corners[:, 1].min()),
+            float(corners[:, 0].max()),
+            float(corners[:, 1].max()),
+        )
     occupied = int(np.count_nonzero(grid.occupied))
     unknown = int(np.count_nonzero(grid.unknown))
     return GridStats(
-        width=grid.width, height=grid.height, resolution=grid.resolution, origin=grid.origin,
-        free=int(np.count_nonzero(grid.free)), occupied=occupied, unknown=unknown,
-        known_cells=bbox, known_world=world,
+        width=grid.width,
+        height=grid.height,
+        resolution=grid.resolution,
+        origin=grid.origin,
+        free=int(np.count_nonzero(grid.free)),
+        occupied=occupied,
+        unknown=unknown,
+        known_cells=bbox,
+        known_world=world,
     )

@@ -108,9 +108,14 @@ def read_metadata(yaml_path: str | Path) -> MapMetadata:
     if resolution <= 0:
         raise MapFormatError(f"'resolution' must be positive, got {resolution}", path=path)
     origin = doc["origin"]
-    if (not isinstance(origin, list) or len(origin) != 3
-            or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                       and math.isfinite(v) for v in origin)):
+    if (
+        not isinstance(origin, list)
+        or len(origin) != 3
+        or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in origin
+        )
+    ):
         raise MapFormatError(f"'origin' must be [x, y, yaw] numbers, got {origin!r}", path=path)
     negate_raw = doc.get("negate", 0)
     if negate_raw not in (0, 1, True, False):
@@ -219,7 +224,8 @@ def _read_other(buf: bytes, path: Path) -> tuple[NDArray[np.float64], NDArray[np
     img = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise MapFormatError("not a readable image (PGM, PNG or another OpenCV format)", path=path)
-    scale = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
+    # OpenCV decodes 8- and 16-bit integer images, and float32 for EXR/TIFF float data.
+    scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(img.dtype, 1.0)
     arr = img.astype(np.float64) / scale
     if arr.ndim == 2:
         return arr, None
@@ -255,8 +261,9 @@ def read_image(image_path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.
     return _read_other(buf, path)
 
 
-def interpret(shade: NDArray[np.float64], alpha: NDArray[np.float64] | None,
-              meta: MapMetadata) -> NDArray[np.int8]:
+def interpret(
+    shade: NDArray[np.float64], alpha: NDArray[np.float64] | None, meta: MapMetadata
+) -> NDArray[np.int8]:
     """Apply map_server's rules to an image: (H, W) shade/alpha -> (H, W) int8, image rows."""
     if meta.mode is MapMode.TRINARY and alpha is not None:
         shade = (3.0 * shade + alpha) / 4.0
@@ -307,7 +314,8 @@ def encode_pgm(grid: OccupancyGrid) -> bytes:
     pix = np.full(data.shape, PIXEL_UNKNOWN, dtype=np.uint8)
     pix[(data >= 0) & (data <= FREE_MAX)] = PIXEL_FREE
     pix[data >= OCCUPIED_MIN] = PIXEL_OCCUPIED
-    header = f"P5\n# CREATOR: collabslam {grid.resolution:.3f} m/pix\n{grid.width} {grid.height}\n255\n"
+    comment = f"# CREATOR: collabslam {grid.resolution:.3f} m/pix"
+    header = f"P5\n{comment}\n{grid.width} {grid.height}\n255\n"
     return header.encode("ascii") + pix.tobytes()
 
 
