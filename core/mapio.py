@@ -68,13 +68,31 @@ class MapMetadata:
 # --------------------------------------------------------------------------------------
 # YAML
 # --------------------------------------------------------------------------------------
+def _as_float(value: object) -> float | None:
+    """A YAML scalar as map_server's yaml-cpp ``as<double>()`` reads it, or None.
+
+    PyYAML (YAML 1.1) leaves ``1e-05`` as a string; yaml-cpp parses it as a number, so
+    numeric strings are accepted too.
+    """
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int | float):
+        number = float(value)
+    elif isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            return None
+    else:
+        return None
+    return number if math.isfinite(number) else None
+
+
 def _number(doc: dict[str, Any], key: str, path: Path) -> float:
-    value = doc[key]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise MapFormatError(f"'{key}' must be a number, got {value!r}", path=path)
-    if not math.isfinite(value):
-        raise MapFormatError(f"'{key}' must be finite, got {value!r}", path=path)
-    return float(value)
+    number = _as_float(doc[key])
+    if number is None:
+        raise MapFormatError(f"'{key}' must be a finite number, got {doc[key]!r}", path=path)
+    return number
 
 
 def read_metadata(yaml_path: str | Path) -> MapMetadata:
@@ -107,16 +125,10 @@ def read_metadata(yaml_path: str | Path) -> MapMetadata:
     resolution = _number(doc, "resolution", path)
     if resolution <= 0:
         raise MapFormatError(f"'resolution' must be positive, got {resolution}", path=path)
-    origin = doc["origin"]
-    if (
-        not isinstance(origin, list)
-        or len(origin) != 3
-        or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-            for v in origin
-        )
-    ):
-        raise MapFormatError(f"'origin' must be [x, y, yaw] numbers, got {origin!r}", path=path)
+    origin_raw = doc["origin"]
+    origin = [_as_float(v) for v in origin_raw] if isinstance(origin_raw, list) else []
+    if len(origin) != 3 or any(v is None for v in origin):
+        raise MapFormatError(f"'origin' must be [x, y, yaw] numbers, got {origin_raw!r}", path=path)
     negate_raw = doc.get("negate", 0)
     if negate_raw not in (0, 1, True, False):
         raise MapFormatError(f"'negate' must be 0 or 1, got {negate_raw!r}", path=path)
@@ -142,7 +154,7 @@ def read_metadata(yaml_path: str | Path) -> MapMetadata:
     return MapMetadata(
         image=image,
         resolution=resolution,
-        origin=Pose2D(float(origin[0]), float(origin[1]), float(origin[2])),
+        origin=Pose2D(*(float(v) for v in origin if v is not None)),
         negate=bool(negate_raw),
         occupied_thresh=occ,
         free_thresh=free,
@@ -319,14 +331,27 @@ def encode_pgm(grid: OccupancyGrid) -> bytes:
     return header.encode("ascii") + pix.tobytes()
 
 
+def _yaml_float(value: float) -> str:
+    """Shortest exact repr that YAML 1.1 readers (PyYAML, yaml-cpp) parse as a float.
+
+    ``repr`` gives ``1e-05``, which YAML 1.1 reads as a string: it needs ``1.0e-05``.
+    """
+    text = repr(float(value))
+    mantissa, sep, exponent = text.partition("e")
+    if sep and "." not in mantissa:
+        text = f"{mantissa}.0e{exponent}"
+    return text
+
+
 def yaml_text(grid: OccupancyGrid, image_name: str) -> str:
     """The map_server YAML for ``grid`` stored in ``image_name`` (beside the YAML)."""
     o = grid.origin
+    x, y, yaw = (_yaml_float(v) for v in (o.x, o.y, o.theta))
     return (
         f"image: {image_name}\n"
         f"mode: trinary\n"
-        f"resolution: {grid.resolution!r}\n"
-        f"origin: [{o.x!r}, {o.y!r}, {o.theta!r}]\n"
+        f"resolution: {_yaml_float(grid.resolution)}\n"
+        f"origin: [{x}, {y}, {yaw}]\n"
         f"negate: 0\n"
         f"occupied_thresh: 0.65\n"
         f"free_thresh: 0.196\n"
