@@ -1,0 +1,1265 @@
+"""Map merging: Hough-spectrum rotations, coarse-to-fine translations, evidence, n maps.
+
+Carpin, S. (2008). "Fast and accurate map merging for multi-robot systems." Autonomous
+Robots 25(3), 305-316; and the paper this project implements ("Multi-Agent Collaborative
+Map Exploration"), Algorithm 2 and its acceptance index (equation 1)::
+
+    omega(M1, M2) = agr / (agr + dis)
+
+over the cells known in both maps (agr: both free or both occupied; dis: one free, one
+occupied). Rendezvous candidates (its Fig. 2, equation 4) come from :mod:`collabslam.hints`.
+
+Pipeline of :func:`merge_pair` (all in B's cells resampled to A's resolution; see
+docs/merge.md for the reasons behind every step and default):
+
+1. Rotation hypotheses: the ``hypotheses`` highest local maxima of the circular
+   cross-correlation of the two Hough spectra (:mod:`collabslam.hough`), each as ``psi`` and
+   ``psi + pi`` (the spectrum has period pi), optionally ``psi +- epsilon``.
+2. Translation candidates per rotation: a 2D FFT cross-correlation of coarse wall rasters
+   (A's walls blurred, A's clear free space negative, so B walls in A's open space count
+   against). Several local maxima per rotation are kept, not just the best -- on partial
+   maps the right translation is often not the highest coarse peak.
+3. Refinement: coarse-to-fine pattern search over (theta, x, y) on a truncated wall-distance
+   score (A's distance transform looked up at B's wall cells; walls inside A's clear free
+   space are penalised).
+4. Evidence for the distinct survivors: omega (equation 1), the overlap, wall agreement both
+   ways, contradictions (a wall of one map on the other's clear free space: one robot saw
+   through where the other saw a wall), and the margin over the best *clearly different*
+   hypothesis, which is what catches self-similar buildings. ``confident`` needs all of
+   them.
+
+Rotations and shifts never invent cells: warps fill with unknown (``cv2.warpAffine`` with the
+unknown border value and nearest interpolation on class images).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from collabslam import hough
+from collabslam.errors import MergeError
+from collabslam.geometry import Pose2D, compose, invert
+from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from collabslam.hints import Anchor, Detection, pair_hints, robots_named
+
+FloatArray = NDArray[np.float64]
+U8 = NDArray[np.uint8]
+
+# Class codes of the internal uint8 class images (uint8 because OpenCV warps need it).
+C_UNKNOWN = 0
+C_FREE = 1
+C_OCC = 2
+
+#: Default minimum omega (eq. 1) for a confident merge; calibrated in docs/merge.md.
+DEFAULT_MIN_ACCEPTANCE = 0.90
+#: Default minimum overlap, in cells (of A's resolution) known in both maps.
+DEFAULT_MIN_OVERLAP = 2000
+#: Minimum fraction of overlapping wall cells within MATCH_DIST of the other map's walls.
+DEFAULT_MIN_WALL_AGREEMENT = 0.5
+#: Largest fraction of overlapping wall cells lying in the other map's clear free space.
+DEFAULT_MAX_CONTRADICTION = 0.10
+#: Minimum relative score margin over the best clearly different hypothesis.
+DEFAULT_MIN_MARGIN = 0.15
+
+#: A wall cell "agrees" when the other map has a wall within this many cells.
+MATCH_DIST = 1.5
+#: Free cells farther than this (cells) from any wall of their own map are "clear" free space.
+CLEAR_DIST = 2.5
+#: Distance (cells) over which the refinement score falls from 1 to 0.
+SCORE_DIST = 3.0
+#: Penalty, per wall cell, for a wall landing in the other map's clear free space.
+CONTRA_PENALTY = 2.0
+#: Hypotheses whose RMS wall displacement differs by more than this (cells) are distinct.
+DISTINCT_CELLS = 8.0
+#: Coarse correlation grids have about this many cells along the longer map side.
+COARSE_CELLS = 100
+#: Translation peaks kept per rotation from the coarse correlation.
+PEAKS_PER_ROTATION = 4
+#: Candidates refined in total (best first); every rotation keeps at least its best peak.
+REFINE_CANDIDATES = 48
+#: Wall cells used by the refinement score (a stride subsample beyond this).
+REFINE_POINTS = 2500
+#: Wall cells used for the first, one-cell-accurate refinement of every candidate.
+COARSE_REFINE_POINTS = 400
+#: Candidates refined to half a cell with REFINE_POINTS wall cells.
+FINE_REFINE = 6
+#: Known cells used for omega (a stride subsample beyond this; counts are rescaled).
+OMEGA_CELLS = 300_000
+#: Maps larger than this (cells, after cropping to the known area) are searched at a coarser
+#: working resolution, so memory and time stay bounded (a 10000 x 10000 map costs ~1 GB
+#: otherwise); the transform is still in metres.
+WORK_MAX_CELLS = 4_000_000
+#: The fused grid is refused above this many cells (int8: 1 byte/cell, plus 3 temporaries).
+MAX_FUSED_CELLS = 200_000_000
+
+
+class MergeMethod(str, enum.Enum):
+    """How transforms are searched; the CLI's ``--method`` choices come from here."""
+
+    HOUGH = "hough"
+    FEATURES = "features"
+
+
+class HypothesisSource(str, enum.Enum):
+    """Where a hypothesis came from."""
+
+    HOUGH = "hough"
+    HINT = "hint"
+    ANCHOR = "anchor"
+    FEATURES = "features"
+
+
+@dataclass(frozen=True, slots=True)
+class Hypothesis:
+    """One candidate ``T_ab`` (b's map frame into a's, metres/radians) with its evidence."""
+
+    transform: Pose2D
+    #: Omega of equation 1 over the overlap (0 when there is no overlap).
+    acceptance: float
+    #: Ranking score: (matched - CONTRA_PENALTY * contradicting wall cells) / (2 min walls).
+    score: float = 0.0
+    #: Cells (of A's resolution) known in both maps.
+    overlap: int = 0
+    #: Fraction of overlapping wall cells (both ways) within MATCH_DIST of a wall.
+    wall_agreement: float = 0.0
+    #: Fraction of overlapping wall cells (both ways) on the other map's clear free space.
+    contradiction: float = 0.0
+    source: HypothesisSource = HypothesisSource.HOUGH
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            **self.transform.to_json(),
+            "acceptance": self.acceptance,
+            "score": self.score,
+            "overlap": self.overlap,
+            "wall_agreement": self.wall_agreement,
+            "contradiction": self.contradiction,
+            "source": self.source.value,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class Thresholds:
+    """What ``confident`` requires of the best hypothesis."""
+
+    min_acceptance: float = DEFAULT_MIN_ACCEPTANCE
+    min_overlap: int = DEFAULT_MIN_OVERLAP
+    min_wall_agreement: float = DEFAULT_MIN_WALL_AGREEMENT
+    max_contradiction: float = DEFAULT_MAX_CONTRADICTION
+    min_margin: float = DEFAULT_MIN_MARGIN
+
+    def reasons(self, best: Hypothesis, margin: float) -> tuple[str, ...]:
+        """Why ``best`` is not confident (empty when it is)."""
+        out = []
+        if best.overlap < self.min_overlap:
+            out.append(f"overlap {best.overlap} < {self.min_overlap} cells")
+        if best.acceptance < self.min_acceptance:
+            out.append(f"acceptance {best.acceptance:.3f} < {self.min_acceptance:.3f}")
+        if best.wall_agreement < self.min_wall_agreement:
+            out.append(f"wall agreement {best.wall_agreement:.2f} < {self.min_wall_agreement:.2f}")
+        if best.contradiction > self.max_contradiction:
+            out.append(f"contradiction {best.contradiction:.2f} > {self.max_contradiction:.2f}")
+        if margin < self.min_margin:
+            out.append(f"margin {margin:.2f} < {self.min_margin:.2f} over a different alignment")
+        return tuple(out)
+
+
+@dataclass(frozen=True, slots=True)
+class PairResult:
+    """The best ``T_ab`` for two maps, its evidence and the hypotheses behind it."""
+
+    transform: Pose2D
+    acceptance: float
+    confident: bool
+    #: Evaluated hypotheses, best (by score) first; ``hypotheses[0]`` is the answer.
+    hypotheses: tuple[Hypothesis, ...]
+    #: The algorithm's own time, seconds (no file I/O).
+    time_s: float
+    score: float = 0.0
+    overlap: int = 0
+    wall_agreement: float = 0.0
+    contradiction: float = 0.0
+    #: (score - best clearly different score) / score; 1 when nothing else scored.
+    margin: float = 1.0
+    #: Why not confident (empty when confident).
+    reasons: tuple[str, ...] = ()
+    method: MergeMethod = MergeMethod.HOUGH
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "transform": self.transform.to_json(),
+            "acceptance": self.acceptance,
+            "confident": self.confident,
+            "score": self.score,
+            "overlap": self.overlap,
+            "wall_agreement": self.wall_agreement,
+            "contradiction": self.contradiction,
+            "margin": self.margin,
+            "reasons": list(self.reasons),
+            "method": self.method.value,
+            "hypotheses": [h.to_json() for h in self.hypotheses],
+            "time_s": self.time_s,
+        }
+
+
+# ------------------------------------------------------------------------------------------
+# preparation: classes, resampling, walls, distance transforms
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Prepared:
+    """A map cropped to its known area at the working resolution, with lookup tables."""
+
+    cls: U8  # (H, W) C_UNKNOWN / C_FREE / C_OCC, nav layout
+    origin: Pose2D  # map-frame pose of the lower-left corner of cell (0, 0)
+    res: float  # metres per cell
+    walls: FloatArray  # (K, 2) wall cell centres (x, y) = (col + 0.5, row + 0.5)
+    dt: NDArray[np.float32]  # (H, W) distance (cells) to the nearest wall
+    centre: FloatArray = field(default_factory=lambda: np.zeros(2))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.cls.shape[0]), int(self.cls.shape[1]))
+
+
+def classes(grid: OccupancyGrid) -> U8:
+    """(H, W) uint8 class image of a grid: 0 unknown, 1 free, 2 occupied."""
+    out = np.zeros(grid.shape, np.uint8)
+    out[grid.free] = C_FREE
+    out[grid.occupied] = C_OCC
+    return out
+
+
+def _shrink_safe(cls: U8, factor: float) -> U8:
+    """Dilate walls before nearest-neighbour downsampling by ``factor`` (< 1) so that thin
+    walls survive: a wall covering any part of a coarse cell makes that cell a wall."""
+    k = math.ceil(1.0 / factor)
+    if k <= 1:
+        return cls
+    import cv2
+
+    occ = cv2.dilate((cls == C_OCC).astype(np.uint8), np.ones((k, k), np.uint8), anchor=(0, 0))
+    out = cls.copy()
+    out[occ > 0] = C_OCC
+    return out
+
+
+def resample_classes(cls: U8, scale: float) -> U8:
+    """Resample a class image by ``scale`` (new cells per old cell), keeping the lower-left
+    corner fixed; nearest neighbour, walls kept when shrinking."""
+    import cv2
+
+    h, w = cls.shape
+    nh, nw = max(1, math.ceil(h * scale)), max(1, math.ceil(w * scale))
+    src = _shrink_safe(cls, scale) if scale < 1 else cls
+    # dst pixel centre (c' + 0.5) / scale = src centre (c + 0.5): c = c'/scale + (0.5/scale - 0.5)
+    off = 0.5 / scale - 0.5
+    m = np.array([[1.0 / scale, 0.0, off], [0.0, 1.0 / scale, off]])
+    out = np.asarray(
+        cv2.warpAffine(
+            src,
+            m,
+            (nw, nh),
+            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=C_UNKNOWN,
+        ),
+        dtype=np.uint8,
+    )
+    return out
+
+
+def prepare(grid: OccupancyGrid, res: float, *, label: str = "map") -> Prepared:
+    """Crop ``grid`` to its known cells (plus a margin), resample to ``res`` metres/cell and
+    build the wall list and distance transform.
+
+    Raises
+    ------
+    MergeError
+        When the map has no known cells or no occupied cells (nothing to align on).
+    """
+    import cv2
+
+    bbox = grid.known_bbox()
+    if bbox is None:
+        raise MergeError(f"{label}: every cell is unknown; there is nothing to merge")
+    r0, c0, r1, c1 = bbox
+    pad = 2
+    r0, c0 = max(0, r0 - pad), max(0, c0 - pad)
+    r1, c1 = min(grid.height - 1, r1 + pad), min(grid.width - 1, c1 + pad)
+    cls = classes(grid)[r0 : r1 + 1, c0 : c1 + 1]
+    if not (cls == C_OCC).any():
+        raise MergeError(f"{label}: the map has no occupied cells (walls) to align on")
+    origin = compose(grid.origin, Pose2D(c0 * grid.resolution, r0 * grid.resolution, 0.0))
+    scale = grid.resolution / res
+    if abs(scale - 1.0) > 1e-9:
+        cls = resample_classes(cls, scale)
+    cls = np.ascontiguousarray(cls)
+    rows, cols = np.nonzero(cls == C_OCC)
+    walls = np.stack([cols + 0.5, rows + 0.5], axis=1).astype(np.float64)
+    dt = cv2.distanceTransform((cls != C_OCC).astype(np.uint8), cv2.DIST_L2, 5)
+    return Prepared(cls, origin, res, walls, dt, walls.mean(axis=0))
+
+
+def working_resolution(
+    a: OccupancyGrid, b: OccupancyGrid, *, max_cells: int = WORK_MAX_CELLS
+) -> float:
+    """A's resolution, or a coarser one when a map's known area exceeds ``max_cells``."""
+    res = a.resolution
+    worst = 0.0
+    for g in (a, b):
+        bbox = g.known_bbox()
+        if bbox is None:
+            continue
+        h = (bbox[2] - bbox[0] + 1) * g.resolution / res
+        w = (bbox[3] - bbox[1] + 1) * g.resolution / res
+        worst = max(worst, h * w)
+    k = math.ceil(math.sqrt(worst / max_cells)) if worst > max_cells else 1
+    return res * k
+
+
+# ------------------------------------------------------------------------------------------
+# kernels (numba) with slow references
+# ------------------------------------------------------------------------------------------
+@numba.njit(cache=True)
+def _score_poses(
+    lut: NDArray[np.float32],
+    xs: FloatArray,
+    ys: FloatArray,
+    cx: float,
+    cy: float,
+    thetas: FloatArray,
+    txs: FloatArray,
+    tys: FloatArray,
+) -> FloatArray:
+    h, w = lut.shape
+    out = np.zeros(thetas.shape[0])
+    for p in range(thetas.shape[0]):
+        c = math.cos(thetas[p])
+        s = math.sin(thetas[p])
+        acc = 0.0
+        for i in range(xs.shape[0]):
+            dx = xs[i] - cx
+            dy = ys[i] - cy
+            col = int(math.floor(c * dx - s * dy + txs[p]))
+            row = int(math.floor(s * dx + c * dy + tys[p]))
+            if 0 <= row < h and 0 <= col < w:
+                acc += lut[row, col]
+        out[p] = acc
+    return out
+
+
+def score_poses_reference(
+    lut: NDArray[np.float32], pts: FloatArray, centre: FloatArray, poses: FloatArray
+) -> FloatArray:
+    """Slow version of the refinement score: sum of ``lut`` at ``R(theta)(p - centre) + t``.
+
+    pts (K, 2) cells (x, y); poses (P, 3) rows (theta, tx, ty) in cells. Returns (P,)."""
+    out = np.zeros(poses.shape[0])
+    for n, (theta, tx, ty) in enumerate(poses):
+        c, s = math.cos(theta), math.sin(theta)
+        d = pts - centre
+        x = np.floor(c * d[:, 0] - s * d[:, 1] + tx).astype(np.int64)
+        y = np.floor(s * d[:, 0] + c * d[:, 1] + ty).astype(np.int64)
+        ok = (x >= 0) & (x < lut.shape[1]) & (y >= 0) & (y < lut.shape[0])
+        out[n] = float(lut[y[ok], x[ok]].astype(np.float64).sum())
+    return out
+
+
+@numba.njit(cache=True)
+def _cross_counts(
+    cls_a: U8,
+    dt_a: NDArray[np.float32],
+    xs: FloatArray,
+    ys: FloatArray,
+    cls_pts: U8,
+    c: float,
+    s: float,
+    tx: float,
+    ty: float,
+    match: float,
+    clear: float,
+) -> NDArray[np.int64]:
+    # [overlap, agr, dis, walls_in_overlap, walls_matched, walls_contradicting]
+    h, w = cls_a.shape
+    out = np.zeros(6, dtype=np.int64)
+    for i in range(xs.shape[0]):
+        col = int(math.floor(c * xs[i] - s * ys[i] + tx))
+        row = int(math.floor(s * xs[i] + c * ys[i] + ty))
+        if row < 0 or row >= h or col < 0 or col >= w:
+            continue
+        ca = cls_a[row, col]
+        if ca == 0:
+            continue
+        cb = cls_pts[i]
+        out[0] += 1
+        if ca == cb:
+            out[1] += 1
+        else:
+            out[2] += 1
+        if cb == 2:
+            out[3] += 1
+            d = dt_a[row, col]
+            if d <= match:
+                out[4] += 1
+            elif ca == 1 and d > clear:
+                out[5] += 1
+    return out
+
+
+def cross_counts_reference(
+    cls_a: U8,
+    dt_a: NDArray[np.float32],
+    pts: FloatArray,
+    cls_pts: U8,
+    m: Pose2D,
+    match: float = MATCH_DIST,
+    clear: float = CLEAR_DIST,
+) -> NDArray[np.int64]:
+    """Slow version of the evidence counts of points (cells, (x, y)) of one map, with
+    classes ``cls_pts``, mapped by ``m`` (cells) into map A: [overlap, agr, dis,
+    walls_in_overlap, walls_matched, walls_contradicting]."""
+    out = np.zeros(6, dtype=np.int64)
+    q = np.floor(apply_cells(m, pts)).astype(np.int64)
+    for (col, row), cb in zip(q, cls_pts, strict=True):
+        if not (0 <= row < cls_a.shape[0] and 0 <= col < cls_a.shape[1]):
+            continue
+        ca = int(cls_a[row, col])
+        if ca == C_UNKNOWN:
+            continue
+        out[0] += 1
+        out[1 if ca == cb else 2] += 1
+        if cb == C_OCC:
+            out[3] += 1
+            d = float(dt_a[row, col])
+            if d <= match:
+                out[4] += 1
+            elif ca == C_FREE and d > clear:
+                out[5] += 1
+    return out
+
+
+def apply_cells(m: Pose2D, pts: FloatArray) -> FloatArray:
+    """Apply a cell-frame transform to (K, 2) (x, y) cell points."""
+    c, s = math.cos(m.theta), math.sin(m.theta)
+    return np.stack(
+        [c * pts[:, 0] - s * pts[:, 1] + m.x, s * pts[:, 0] + c * pts[:, 1] + m.y], axis=1
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# frames: cell-frame (theta, t about B's wall centre) <-> world T_ab
+# ------------------------------------------------------------------------------------------
+def _cell_transform(theta: float, t: FloatArray, centre: FloatArray) -> Pose2D:
+    """``p_a = R(theta)(p_b - centre) + t`` as a plain cell-frame transform."""
+    c, s = math.cos(theta), math.sin(theta)
+    return Pose2D(
+        float(t[0] - (c * centre[0] - s * centre[1])),
+        float(t[1] - (s * centre[0] + c * centre[1])),
+        float(theta),
+    )
+
+
+def cells_to_world(m: Pose2D, pa: Prepared, pb: Prepared) -> Pose2D:
+    """World ``T_ab`` from a cell-frame transform (both maps at ``pa.res``)."""
+    g = Pose2D(m.x * pa.res, m.y * pa.res, m.theta)
+    return compose(compose(pa.origin, g), invert(pb.origin))
+
+
+def world_to_cells(t_ab: Pose2D, pa: Prepared, pb: Prepared) -> Pose2D:
+    """Inverse of :func:`cells_to_world`."""
+    g = compose(compose(invert(pa.origin), t_ab), pb.origin)
+    return Pose2D(g.x / pa.res, g.y / pa.res, g.theta)
+
+
+def _point_to_cells(p: tuple[float, float], prep: Prepared) -> tuple[float, float]:
+    """Continuous cell coordinates (x, y) of a map-frame point in a prepared map."""
+    q = compose(invert(prep.origin), Pose2D(p[0], p[1], 0.0))
+    return (q.x / prep.res, q.y / prep.res)
+
+
+def _centre_form(m: Pose2D, centre: FloatArray) -> tuple[float, FloatArray]:
+    """(theta, t) with ``p_a = R(theta)(p_b - centre) + t`` for a cell-frame transform."""
+    c, s = math.cos(m.theta), math.sin(m.theta)
+    t = np.array([m.x + c * centre[0] - s * centre[1], m.y + s * centre[0] + c * centre[1]])
+    return m.theta, t
+
+
+# ------------------------------------------------------------------------------------------
+# the search
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class _Lut:
+    """Refinement lookup of map A and the subsampled wall points of map B."""
+
+    lut: NDArray[np.float32]
+    xs: FloatArray
+    ys: FloatArray
+    cx: float
+    cy: float
+
+    @staticmethod
+    def of(lut: NDArray[np.float32], pts: FloatArray, centre: FloatArray) -> _Lut:
+        return _Lut(
+            lut,
+            np.ascontiguousarray(pts[:, 0]),
+            np.ascontiguousarray(pts[:, 1]),
+            float(centre[0]),
+            float(centre[1]),
+        )
+
+    def score(self, thetas: FloatArray, txs: FloatArray, tys: FloatArray) -> FloatArray:
+        return _score_poses(self.lut, self.xs, self.ys, self.cx, self.cy, thetas, txs, tys)
+
+
+def _refine_lut(pa: Prepared) -> NDArray[np.float32]:
+    near = np.clip(1.0 - pa.dt / np.float32(SCORE_DIST + 1.0), 0.0, 1.0).astype(np.float32)
+    clear = (pa.cls == C_FREE) & (pa.dt > CLEAR_DIST)
+    near[clear] = -CONTRA_PENALTY
+    return near
+
+
+def _subsample(pts: FloatArray, limit: int) -> FloatArray:
+    if pts.shape[0] <= limit:
+        return pts
+    step = math.ceil(pts.shape[0] / limit)
+    return pts[::step]
+
+
+def _coarse_a(pa: Prepared, f: int) -> NDArray[np.float32]:
+    """Coarse correlation target of A: walls (blurred by one coarse cell) positive, clear
+    free space negative, unknown zero."""
+    import cv2
+
+    h, w = pa.shape
+    hc, wc = math.ceil(h / f), math.ceil(w / f)
+    padded = np.zeros((hc * f, wc * f), np.uint8)
+    padded[:h, :w] = pa.cls
+    blocks = padded.reshape(hc, f, wc, f)
+    wall = (blocks == C_OCC).any(axis=(1, 3)).astype(np.float32)
+    free_frac = (blocks == C_FREE).mean(axis=(1, 3))
+    grown = cv2.dilate(wall, np.ones((3, 3), np.uint8))
+    clear = (free_frac >= 0.5) & (grown == 0)
+    out: NDArray[np.float32] = (0.5 * wall + 0.5 * grown - 0.5 * clear).astype(np.float32)
+    return out
+
+
+def _translation_peaks(
+    ca_fft: NDArray[np.float32],
+    shape: tuple[int, int],
+    hc_a: int,
+    wc_a: int,
+    pts: FloatArray,
+    centre: FloatArray,
+    theta: float,
+    f: int,
+    umin: int,
+    size_b: int,
+    count: int,
+) -> list[tuple[float, FloatArray]]:
+    """Top ``count`` local maxima of the coarse correlation for rotation ``theta``: a list
+    of (value, t) with t the fine translation (cells) of ``R(theta)(p - centre) + t``."""
+    import cv2
+
+    c, s = math.cos(theta), math.sin(theta)
+    d = pts - centre
+    qx = np.floor((c * d[:, 0] - s * d[:, 1]) / f).astype(np.int64) - umin
+    qy = np.floor((s * d[:, 0] + c * d[:, 1]) / f).astype(np.int64) - umin
+    raster = np.zeros(shape, np.float32)
+    raster[qy, qx] = 1.0
+    fb = cv2.dft(raster, flags=cv2.DFT_COMPLEX_OUTPUT)
+    corr = cv2.idft(
+        cv2.mulSpectrums(ca_fft, fb, 0, conjB=True), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE
+    )
+    # Only shifts that make B's raster touch A's coarse grid are meaningful.
+    n_r, n_c = shape
+    valid = np.zeros(shape, bool)
+    valid[:hc_a, :wc_a] = True
+    valid[n_r - size_b + 1 :, :wc_a] = True
+    valid[:hc_a, n_c - size_b + 1 :] = True
+    valid[n_r - size_b + 1 :, n_c - size_b + 1 :] = True
+    peak = (corr >= cv2.dilate(corr, np.ones((3, 3), np.uint8))) & valid & (corr > 0)
+    idx = np.flatnonzero(peak)
+    if idx.size == 0:
+        return []
+    vals = corr.ravel()[idx]
+    keep = idx[np.argsort(-vals)[:count]]
+    out = []
+    for k in keep:
+        sr, sc = divmod(int(k), n_c)
+        sr = sr if sr < hc_a else sr - n_r
+        sc = sc if sc < wc_a else sc - n_c
+        t = np.array([(sc - umin) * f, (sr - umin) * f], dtype=np.float64)
+        out.append((float(corr.flat[k]), t))
+    return out
+
+
+def _refine(
+    lut: _Lut, theta: float, t: FloatArray, *, step: float, dtheta: float, min_step: float = 0.5
+) -> tuple[float, float, FloatArray]:
+    """Pattern search on (theta, tx, ty): 3 x 3 x 3 neighbourhoods, halving the steps when
+    no neighbour improves. Returns (score, theta, t)."""
+    offs = np.array([-1.0, 0.0, 1.0])
+    gt, gx, gy = (a.ravel() for a in np.meshgrid(offs, offs, offs, indexing="ij"))
+    best = float(lut.score(np.array([theta]), np.array([t[0]]), np.array([t[1]]))[0])
+    tx, ty = float(t[0]), float(t[1])
+    while step >= min_step:
+        for _ in range(6):
+            scores = lut.score(theta + gt * dtheta, tx + gx * step, ty + gy * step)
+            k = int(np.argmax(scores))
+            if scores[k] <= best + 1e-9:
+                break
+            best = float(scores[k])
+            theta, tx, ty = theta + gt[k] * dtheta, tx + gx[k] * step, ty + gy[k] * step
+        step /= 2.0
+        dtheta /= 2.0
+    return best, theta, np.array([tx, ty])
+
+
+@dataclass(frozen=True, slots=True)
+class _Candidate:
+    fine: float
+    theta: float
+    t: FloatArray
+    source: HypothesisSource
+
+
+def evaluate(
+    pa: Prepared,
+    pb: Prepared,
+    m: Pose2D,
+    *,
+    omega_pts: tuple[FloatArray, U8, int] | None = None,
+    source: HypothesisSource = HypothesisSource.HOUGH,
+) -> Hypothesis:
+    """Evidence for the cell-frame transform ``m`` (B cells into A cells)."""
+    if omega_pts is None:
+        omega_pts = _omega_points(pb)
+    pts, cls_pts, weight = omega_pts
+    c, s = math.cos(m.theta), math.sin(m.theta)
+    om = _cross_counts(
+        pa.cls, pa.dt, pts[:, 0], pts[:, 1], cls_pts, c, s, m.x, m.y, MATCH_DIST, CLEAR_DIST
+    )
+    wb = _cross_counts(
+        pa.cls,
+        pa.dt,
+        pb.walls[:, 0],
+        pb.walls[:, 1],
+        np.full(pb.walls.shape[0], C_OCC, np.uint8),
+        c,
+        s,
+        m.x,
+        m.y,
+        MATCH_DIST,
+        CLEAR_DIST,
+    )
+    inv = invert(m)
+    ci, si = math.cos(inv.theta), math.sin(inv.theta)
+    wa = _cross_counts(
+        pb.cls,
+        pb.dt,
+        pa.walls[:, 0],
+        pa.walls[:, 1],
+        np.full(pa.walls.shape[0], C_OCC, np.uint8),
+        ci,
+        si,
+        inv.x,
+        inv.y,
+        MATCH_DIST,
+        CLEAR_DIST,
+    )
+    agr, dis = int(om[1]), int(om[2])
+    omega = agr / (agr + dis) if agr + dis > 0 else 0.0
+    walls_overlap = int(wb[3] + wa[3])
+    matched = int(wb[4] + wa[4])
+    contra = int(wb[5] + wa[5])
+    smaller = 2 * min(pa.walls.shape[0], pb.walls.shape[0])
+    return Hypothesis(
+        transform=cells_to_world(m, pa, pb),
+        acceptance=float(omega),
+        score=float((matched - CONTRA_PENALTY * contra) / smaller),
+        overlap=int(om[0]) * weight,
+        wall_agreement=matched / walls_overlap if walls_overlap else 0.0,
+        contradiction=contra / walls_overlap if walls_overlap else 0.0,
+        source=source,
+    )
+
+
+def _omega_points(pb: Prepared) -> tuple[FloatArray, U8, int]:
+    """Known cells of B (centres, classes) on a stride grid of at most OMEGA_CELLS, and the
+    number of cells each stands for."""
+    known = pb.cls != C_UNKNOWN
+    n = int(np.count_nonzero(known))
+    stride = max(1, math.ceil(math.sqrt(n / OMEGA_CELLS)))
+    sub = pb.cls[::stride, ::stride]
+    rows, cols = np.nonzero(sub != C_UNKNOWN)
+    pts = np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(np.float64)
+    return pts, np.ascontiguousarray(sub[rows, cols]), stride * stride
+
+
+def _centre_rms(c1: _Candidate, c2: _Candidate, r2: float) -> float:
+    """RMS displacement (cells) between two centre-form poses of a point set whose mean
+    squared distance from the centre is ``r2``: the centre moves by ``t1 - t2`` and every
+    point by ``(R1 - R2) q`` on top, which averages to zero across the set."""
+    dt2 = float(((c1.t - c2.t) ** 2).sum())
+    return math.sqrt(dt2 + 2.0 * (1.0 - math.cos(c1.theta - c2.theta)) * r2)
+
+
+def _wall_rms(pts: FloatArray, m1: Pose2D, m2: Pose2D) -> float:
+    d = apply_cells(m1, pts) - apply_cells(m2, pts)
+    return float(np.sqrt((d**2).sum(axis=1).mean()))
+
+
+def rms_displacement(b: OccupancyGrid, t1: Pose2D, t2: Pose2D) -> float:
+    """RMS distance (metres) between B's occupied cell centres mapped by ``t1`` and ``t2``
+    (the success metric of the evaluation, in metres; divide by a resolution for cells)."""
+    rows, cols = np.nonzero(b.occupied)
+    if rows.size == 0:
+        return 0.0
+    pts = b.cell_to_world(np.stack([rows, cols], axis=1))
+    from collabslam.geometry import apply
+
+    d = apply(t1, pts) - apply(t2, pts)
+    return float(np.sqrt((d**2).sum(axis=1).mean()))
+
+
+def _rank(
+    hyps: list[Hypothesis], pts: FloatArray, cells: list[Pose2D]
+) -> tuple[list[Hypothesis], list[Pose2D], float]:
+    """Sort distinct hypotheses by score and compute the margin of the best over the best
+    clearly different one (RMS wall displacement > DISTINCT_CELLS), in [0, 1]."""
+    order = sorted(range(len(hyps)), key=lambda i: -hyps[i].score)
+    ranked = [hyps[i] for i in order]
+    ranked_cells = [cells[i] for i in order]
+    margin = 1.0
+    if ranked and ranked[0].score > 0:
+        for h, mc in zip(ranked[1:], ranked_cells[1:], strict=True):
+            if _wall_rms(pts, ranked_cells[0], mc) > DISTINCT_CELLS:
+                margin = min(1.0, max(0.0, (ranked[0].score - h.score) / ranked[0].score))
+                break
+    elif ranked:
+        margin = 0.0
+    return ranked, ranked_cells, margin
+
+
+def merge_pair(
+    a: OccupancyGrid,
+    b: OccupancyGrid,
+    *,
+    hypotheses: int = 15,
+    epsilon_deg: float = 0.0,
+    theta_res_deg: float = 1.0,
+    min_acceptance: float = DEFAULT_MIN_ACCEPTANCE,
+    min_overlap: int = DEFAULT_MIN_OVERLAP,
+    hints: Sequence[Pose2D] = (),
+    anchors: Sequence[Anchor] = (),
+    method: MergeMethod = MergeMethod.HOUGH,
+    thresholds: Thresholds | None = None,
+    labels: tuple[str, str] = ("map A", "map B"),
+) -> PairResult:
+    """Find ``T_ab``, the transform of map b's frame into map a's (metres, radians).
+
+    Parameters
+    ----------
+    a, b : OccupancyGrid
+        Any origins and resolutions; b is resampled to a's resolution.
+    hypotheses : int
+        Rotation peaks N taken from the spectrum correlation (each tried as psi and psi+pi).
+    epsilon_deg : float
+        If > 0, also try psi +- epsilon for each peak (3N rotations, times two).
+    theta_res_deg : float
+        Bin width of the Hough spectra, degrees.
+    min_acceptance, min_overlap : float, int
+        Confidence thresholds on omega and on the overlap (cells of a's resolution); the
+        other thresholds come from ``thresholds`` (defaults: module constants).
+    hints : sequence of Pose2D
+        Candidate ``T_ab`` transforms (rendezvous), refined and scored with the rest.
+    anchors : sequence of Anchor
+        Points known in both frames (one-way rendezvous): one candidate per rotation peak.
+    method : MergeMethod
+        ``FEATURES`` dispatches to :func:`collabslam.merge_features.merge_pair_features`.
+
+    Raises
+    ------
+    MergeError
+        A map with no known or no occupied cells, or bad parameters.
+    """
+    thr = replace(
+        thresholds or Thresholds(), min_acceptance=min_acceptance, min_overlap=min_overlap
+    )
+    if method is MergeMethod.FEATURES:
+        try:
+            from collabslam import merge_features
+        except ImportError:
+            raise MergeError("the features method is not available in this build") from None
+        return merge_features.merge_pair_features(
+            a, b, min_acceptance=min_acceptance, min_overlap=min_overlap
+        )
+    if hypotheses < 1:
+        raise MergeError(f"hypotheses must be >= 1, got {hypotheses}")
+    if not (0.0 <= epsilon_deg < 90.0):
+        raise MergeError(f"epsilon must be in [0, 90) degrees, got {epsilon_deg}")
+    if not (0.05 <= theta_res_deg <= 10.0):
+        raise MergeError(f"theta resolution must be in [0.05, 10] degrees, got {theta_res_deg}")
+    start = time.perf_counter()
+    res = working_resolution(a, b)
+    pa = prepare(a, res, label=labels[0])
+    pb = prepare(b, res, label=labels[1])
+    weight = (res / a.resolution) ** 2
+
+    # 1. rotations from the Hough spectra
+    angles = hough.spectrum_angles(math.radians(theta_res_deg))
+    cc = hough.spectrum_correlation(
+        hough.hough_spectrum(pa.walls, angles), hough.hough_spectrum(pb.walls, angles)
+    )
+    psis = hough.rotation_peaks(cc, angles, hypotheses)
+    eps = math.radians(epsilon_deg)
+    rots: list[float] = []
+    for psi in psis:
+        for base in (psi, psi + math.pi):
+            rots.extend([base] if eps == 0 else [base - eps, base, base + eps])
+
+    # 2. coarse translation peaks per rotation
+    import cv2
+
+    longest = max(*pa.shape, *pb.shape)
+    f = max(1, math.ceil(longest / COARSE_CELLS))
+    ca = _coarse_a(pa, f)
+    hc_a, wc_a = ca.shape
+    pts_b = _subsample(pb.walls, REFINE_POINTS)
+    centre = pb.centre
+    rb = float(np.sqrt(((pb.walls - centre) ** 2).sum(axis=1)).max())
+    umin = -math.ceil(rb / f) - 1
+    size_b = 2 * (-umin) + 1
+    shape = (cv2.getOptimalDFTSize(hc_a + size_b), cv2.getOptimalDFTSize(wc_a + size_b))
+    ca_big = np.zeros(shape, np.float32)
+    ca_big[:hc_a, :wc_a] = ca
+    ca_fft = np.asarray(cv2.dft(ca_big, flags=cv2.DFT_COMPLEX_OUTPUT), dtype=np.float32)
+    coarse: list[tuple[float, int, float, FloatArray]] = []
+    for k, theta in enumerate(rots):
+        for value, t in _translation_peaks(
+            ca_fft, shape, hc_a, wc_a, pts_b, centre, theta, f, umin, size_b, PEAKS_PER_ROTATION
+        ):
+            coarse.append((value, k, theta, t))
+    coarse.sort(key=lambda c: -c[0])
+    chosen: list[tuple[float, int, float, FloatArray]] = []
+    seen_rot: set[int] = set()
+    for c in coarse:
+        if c[1] not in seen_rot:
+            chosen.append(c)
+            seen_rot.add(c[1])
+    for c in coarse:
+        if len(chosen) >= max(REFINE_CANDIDATES, len(seen_rot)):
+            break
+        if not any(c is d for d in chosen):
+            chosen.append(c)
+
+    # 3. refinement, coarse to fine: every candidate with few wall points down to one-cell
+    # steps, then the distinct best with more points down to half a cell.
+    table = _refine_lut(pa)
+    lut_few = _Lut.of(table, _subsample(pb.walls, COARSE_REFINE_POINTS), centre)
+    lut_many = _Lut.of(table, pts_b, centre)
+    r2 = float(((pb.walls - centre) ** 2).sum(axis=1).mean())
+    dtheta = math.radians(theta_res_deg) / 2.0
+    starts: list[tuple[float, FloatArray, HypothesisSource, float, float]] = [
+        (theta, t, HypothesisSource.HOUGH, max(1.0, f / 2.0), dtheta) for _, _, theta, t in chosen
+    ]
+    for hint in hints:
+        th, tt = _centre_form(world_to_cells(hint, pa, pb), centre)
+        starts.append((th, tt, HypothesisSource.HINT, 4.0, math.radians(2.0)))
+    for anchor in anchors:
+        qa = _point_to_cells(anchor.p_a, pa)
+        qb = _point_to_cells(anchor.p_b, pb)
+        for theta in rots:
+            co, si = math.cos(theta), math.sin(theta)
+            dx, dy = qb[0] - centre[0], qb[1] - centre[1]
+            t = np.array([qa[0] - (co * dx - si * dy), qa[1] - (si * dx + co * dy)])
+            starts.append((theta, t, HypothesisSource.ANCHOR, 4.0, dtheta))
+    cands: list[_Candidate] = []
+    for theta, t, source, step, dth in starts:
+        fine, th, tt = _refine(lut_few, theta, t, step=step, dtheta=dth, min_step=1.0)
+        cands.append(_Candidate(fine, th, tt, source))
+    cands.sort(key=lambda c: -c.fine)
+    distinct: list[_Candidate] = []
+    limit = 2 * len(psis) + len(hints) + 4
+    for cand in cands:
+        if all(_centre_rms(cand, d, r2) > 2.0 for d in distinct):
+            distinct.append(cand)
+            if len(distinct) >= limit:
+                break
+    for k in range(min(FINE_REFINE, len(distinct))):
+        d = distinct[k]
+        fine, th, tt = _refine(lut_many, d.theta, d.t, step=1.0, dtheta=dtheta / 2.0)
+        distinct[k] = _Candidate(fine, th, tt, d.source)
+
+    # 4. evidence for the distinct candidates
+    omega_pts = _omega_points(pb)
+    hyps: list[Hypothesis] = []
+    cells: list[Pose2D] = []
+    for cand in distinct:
+        m = _cell_transform(cand.theta, cand.t, centre)
+        h = evaluate(pa, pb, m, omega_pts=omega_pts, source=cand.source)
+        hyps.append(replace(h, overlap=int(round(h.overlap * weight))))
+        cells.append(m)
+    ranked, _, margin = _rank(hyps, _subsample(pb.walls, 200), cells)
+    best = ranked[0]
+    reasons = thr.reasons(best, margin)
+    return PairResult(
+        transform=best.transform,
+        acceptance=best.acceptance,
+        confident=not reasons,
+        hypotheses=tuple(ranked),
+        time_s=time.perf_counter() - start,
+        score=best.score,
+        overlap=best.overlap,
+        wall_agreement=best.wall_agreement,
+        contradiction=best.contradiction,
+        margin=margin,
+        reasons=reasons,
+    )
+
+
+def evaluate_transform(
+    a: OccupancyGrid,
+    b: OccupancyGrid,
+    t_ab: Pose2D,
+    *,
+    source: HypothesisSource = HypothesisSource.FEATURES,
+) -> Hypothesis:
+    """Omega and the other evidence for a given ``T_ab`` (e.g. from another method)."""
+    res = working_resolution(a, b)
+    pa, pb = prepare(a, res, label="map A"), prepare(b, res, label="map B")
+    h = evaluate(pa, pb, world_to_cells(t_ab, pa, pb), source=source)
+    return replace(h, overlap=int(round(h.overlap * (res / a.resolution) ** 2)))
+
+
+# ------------------------------------------------------------------------------------------
+# n maps: pairwise search, spanning tree, fusion
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class PairEdge:
+    """The result of merging map ``j`` into map ``i`` (``result.transform`` is T_ij)."""
+
+    i: int
+    j: int
+    result: PairResult
+
+
+@dataclass(frozen=True, slots=True)
+class MergeResult:
+    """Transforms of every map into the first map's frame, and the fused grid."""
+
+    names: tuple[str, ...]
+    #: T_0k for every map k (identity for map 0); None for maps not joined confidently.
+    transforms: tuple[Pose2D | None, ...]
+    pairs: tuple[PairEdge, ...]
+    #: The (i, j) pairs of the spanning tree used to chain the transforms.
+    tree: tuple[tuple[int, int], ...]
+    #: The fused grid (in the first map's frame and resolution); None when not confident.
+    grid: OccupancyGrid | None
+    confident: bool
+    time_s: float
+    warnings: tuple[str, ...] = ()
+
+    def edge(self, i: int, j: int) -> PairResult | None:
+        for e in self.pairs:
+            if (e.i, e.j) == (i, j):
+                return e.result
+        return None
+
+    def to_json(self) -> dict[str, Any]:
+        """DESIGN.md's merge contract; ``transform``/``acceptance``/``hypotheses`` describe
+        the pair (first map, second map)."""
+        first = self.edge(0, 1)
+        assert first is not None
+        t1 = self.transforms[1]
+        return {
+            "transform": (t1 or first.transform).to_json(),
+            "acceptance": first.acceptance,
+            "confident": self.confident,
+            "hypotheses": [h.to_json() for h in first.hypotheses],
+            "names": list(self.names),
+            "transforms": [
+                None if t is None else {"name": n, **t.to_json()}
+                for n, t in zip(self.names, self.transforms, strict=True)
+            ],
+            "pairs": [
+                {
+                    "i": e.i,
+                    "j": e.j,
+                    "in_tree": (e.i, e.j) in self.tree,
+                    **{k: v for k, v in e.result.to_json().items() if k != "hypotheses"},
+                }
+                for e in self.pairs
+            ],
+            "warnings": list(self.warnings),
+            "time_s": self.time_s,
+        }
+
+
+def _spanning_tree(n: int, edges: Sequence[PairEdge]) -> list[tuple[int, int]]:
+    """Maximum spanning forest over confident edges, weighted by score (Kruskal)."""
+    parent = list(range(n))
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    tree = []
+    for e in sorted((e for e in edges if e.result.confident), key=lambda e: -e.result.score):
+        ri, rj = find(e.i), find(e.j)
+        if ri != rj:
+            parent[ri] = rj
+            tree.append((e.i, e.j))
+    return tree
+
+
+def _chain(
+    n: int, edges: Sequence[PairEdge], tree: Sequence[tuple[int, int]]
+) -> list[Pose2D | None]:
+    by = {(e.i, e.j): e.result.transform for e in edges}
+    out: list[Pose2D | None] = [None] * n
+    out[0] = Pose2D()
+    frontier = [0]
+    while frontier:
+        k = frontier.pop()
+        tk = out[k]
+        assert tk is not None
+        for i, j in tree:
+            if i == k and out[j] is None:
+                out[j] = compose(tk, by[(i, j)])
+                frontier.append(j)
+            elif j == k and out[i] is None:
+                out[i] = compose(tk, invert(by[(i, j)]))
+                frontier.append(i)
+    return out
+
+
+def _to_frame_matrix(
+    out_origin: Pose2D, out_res: float, g: OccupancyGrid, t0g: Pose2D
+) -> NDArray[np.float64]:
+    """2x3 inverse map for cv2.warpAffine: output pixel (col, row) -> source pixel of g."""
+    hmat = compose(compose(invert(g.origin), invert(t0g)), out_origin).as_matrix()
+    r = hmat[:2, :2] * (out_res / g.resolution)
+    off = (hmat[:2, :2] @ np.array([0.5 * out_res, 0.5 * out_res]) + hmat[:2, 2]) / g.resolution
+    return np.hstack([r, (off - 0.5).reshape(2, 1)])
+
+
+@dataclass(frozen=True, slots=True)
+class _Frame:
+    origin: Pose2D
+    res: float
+    shape: tuple[int, int]
+
+
+def _fused_frame(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) -> _Frame:
+    base = grids[0]
+    res = base.resolution
+    pts = []
+    for g, t in zip(grids, transforms, strict=True):
+        if t is None:
+            continue
+        bbox = g.known_bbox() or (0, 0, g.height - 1, g.width - 1)
+        r0, c0, r1, c1 = bbox
+        corners = g.cell_to_world(
+            np.array(
+                [
+                    [r0 - 0.5, c0 - 0.5],
+                    [r0 - 0.5, c1 + 0.5],
+                    [r1 + 0.5, c0 - 0.5],
+                    [r1 + 0.5, c1 + 0.5],
+                ]
+            )
+        )
+        from collabslam.geometry import apply
+
+        pts.append(apply(t, corners))
+    world = np.concatenate(pts)
+    cells = base.world_to_cell_float(world)  # (row, col) in the first grid's lattice
+    rmin, cmin = np.floor(cells.min(axis=0)).astype(np.int64)
+    rmax, cmax = np.ceil(cells.max(axis=0)).astype(np.int64)
+    h, w = int(rmax - rmin), int(cmax - cmin)
+    if h * w > MAX_FUSED_CELLS:
+        raise MergeError(
+            f"the merged grid would be {w} x {h} cells ({h * w / 1e6:.0f} MB); "
+            f"refusing above {MAX_FUSED_CELLS / 1e6:.0f} M cells"
+        )
+    origin = compose(base.origin, Pose2D(float(cmin) * res, float(rmin) * res, 0.0))
+    return _Frame(origin, res, (h, w))
+
+
+def _warped_classes(g: OccupancyGrid, t: Pose2D, frame: _Frame) -> U8:
+    import cv2
+
+    cls = classes(g)
+    scale = g.resolution / frame.res
+    if scale < 1.0:
+        cls = _shrink_safe(cls, scale)
+    m = _to_frame_matrix(frame.origin, frame.res, g, t)
+    h, w = frame.shape
+    out = np.asarray(
+        cv2.warpAffine(
+            cls,
+            m,
+            (w, h),
+            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=C_UNKNOWN,
+        ),
+        dtype=np.uint8,
+    )
+    return out
+
+
+def fuse(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) -> OccupancyGrid:
+    """One grid in the first map's frame and resolution from every map with a transform.
+
+    Known beats unknown. Where maps disagree, the majority wins and a tie goes to occupied
+    (a wall wrongly kept costs a detour; a wall wrongly erased sends a robot into it).
+    """
+    frame = _fused_frame(grids, transforms)
+    occ = np.zeros(frame.shape, np.uint8)
+    free = np.zeros(frame.shape, np.uint8)
+    for g, t in zip(grids, transforms, strict=True):
+        if t is None:
+            continue
+        w = _warped_classes(g, t, frame)
+        occ += w == C_OCC
+        free += w == C_FREE
+    data = np.full(frame.shape, UNKNOWN, np.int8)
+    data[free > occ] = FREE
+    data[(occ > 0) & (occ >= free)] = OCCUPIED
+    return OccupancyGrid(data, frame.res, frame.origin)
+
+
+#: Wall colours (RGB) of the overlay, in map order; where walls of two maps meet: black.
+OVERLAY_COLOURS = (
+    (31, 119, 180),
+    (230, 85, 13),
+    (44, 160, 44),
+    (148, 103, 189),
+    (214, 39, 40),
+    (140, 86, 75),
+)
+
+
+def overlay_png(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) -> bytes:
+    """PNG bytes: every placed map in the first map's frame, walls coloured per map
+    (blue, orange, green, ...; black where walls of several maps coincide), free space
+    white, unknown grey; image row 0 = highest y, like a map image."""
+    import cv2
+
+    frame = _fused_frame(grids, transforms)
+    img = np.full((*frame.shape, 3), 205, np.uint8)
+    walls = np.zeros(frame.shape, np.uint8)
+    warped = [
+        (k, _warped_classes(g, t, frame))
+        for k, (g, t) in enumerate(zip(grids, transforms, strict=True))
+        if t is not None
+    ]
+    for _, w in warped:
+        img[w == C_FREE] = 255
+    for k, w in warped:
+        wall = w == C_OCC
+        img[wall] = OVERLAY_COLOURS[k % len(OVERLAY_COLOURS)]
+        walls += wall
+    img[walls >= 2] = 0
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(img[::-1], cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise MergeError("could not encode the overlay image")
+    return bytes(buf.tobytes())
+
+
+def merge_maps(
+    grids: Sequence[OccupancyGrid],
+    *,
+    names: Sequence[str] | None = None,
+    hints: Sequence[Detection] = (),
+    hint_max_dt: float = 0.5,
+    hypotheses: int = 15,
+    epsilon_deg: float = 0.0,
+    theta_res_deg: float = 1.0,
+    min_acceptance: float = DEFAULT_MIN_ACCEPTANCE,
+    min_overlap: int = DEFAULT_MIN_OVERLAP,
+    method: MergeMethod = MergeMethod.HOUGH,
+    thresholds: Thresholds | None = None,
+    labels: Sequence[str] | None = None,
+) -> MergeResult:
+    """Merge n >= 2 maps into the first one's frame.
+
+    Every pair is searched with :func:`merge_pair` (hints between the two robots included);
+    a maximum spanning tree over the confident pairs, weighted by score, chains the
+    transforms to map 0; the maps so placed are fused (:func:`fuse`). ``names`` match maps to
+    robots in ``hints`` (default ``robot_0``, ``robot_1``, ...); ``labels`` name the maps in
+    error messages (the CLI passes file paths).
+
+    Detections naming robots that are not among ``names`` are skipped and reported in
+    ``warnings``; a hints list in which no detection names two of the maps is an error.
+    """
+    n = len(grids)
+    if n < 2:
+        raise MergeError(f"merging needs at least two maps, got {n}")
+    names = tuple(names) if names is not None else tuple(f"robot_{k}" for k in range(n))
+    if len(names) != n:
+        raise MergeError(f"{len(names)} names for {n} maps")
+    if len(set(names)) != n:
+        raise MergeError(f"map names must be distinct, got {', '.join(names)}")
+    labels = tuple(labels) if labels is not None else names
+    warnings: list[str] = []
+    if hints:
+        stray = sorted(robots_named(hints) - set(names))
+        usable = [d for d in hints if d.detector in names and d.target in names]
+        if not usable:
+            raise MergeError(
+                f"no detection in the hints names two of the maps' robots "
+                f"({', '.join(names)}); it names {', '.join(sorted(robots_named(hints)))}"
+            )
+        if stray:
+            warnings.append(
+                f"hints: skipped detections of robots not among the maps: {', '.join(stray)}"
+            )
+        hints = usable
+    start = time.perf_counter()
+    edges = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            ph = pair_hints(hints, names[i], names[j], max_dt=hint_max_dt)
+            r = merge_pair(
+                grids[i],
+                grids[j],
+                hypotheses=hypotheses,
+                epsilon_deg=epsilon_deg,
+                theta_res_deg=theta_res_deg,
+                min_acceptance=min_acceptance,
+                min_overlap=min_overlap,
+                hints=ph.transforms,
+                anchors=ph.anchors,
+                method=method,
+                thresholds=thresholds,
+                labels=(labels[i], labels[j]),
+            )
+            edges.append(PairEdge(i, j, r))
+    tree = _spanning_tree(n, edges)
+    transforms = _chain(n, edges, tree)
+    confident = all(t is not None for t in transforms)
+    grid = fuse(grids, transforms) if confident else None
+    return MergeResult(
+        names,
+        tuple(transforms),
+        tuple(edges),
+        tuple(tree),
+        grid,
+        confident,
+        time.perf_counter() - start,
+        tuple(warnings),
+    )
