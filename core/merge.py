@@ -975,6 +975,15 @@ class MergeResult:
                 return e.result
         return None
 
+    def best_guess(self) -> list[Pose2D]:
+        """The chained transforms, or for maps not joined their best pair transform from map 0
+        (identity if none): what an overlay of a failed merge shows."""
+        out = []
+        for k, t in enumerate(self.transforms):
+            edge = self.edge(0, k)
+            out.append(t if t is not None else (edge.transform if edge else Pose2D()))
+        return out
+
     def to_json(self) -> dict[str, Any]:
         """DESIGN.md's merge contract; ``transform``/``acceptance``/``hypotheses`` describe
         the pair (first map, second map)."""
@@ -1263,3 +1272,59 @@ def merge_maps(
         time.perf_counter() - start,
         tuple(warnings),
     )
+
+
+def summary_table(result: MergeResult) -> Any:
+    """A rich Table: one row per map (transform into the first map's frame) and per pair."""
+    from rich.table import Table
+
+    table = Table(title="merge: " + ("confident" if result.confident else "NOT confident"))
+    for col in ("map", "x (m)", "y (m)", "theta (deg)", "via"):
+        table.add_column(col)
+    for k, (name, t) in enumerate(zip(result.names, result.transforms, strict=True)):
+        via = (
+            next(
+                (f"{result.names[i]}-{result.names[j]}" for i, j in result.tree if k in (i, j)), "-"
+            )
+            if k
+            else "reference"
+        )
+        if t is None:
+            table.add_row(name, "-", "-", "-", "not joined")
+        else:
+            table.add_row(name, f"{t.x:.3f}", f"{t.y:.3f}", f"{math.degrees(t.theta):.2f}", via)
+    pairs = Table(title="pairs (best hypothesis)")
+    for col in ("pair", "omega", "overlap", "walls", "contra", "margin", "confident", "why not"):
+        pairs.add_column(col)
+    for e in result.pairs:
+        r = e.result
+        pairs.add_row(
+            f"{result.names[e.i]}-{result.names[e.j]}",
+            f"{r.acceptance:.3f}",
+            str(r.overlap),
+            f"{r.wall_agreement:.2f}",
+            f"{r.contradiction:.2f}",
+            f"{r.margin:.2f}",
+            "yes" if r.confident else "no",
+            "; ".join(r.reasons),
+        )
+    hyps = Table(title=f"hypotheses {result.names[0]}-{result.names[1]} (best first)")
+    for col in ("#", "x (m)", "y (m)", "theta (deg)", "omega", "score", "overlap", "source"):
+        hyps.add_column(col)
+    first = result.edge(0, 1)
+    assert first is not None
+    for n, h in enumerate(first.hypotheses[:10]):
+        t = h.transform
+        hyps.add_row(
+            str(n),
+            f"{t.x:.3f}",
+            f"{t.y:.3f}",
+            f"{math.degrees(t.theta):.2f}",
+            f"{h.acceptance:.3f}",
+            f"{h.score:.3f}",
+            str(h.overlap),
+            h.source.value,
+        )
+    from rich.console import Group
+
+    return Group(table, pairs, hyps)
