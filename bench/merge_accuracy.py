@@ -1,0 +1,273 @@
+"""Merge accuracy: Hough-spectrum merge vs the m-explore-style feature baseline.
+
+Builds partial-map pairs from the real maps in ../shared/maps with
+:mod:`collabslam.evaluation` (LIDAR along random paths, overlap 30/50/70 %, random frames
+and origins), runs both methods on every pair and prints, per method and overlap: success
+rate (RMS displacement of B's occupied cells <= 3 cells), confident rate, confident-but-
+wrong rate and runtime; then per world. ``--dump FILE`` writes per-case evidence (and every
+Hough hypothesis with its own error) as JSON for calibrating the confidence thresholds;
+``--figure`` plots the right/wrong distributions of the evidence.
+
+Usage (from the repo root; figures depend on machine load)::
+
+    nice python bench/merge_accuracy.py                 # 7 worlds x 3 overlaps x 10 cases
+    nice python bench/merge_accuracy.py --quick         # smoke size (CI)
+    nice python bench/merge_accuracy.py --cases 20 --dump runs/merge_eval.json
+
+Case ``i`` of world ``w`` at overlap ``o`` is seeded by (seed, w, o, i), so any subset of
+worlds or a different ``--cases`` reproduces the same pairs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from collabslam import evaluation, mapio, merge, merge_features
+
+WORLDS = (
+    "seed_meeting",
+    "seed_lgfloor",
+    "aws_warehouse_005",
+    "stage_hospital_section",
+    "stage_cave",
+    "stage_autolab",
+    "stage_simple_rooms",
+)
+OVERLAPS = (0.3, 0.5, 0.7)
+METHODS = ("hough", "features")
+TARGETS = {0.3: 0.80, 0.5: 0.95, 0.7: 0.95}
+MAX_CONFIDENT_WRONG = 0.01
+
+
+@dataclass
+class Outcome:
+    """One method on one case."""
+
+    method: str
+    world: str
+    target: float
+    overlap: float
+    error: float
+    success: bool
+    confident: bool
+    time_s: float
+    evidence: dict[str, Any] = field(default_factory=dict)
+    hypotheses: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _evidence(r: merge.PairResult) -> dict[str, Any]:
+    return {
+        "acceptance": r.acceptance,
+        "overlap_cells": r.overlap,
+        "wall_agreement": r.wall_agreement,
+        "contradiction": r.contradiction,
+        "margin": r.margin,
+        "score": r.score,
+        "reasons": list(r.reasons),
+    }
+
+
+def run_case(case: evaluation.MergeCase, method: str) -> Outcome:
+    if method == "hough":
+        r = merge.merge_pair(case.a, case.b)
+    else:
+        r = merge_features.merge_pair_features(case.a, case.b)
+    err = evaluation.rms_error(case.b, r.transform, case.transform)
+    hyps = []
+    if method == "hough":
+        for h in r.hypotheses:
+            e = evaluation.rms_error(case.b, h.transform, case.transform)
+            hyps.append({**h.to_json(), "error_cells": e, "success": e <= evaluation.SUCCESS_CELLS})
+    return Outcome(
+        method=method,
+        world=case.world,
+        target=case.target_overlap,
+        overlap=case.overlap,
+        error=err,
+        success=err <= evaluation.SUCCESS_CELLS,
+        confident=r.confident,
+        time_s=r.time_s,
+        evidence=_evidence(r),
+        hypotheses=hyps,
+    )
+
+
+def _pct(k: int, n: int) -> str:
+    return f"{100.0 * k / n:5.1f}%" if n else "    -"
+
+
+def print_tables(outs: list[Outcome]) -> bool:
+    """Print the tables; True when the Hough method meets every target."""
+    ok = True
+    print("\nper method and target overlap (success: RMS <= 3 cells)")
+    print(
+        f"{'method':9} {'overlap':>7} {'n':>4} {'meas.ovl':>8} {'success':>8} {'target':>7}"
+        f" {'confident':>9} {'conf+wrong':>10} {'succ|conf':>9} {'t median':>9} {'t p90':>7}"
+    )
+    for method in METHODS:
+        for o in OVERLAPS:
+            sel = [x for x in outs if x.method == method and x.target == o]
+            if not sel:
+                continue
+            n = len(sel)
+            succ = sum(x.success for x in sel)
+            conf = [x for x in sel if x.confident]
+            wrong = sum(1 for x in conf if not x.success)
+            times = sorted(x.time_s for x in sel)
+            p90 = times[min(n - 1, int(math.ceil(0.9 * n)) - 1)]
+            print(
+                f"{method:9} {o:7.0%} {n:4d} {statistics.mean(x.overlap for x in sel):8.2f}"
+                f" {_pct(succ, n):>8} {TARGETS[o]:7.0%} {_pct(len(conf), n):>9}"
+                f" {_pct(wrong, n):>10} {_pct(sum(x.success for x in conf), len(conf)):>9}"
+                f" {statistics.median(times):8.3f}s {p90:6.3f}s"
+            )
+            if method == "hough":
+                ok &= succ / n >= TARGETS[o] and wrong / n <= MAX_CONFIDENT_WRONG
+    print("\nper world (all overlaps): success / confident / confident-but-wrong")
+    worlds = sorted({x.world for x in outs})
+    print(f"{'world':24} " + " ".join(f"{m:>26}" for m in METHODS))
+    for w in worlds:
+        cells = []
+        for method in METHODS:
+            sel = [x for x in outs if x.method == method and x.world == w]
+            n = len(sel)
+            conf = [x for x in sel if x.confident]
+            cells.append(
+                f"{_pct(sum(x.success for x in sel), n)} {_pct(len(conf), n)}"
+                f" {_pct(sum(not x.success for x in conf), n)}"
+            )
+        print(f"{w:24} " + " ".join(f"{c:>26}" for c in cells))
+    return ok
+
+
+def plot(outs: list[Outcome], path: Path) -> None:
+    """Right/wrong histograms of the Hough result's evidence (matplotlib, Agg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sel = [x for x in outs if x.method == "hough"]
+    feats = [
+        ("acceptance", "omega (eq. 1)"),
+        ("wall_agreement", "wall agreement"),
+        ("contradiction", "contradiction"),
+        ("margin", "margin over runner-up"),
+        ("overlap_cells", "overlap (cells, log10)"),
+    ]
+    fig, axes = plt.subplots(1, len(feats), figsize=(4.0 * len(feats), 3.4))
+    for ax, (key, label) in zip(axes, feats, strict=True):
+        right = np.array([x.evidence[key] for x in sel if x.success], float)
+        wrong = np.array([x.evidence[key] for x in sel if not x.success], float)
+        if key == "overlap_cells":
+            right, wrong = np.log10(np.maximum(right, 1)), np.log10(np.maximum(wrong, 1))
+        both = np.concatenate([right, wrong])
+        if both.size == 0:
+            continue
+        lo, hi = float(np.min(both)), float(np.max(both))
+        bins = np.linspace(lo, hi if hi > lo else lo + 1e-3, 30)
+        ax.hist(right, bins=bins, alpha=0.6, color="tab:green", label=f"right ({right.size})")
+        ax.hist(wrong, bins=bins, alpha=0.6, color="tab:red", label=f"wrong ({wrong.size})")
+        ax.set_xlabel(label)
+        ax.set_yscale("log")
+    axes[0].set_ylabel("cases")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Hough merge: evidence of the chosen transform, right (RMS <= 3 cells) vs wrong")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=90)
+    tmp.replace(path)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maps", type=Path, default=Path("../shared/maps"))
+    ap.add_argument("--worlds", default=",".join(WORLDS), help="comma-separated map stems")
+    ap.add_argument("--cases", type=int, default=10, help="cases per world per overlap")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--quick", action="store_true", help="smoke size: 1 case, 2 worlds")
+    ap.add_argument("--dump", type=Path, help="write per-case evidence JSON here")
+    ap.add_argument("--figure", type=Path, default=Path("docs/figures/merge_eval_confidence.png"))
+    ap.add_argument("--no-figure", action="store_true")
+    args = ap.parse_args(argv)
+    worlds = [w for w in args.worlds.split(",") if w]
+    methods = [m for m in args.methods.split(",") if m]
+    cases = args.cases
+    if args.quick:
+        worlds, cases = worlds[:2], 1
+    if not args.maps.is_dir():
+        print(f"maps folder {args.maps} not found", file=sys.stderr)
+        return 1
+    outs: list[Outcome] = []
+    gen_times: list[float] = []
+    for wi, name in enumerate(worlds):
+        world = mapio.read(args.maps / f"{name}.yaml")
+        for oi, o in enumerate(OVERLAPS):
+            for i in range(cases):
+                rng = np.random.default_rng(
+                    [args.seed, WORLDS.index(name) if name in WORLDS else 100 + wi, oi, i]
+                )
+                t0 = time.perf_counter()
+                case = evaluation.make_pair(world, overlap=o, rng=rng, name=name)
+                gen_times.append(time.perf_counter() - t0)
+                for m in methods:
+                    outs.append(run_case(case, m))
+            done = [x for x in outs if x.world == name and x.target == o]
+            line = " ".join(
+                f"{m} {sum(x.success for x in done if x.method == m)}/{cases}" for m in methods
+            )
+            print(f"{name:24} overlap {o:.0%}: {line}", file=sys.stderr, flush=True)
+    print(
+        f"{len(outs) // max(1, len(methods))} cases; generation median "
+        f"{statistics.median(gen_times):.2f} s/case (machine shared with other jobs)"
+    )
+    ok = print_tables(outs)
+    if args.dump:
+        doc = {
+            "format": "collabslam-merge-eval",
+            "version": 1,
+            "seed": args.seed,
+            "success_cells": evaluation.SUCCESS_CELLS,
+            "cases": [
+                {
+                    "method": x.method,
+                    "world": x.world,
+                    "target_overlap": x.target,
+                    "overlap": x.overlap,
+                    "error_cells": x.error,
+                    "success": x.success,
+                    "confident": x.confident,
+                    "time_s": x.time_s,
+                    **x.evidence,
+                    "hypotheses": x.hypotheses,
+                }
+                for x in outs
+            ],
+        }
+        args.dump.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.dump.with_suffix(".tmp")
+        tmp.write_text(json.dumps(doc, indent=1))
+        tmp.replace(args.dump)
+        print(f"evidence: {args.dump}")
+    if not args.no_figure and "hough" in methods:
+        plot(outs, args.figure)
+        print(f"figure: {args.figure}")
+    print("targets met (hough)" if ok else "targets NOT met (hough)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
