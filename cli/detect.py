@@ -1,15 +1,64 @@
-"""``collabslam detect``: Recompute robot detections (Algorithm 1) from a log; write hints JSON."""
+"""``collabslam detect LOG``: re-run robot detection (Algorithm 1) on a log; write hints."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+from typing import Annotated
+
 import typer
 
-from collabslam.cli.options import not_built
+from collabslam.cli.options import OutOpt, OverwriteOpt, SeedOpt, console, emit_json, guarded
+
+LogArg = Annotated[Path, typer.Argument(help="Run log (log.jsonl).", show_default=False)]
 
 
-def detect() -> None:
-    """Recompute robot detections (Algorithm 1) from a log; write hints JSON. (not built yet)"""
-    not_built("detect", 4)
+@guarded
+def detect(
+    log_file: LogArg,
+    out: OutOpt = None,
+    fov: Annotated[
+        float | None, typer.Option(help="Field of view, degrees (at most the logged LIDAR's).")
+    ] = None,
+    range_m: Annotated[
+        float | None,
+        typer.Option("--range", help="Detection range, metres (at most the logged LIDAR's)."),
+    ] = None,
+    detectors: Annotated[
+        str | None, typer.Option(help="Comma-separated detector robots (default: the scenario's).")
+    ] = None,
+    seed: SeedOpt = None,
+    overwrite: OverwriteOpt = False,
+) -> None:
+    """Recompute detections from a log's true poses and logged scans; write the hints JSON
+    that `merge --hints` reads (to -o, or to stdout)."""
+    import numpy as np
+
+    from collabslam import detect as algorithm
+    from collabslam import log, mapio
+
+    if seed is None:
+        seed = int(log.read_header(log_file).get("seed", 0))
+    names = None if detectors is None else [n.strip() for n in detectors.split(",") if n.strip()]
+    result = algorithm.detect_log(
+        log_file, fov_deg=fov, max_range=range_m, detectors=names, rng=np.random.default_rng(seed)
+    )
+    hints = algorithm.hints_json(list(result.detections))
+    if out is None:
+        emit_json(hints)
+    else:
+        mapio.write_bytes_atomic(
+            out, (json.dumps(hints, indent=1) + "\n").encode(), overwrite=overwrite
+        )
+    pairs: dict[str, int] = {}
+    for d in result.detections:
+        pairs[f"{d.detector} -> {d.target}"] = pairs.get(f"{d.detector} -> {d.target}", 0) + 1
+    detail = ", ".join(f"{k}: {v}" for k, v in sorted(pairs.items())) or "none"
+    console(stderr=True).print(
+        f"{len(result.detections)} detections in {result.scan_steps} "
+        f"scan steps ({detail})" + (f" -> {out}" if out else ""),
+        soft_wrap=True,
+    )
 
 
 def register(app: typer.Typer) -> None:

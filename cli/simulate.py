@@ -1,15 +1,92 @@
-"""``collabslam simulate``: Run a scenario headless; write a JSON Lines log and per-robot maps."""
+"""``collabslam simulate``: run a scenario (YAML or Stage .world) headless; write the run."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
 
-from collabslam.cli.options import not_built
+from collabslam.cli.options import OutOpt, OverwriteOpt, QuietOpt, SeedOpt, console, fail, guarded
+
+ScenarioArg = Annotated[
+    Path, typer.Argument(help="Scenario YAML, or a Stage .world file.", show_default=False)
+]
 
 
-def simulate() -> None:
-    """Run a scenario headless; write a JSON Lines log and per-robot maps. (not built yet)"""
-    not_built("simulate", 4)
+@guarded
+def simulate(
+    scenario_file: ScenarioArg,
+    out: OutOpt = None,
+    duration: Annotated[
+        float | None,
+        typer.Option(help="Simulated seconds (overrides the scenario; .world default 120)."),
+    ] = None,
+    seed: SeedOpt = None,
+    overwrite: OverwriteOpt = False,
+    scans_every: Annotated[
+        int | None,
+        typer.Option(
+            "--scans-every", help="Log every K-th scan (detect can only use logged scans)."
+        ),
+    ] = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Run a scenario headless; write RUN_DIR/log.jsonl, detections.json, metrics.json and,
+    when SLAM runs, one map per robot (RUN_DIR/<robot>.yaml + .pgm)."""
+    if out is None:
+        raise typer.BadParameter("-o/--out RUN_DIR is required", param_hint="'--out'")
+    from collabslam import scenario, sim, stage
+
+    if scenario_file.suffix.lower() == ".world":
+        loaded = stage.load(scenario_file)
+    else:
+        loaded = scenario.load(scenario_file)
+    loaded = loaded.with_overrides(duration=duration, seed=seed, scans_every=scans_every)
+    result = _run(loaded, out, overwrite=overwrite, quiet=quiet)
+    if result.interrupted:
+        fail(
+            f"interrupted at t = {result.t_end:.1f} s; {out / sim.LOG_NAME} is valid up to "
+            "there and metrics.json says interrupted"
+        )
+    if not quiet:
+        lines = [
+            f"{out}: {result.ticks} ticks, {result.t_end:g} s simulated in "
+            f"{result.wall_s:.1f} s ({result.real_time_factor:.0f}x real time), "
+            f"{len(result.detections)} detections"
+        ]
+        for name, m in result.robots.items():
+            slam = "" if m.slam_error_m is None else f", SLAM error {m.slam_error_m:.2f} m"
+            lines.append(
+                f"  {name}: drove {m.distance_m:.1f} m, odometry error "
+                f"{m.odom_error_m:.2f} m{slam}, {m.detections} detections"
+            )
+        console().print("\n".join(lines), soft_wrap=True)
+
+
+def _run(loaded, out: Path, *, overwrite: bool, quiet: bool):  # type: ignore[no-untyped-def]
+    from collabslam import sim
+
+    if quiet:
+        return sim.run(loaded, out, overwrite=overwrite)
+    import time
+
+    from rich.progress import BarColumn, Progress, TextColumn
+
+    columns = (TextColumn("simulate"), BarColumn(), TextColumn("{task.fields[status]}"))
+    with Progress(*columns, console=console(stderr=True), transient=True) as bar:
+        task = bar.add_task("run", total=loaded.duration, status="")
+        start = time.perf_counter()
+
+        def progress(t: float) -> None:
+            wall = max(time.perf_counter() - start, 1e-9)
+            bar.update(
+                task,
+                completed=t,
+                status=f"{t:.1f} / {loaded.duration:g} s  {t / wall:.0f}x real time",
+            )
+
+        return sim.run(loaded, out, overwrite=overwrite, progress=progress)
 
 
 def register(app: typer.Typer) -> None:
