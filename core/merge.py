@@ -82,10 +82,10 @@ CONTRA_PENALTY = 2.0
 DISTINCT_CELLS = 8.0
 #: Coarse correlation grids have about this many cells along the longer map side.
 COARSE_CELLS = 100
-#: Translation peaks kept per rotation from the coarse correlation.
-PEAKS_PER_ROTATION = 4
-#: Candidates refined in total (best first); every rotation keeps at least its best peak.
-REFINE_CANDIDATES = 48
+#: Translation peaks every rotation keeps from the coarse correlation.
+MIN_PEAKS_PER_ROTATION = 2
+#: Candidates refined in total (more when there are many rotations, 2 per rotation).
+REFINE_CANDIDATES = 64
 #: Wall cells used by the refinement score (a stride subsample beyond this).
 REFINE_POINTS = 2500
 #: Wall cells used for the first, one-cell-accurate refinement of every candidate.
@@ -295,7 +295,7 @@ def prepare(grid: OccupancyGrid, res: float, *, label: str = "map") -> Prepared:
     pad = 2
     r0, c0 = max(0, r0 - pad), max(0, c0 - pad)
     r1, c1 = min(grid.height - 1, r1 + pad), min(grid.width - 1, c1 + pad)
-    cls = classes(grid)[r0 : r1 + 1, c0 : c1 + 1]
+    cls = classes(grid.with_data(grid.data[r0 : r1 + 1, c0 : c1 + 1]))
     if not (cls == C_OCC).any():
         raise MergeError(f"{label}: the map has no occupied cells (walls) to align on")
     origin = compose(grid.origin, Pose2D(c0 * grid.resolution, r0 * grid.resolution, 0.0))
@@ -843,24 +843,20 @@ def merge_pair(
     ca_big = np.zeros(shape, np.float32)
     ca_big[:hc_a, :wc_a] = ca
     ca_fft = np.asarray(cv2.dft(ca_big, flags=cv2.DFT_COMPLEX_OUTPUT), dtype=np.float32)
+    # The refinement budget is shared by the rotations: few rotations (a rectilinear
+    # building) get many translation peaks each, because that is where such maps are hard.
+    per_rot = max(MIN_PEAKS_PER_ROTATION, math.ceil(REFINE_CANDIDATES / len(rots)))
     coarse: list[tuple[float, int, float, FloatArray]] = []
     for k, theta in enumerate(rots):
-        for value, t in _translation_peaks(
-            ca_fft, shape, hc_a, wc_a, pts_b, centre, theta, f, umin, size_b, PEAKS_PER_ROTATION
+        for rank, (value, t) in enumerate(
+            _translation_peaks(
+                ca_fft, shape, hc_a, wc_a, pts_b, centre, theta, f, umin, size_b, per_rot
+            )
         ):
-            coarse.append((value, k, theta, t))
-    coarse.sort(key=lambda c: -c[0])
-    chosen: list[tuple[float, int, float, FloatArray]] = []
-    seen_rot: set[int] = set()
-    for c in coarse:
-        if c[1] not in seen_rot:
-            chosen.append(c)
-            seen_rot.add(c[1])
-    for c in coarse:
-        if len(chosen) >= max(REFINE_CANDIDATES, len(seen_rot)):
-            break
-        if not any(c is d for d in chosen):
-            chosen.append(c)
+            coarse.append((value, rank, theta, t))
+    # every rotation's best MIN_PEAKS_PER_ROTATION peaks, then the best others up to the budget
+    coarse.sort(key=lambda c: (c[1] >= MIN_PEAKS_PER_ROTATION, -c[0]))
+    chosen = coarse[: max(REFINE_CANDIDATES, MIN_PEAKS_PER_ROTATION * len(rots))]
 
     # 3. refinement, coarse to fine: every candidate with few wall points down to one-cell
     # steps, then the distinct best with more points down to half a cell.
@@ -891,10 +887,13 @@ def merge_pair(
     distinct: list[_Candidate] = []
     limit = 2 * len(psis) + len(hints) + 4
     for cand in cands:
-        if all(_centre_rms(cand, d, r2) > 2.0 for d in distinct):
-            distinct.append(cand)
-            if len(distinct) >= limit:
-                break
+        same = next((k for k, d in enumerate(distinct) if _centre_rms(cand, d, r2) <= 2.0), None)
+        if same is None:
+            if len(distinct) < limit:
+                distinct.append(cand)
+        elif cand.source is not HypothesisSource.HOUGH:
+            # a rendezvous candidate converged to this alignment: say so
+            distinct[same] = replace(distinct[same], source=cand.source)
     for k in range(min(FINE_REFINE, len(distinct))):
         d = distinct[k]
         fine, th, tt = _refine(lut_many, d.theta, d.t, step=1.0, dtheta=dtheta / 2.0)
