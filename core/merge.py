@@ -847,7 +847,7 @@ def merge_pair(
     # building) get many translation peaks each, because that is where such maps are hard.
     per_rot = max(MIN_PEAKS_PER_ROTATION, math.ceil(REFINE_CANDIDATES / len(rots)))
     coarse: list[tuple[float, int, float, FloatArray]] = []
-    for k, theta in enumerate(rots):
+    for theta in rots:
         for rank, (value, t) in enumerate(
             _translation_peaks(
                 ca_fft, shape, hc_a, wc_a, pts_b, centre, theta, f, umin, size_b, per_rot
