@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from collabslam import evaluation, mapio, merge, merge_features
+from collabslam.geometry import wrap_angle
 
 WORLDS = (
     "seed_meeting",
@@ -61,6 +62,7 @@ class Outcome:
     success: bool
     confident: bool
     time_s: float
+    true: dict[str, float] = field(default_factory=dict)
     evidence: dict[str, Any] = field(default_factory=dict)
     hypotheses: list[dict[str, Any]] = field(default_factory=list)
 
@@ -87,7 +89,15 @@ def run_case(case: evaluation.MergeCase, method: str) -> Outcome:
     if method == "hough":
         for h in r.hypotheses:
             e = evaluation.rms_error(case.b, h.transform, case.transform)
-            hyps.append({**h.to_json(), "error_cells": e, "success": e <= evaluation.SUCCESS_CELLS})
+            dtheta = math.degrees(abs(wrap_angle(h.transform.theta - case.transform.theta)))
+            hyps.append(
+                {
+                    **h.to_json(),
+                    "error_cells": e,
+                    "theta_error_deg": dtheta,
+                    "success": e <= evaluation.SUCCESS_CELLS,
+                }
+            )
     return Outcome(
         method=method,
         world=case.world,
@@ -97,6 +107,7 @@ def run_case(case: evaluation.MergeCase, method: str) -> Outcome:
         success=err <= evaluation.SUCCESS_CELLS,
         confident=r.confident,
         time_s=r.time_s,
+        true=case.transform.to_json(),
         evidence=_evidence(r),
         hypotheses=hyps,
     )
@@ -151,7 +162,9 @@ def print_tables(outs: list[Outcome]) -> bool:
 
 
 def plot(outs: list[Outcome], path: Path) -> None:
-    """Right/wrong histograms of the Hough result's evidence (matplotlib, Agg)."""
+    """Right/wrong histograms of the Hough result's evidence (matplotlib, Agg), zoomed on
+    where the two overlap (values outside a panel's range are counted in its end bins), with
+    merge.py's default thresholds drawn as dashed lines."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -159,30 +172,43 @@ def plot(outs: list[Outcome], path: Path) -> None:
 
     sel = [x for x in outs if x.method == "hough"]
     feats = [
-        ("acceptance", "omega (eq. 1)"),
-        ("wall_agreement", "wall agreement"),
-        ("contradiction", "contradiction"),
-        ("margin", "margin over runner-up"),
-        ("overlap_cells", "overlap (cells, log10)"),
+        ("acceptance", "omega (eq. 1)", (0.95, 1.0), merge.DEFAULT_MIN_ACCEPTANCE),
+        ("wall_agreement", "wall agreement", (0.8, 1.0), merge.DEFAULT_MIN_WALL_AGREEMENT),
+        ("contradiction", "contradiction", (0.0, 0.15), merge.DEFAULT_MAX_CONTRADICTION),
+        ("margin", "margin over runner-up", (0.0, 1.0), merge.DEFAULT_MIN_MARGIN),
+        (
+            "overlap_cells",
+            "overlap (log10 cells)",
+            (2.0, 5.5),
+            math.log10(merge.DEFAULT_MIN_OVERLAP),
+        ),
     ]
-    fig, axes = plt.subplots(1, len(feats), figsize=(4.0 * len(feats), 3.4))
-    for ax, (key, label) in zip(axes, feats, strict=True):
+    fig, axes = plt.subplots(1, len(feats), figsize=(3.6 * len(feats), 3.2))
+    for ax, (key, label, (lo, hi), thr) in zip(axes, feats, strict=True):
         right = np.array([x.evidence[key] for x in sel if x.success], float)
         wrong = np.array([x.evidence[key] for x in sel if not x.success], float)
         if key == "overlap_cells":
             right, wrong = np.log10(np.maximum(right, 1)), np.log10(np.maximum(wrong, 1))
-        both = np.concatenate([right, wrong])
-        if both.size == 0:
-            continue
-        lo, hi = float(np.min(both)), float(np.max(both))
-        bins = np.linspace(lo, hi if hi > lo else lo + 1e-3, 30)
-        ax.hist(right, bins=bins, alpha=0.6, color="tab:green", label=f"right ({right.size})")
-        ax.hist(wrong, bins=bins, alpha=0.6, color="tab:red", label=f"wrong ({wrong.size})")
+        bins = np.linspace(lo, hi, 26)
+        for vals, colour, name in ((right, "tab:green", "right"), (wrong, "tab:red", "wrong")):
+            ax.hist(
+                np.clip(vals, lo, hi),
+                bins=bins,
+                alpha=0.55,
+                color=colour,
+                label=f"{name} ({vals.size})",
+            )
+        if lo <= thr <= hi:
+            ax.axvline(thr, color="k", ls="--", lw=1)
         ax.set_xlabel(label)
         ax.set_yscale("log")
     axes[0].set_ylabel("cases")
     axes[0].legend(fontsize=8)
-    fig.suptitle("Hough merge: evidence of the chosen transform, right (RMS <= 3 cells) vs wrong")
+    fig.suptitle(
+        "Hough merge, evidence of the chosen transform: right (RMS <= 3 cells) vs "
+        "wrong; dashed: merge.py default threshold",
+        fontsize=10,
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.png")
@@ -202,7 +228,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dump", type=Path, help="write per-case evidence JSON here")
     ap.add_argument("--figure", type=Path, default=Path("docs/figures/merge_eval_confidence.png"))
     ap.add_argument("--no-figure", action="store_true")
+    ap.add_argument(
+        "--noise",
+        default="0,0",
+        metavar="XY_M,THETA_DEG",
+        help="mapper pose noise per scan (std), e.g. 0.03,0.5; default none",
+    )
     args = ap.parse_args(argv)
+    xy, th = (float(v) for v in args.noise.split(","))
+    noise = evaluation.MapperNoise(xy, math.radians(th))
     worlds = [w for w in args.worlds.split(",") if w]
     methods = [m for m in args.methods.split(",") if m]
     cases = args.cases
@@ -221,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
                     [args.seed, WORLDS.index(name) if name in WORLDS else 100 + wi, oi, i]
                 )
                 t0 = time.perf_counter()
-                case = evaluation.make_pair(world, overlap=o, rng=rng, name=name)
+                case = evaluation.make_pair(world, overlap=o, rng=rng, name=name, noise=noise)
                 gen_times.append(time.perf_counter() - t0)
                 for m in methods:
                     outs.append(run_case(case, m))
@@ -230,6 +264,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{m} {sum(x.success for x in done if x.method == m)}/{cases}" for m in methods
             )
             print(f"{name:24} overlap {o:.0%}: {line}", file=sys.stderr, flush=True)
+    print(f"mapper noise: {xy} m, {th} deg per scan (std)")
     print(
         f"{len(outs) // max(1, len(methods))} cases; generation median "
         f"{statistics.median(gen_times):.2f} s/case (machine shared with other jobs)"
@@ -240,6 +275,7 @@ def main(argv: list[str] | None = None) -> int:
             "format": "collabslam-merge-eval",
             "version": 1,
             "seed": args.seed,
+            "noise": {"xy_m": xy, "theta_deg": th},
             "success_cells": evaluation.SUCCESS_CELLS,
             "cases": [
                 {
@@ -251,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
                     "success": x.success,
                     "confident": x.confident,
                     "time_s": x.time_s,
+                    "true": x.true,
                     **x.evidence,
                     "hypotheses": x.hypotheses,
                 }

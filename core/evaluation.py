@@ -96,6 +96,20 @@ class LidarConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class MapperNoise:
+    """Localisation error of the robot's mapper: each scan is drawn at its true pose plus
+    independent Gaussian noise (``xy`` metres per axis, ``theta`` radians), so walls blur
+    the way they do in a real SLAM map. Zero (the default) is a perfect mapper."""
+
+    xy: float = 0.0
+    theta: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.xy < 0.0 or self.theta < 0.0:
+            raise ValueError(f"mapper noise must be >= 0, got xy={self.xy}, theta={self.theta}")
+
+
+@dataclass(frozen=True, slots=True)
 class PathConfig:
     """How random robot paths are made.
 
@@ -316,8 +330,14 @@ class _Scans:
 
 
 def _scan(
-    world: OccupancyGrid, path: FloatArray, lidar: LidarConfig, rng: np.random.Generator
+    world: OccupancyGrid,
+    path: FloatArray,
+    lidar: LidarConfig,
+    rng: np.random.Generator,
+    noise: MapperNoise | None = None,
 ) -> _Scans:
+    """Cast the path's beams; with ``noise``, draw each scan where the mapper believes it
+    was taken (walls are still classified from the true beams)."""
     poses = np.asarray(path, dtype=np.float64).reshape(-1, 3)
     angles = lidar.angles()
     blocked = world.occupied | world.unknown
@@ -331,21 +351,32 @@ def _scan(
         outside_blocked=True,
     )
     hit = np.isfinite(ranges)
-    if lidar.range_noise > 0.0:
-        ranges = ranges + rng.normal(0.0, lidar.range_noise, ranges.shape)
-        ranges = np.maximum(ranges, 0.0)
     reach = np.where(hit, ranges, lidar.max_range)
     heading = poses[:, 2:3] + angles[None, :]
     dirs = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
-    ends = poses[:, None, :2] + reach[..., None] * dirs
     # Half a cell past the beam's end lies inside the cell that stopped it.
-    behind = (ends + 0.5 * world.resolution * dirs)[hit]
-    cells = world.world_to_cell(behind)
+    behind = poses[:, None, :2] + (reach[..., None] + 0.5 * world.resolution) * dirs
+    cells = world.world_to_cell(behind[hit])
     inside = world.in_bounds(cells)
-    wall = np.zeros(behind.shape[0], bool)
+    wall = np.zeros(cells.shape[0], bool)
     wall[inside] = world.occupied[cells[inside, 0], cells[inside, 1]]
+    if lidar.range_noise > 0.0:
+        reach = np.maximum(reach + rng.normal(0.0, lidar.range_noise, reach.shape), 0.0)
+    ends = poses[:, None, :2] + reach[..., None] * dirs
+    behind = ends + 0.5 * world.resolution * dirs
+    starts = poses[:, :2].copy()
+    if noise is not None and (noise.xy > 0.0 or noise.theta > 0.0):
+        # Each scan is rotated about its true position and shifted: the mapper's error.
+        d = rng.normal(0.0, noise.xy, (poses.shape[0], 2))
+        dth = rng.normal(0.0, noise.theta, poses.shape[0])
+        c, s = np.cos(dth)[:, None], np.sin(dth)[:, None]
+        for pts in (ends, behind):
+            rel = pts - starts[:, None, :]
+            pts[..., 0] = starts[:, None, 0] + c * rel[..., 0] - s * rel[..., 1] + d[:, None, 0]
+            pts[..., 1] = starts[:, None, 1] + s * rel[..., 0] + c * rel[..., 1] + d[:, None, 1]
+        starts = starts + d
     pose_of = np.nonzero(hit)[0]
-    return _Scans(poses[:, :2].copy(), ends, behind[wall], pose_of[wall])
+    return _Scans(starts, ends, behind[hit][wall], pose_of[wall])
 
 
 def _rasterise(
@@ -384,6 +415,7 @@ def make_partial_map(
     frame: Pose2D = Pose2D(),
     resolution: float | None = None,
     pad_cells: int = 0,
+    noise: MapperNoise | None = None,
     rng: np.random.Generator,
 ) -> OccupancyGrid:
     """What a robot's LIDAR sees along ``path``, as a map in the frame ``frame``.
@@ -398,14 +430,15 @@ def make_partial_map(
         robot's SLAM frame).
     resolution : metres per cell of the result (default: the world's).
     pad_cells : unknown cells added around the known area beyond the 2-cell margin.
-    rng : range noise and the fraction of a cell the origin is shifted by.
+    noise : the mapper's per-scan pose error (default: none).
+    rng : noise and the fraction of a cell the origin is shifted by.
 
     Returns
     -------
     OccupancyGrid cropped to the known area (plus margins), origin yaw 0, in ``frame``.
     """
     res = world.resolution if resolution is None else float(resolution)
-    scans = _scan(world, path, lidar, rng)
+    scans = _scan(world, path, lidar, rng, noise)
     to_map = invert(frame)
     pts = apply(to_map, np.concatenate([scans.origins, scans.ends.reshape(-1, 2)]))
     lo = pts.min(axis=0) - (_MARGIN_CELLS + pad_cells) * res
@@ -448,18 +481,22 @@ def make_pair(
     name: str = "world",
     lidar: LidarConfig = LidarConfig(),
     paths: PathConfig = PathConfig(),
+    noise: MapperNoise | None = None,
     attempts: int = 4,
 ) -> MergeCase:
     """Two robots' partial maps of ``world`` with about ``overlap`` shared known area.
 
-    One random tour is made; robot A drives its first ``n`` poses and robot B the ``n``
-    poses starting at shift ``s``; ``s`` is bisected so the measured overlap (module
-    docstring) is within :data:`OVERLAP_TOLERANCE` of ``overlap``. If no shift reaches it
+    One random tour of three robot-path lengths is made; robot A drives its first ``n``
+    poses and robot B the ``n`` poses starting at shift ``s``. ``s`` is chosen by probing
+    :data:`_SHIFT_PROBES` shifts and bisecting inside the first bracket around the target,
+    so the measured overlap (module docstring) is within :data:`OVERLAP_TOLERANCE` of
+    ``overlap``. If no shift reaches it
     (a tour that revisits places), a new tour is tried, up to ``attempts`` times, and the
     closest case is returned: its ``overlap`` field is always the measured value.
 
     Both maps are expressed in random frames (:func:`random_frame`) with different origins
-    and 0-20 cells of random unknown padding.
+    and 0-20 cells of random unknown padding, and drawn with the mapper error ``noise``
+    (the overlap is measured on the noise-free scans).
     """
     if not 0.0 < overlap <= 1.0:
         raise ValueError(f"overlap must be in (0, 1], got {overlap}")
@@ -501,10 +538,22 @@ def make_pair(
     frame_a = random_frame(rng)
     frame_b = random_frame(rng)
     a = make_partial_map(
-        world, path_a, lidar=lidar, frame=frame_a, pad_cells=int(rng.integers(0, 21)), rng=rng
+        world,
+        path_a,
+        lidar=lidar,
+        frame=frame_a,
+        pad_cells=int(rng.integers(0, 21)),
+        noise=noise,
+        rng=rng,
     )
     b = make_partial_map(
-        world, path_b, lidar=lidar, frame=frame_b, pad_cells=int(rng.integers(0, 21)), rng=rng
+        world,
+        path_b,
+        lidar=lidar,
+        frame=frame_b,
+        pad_cells=int(rng.integers(0, 21)),
+        noise=noise,
+        rng=rng,
     )
     return MergeCase(
         a=a,

@@ -149,3 +149,28 @@ def test_known_overlap_definition() -> None:
     b[1:] = True  # 12 cells, 4 shared
     assert ev.known_overlap(a, b) == pytest.approx(4 / 8)
     assert ev.known_overlap(a, np.zeros_like(a)) == 0.0
+
+
+def test_mapper_noise_blurs_walls_but_keeps_them_close() -> None:
+    world = room()
+    centre = world.cell_to_world(np.array([[40, 30]]))[0]
+    path = np.column_stack(
+        [np.linspace(centre[0], centre[0] + 1.0, 9), np.full(9, centre[1]), np.zeros(9)]
+    )
+    lidar = ev.LidarConfig(fov=2 * math.pi, beams=720, max_range=10.0)
+    clean = ev.make_partial_map(world, path, lidar=lidar, rng=np.random.default_rng(2))
+    noise = ev.MapperNoise(xy=0.05, theta=math.radians(1.0))
+    noisy = ev.make_partial_map(world, path, lidar=lidar, noise=noise, rng=np.random.default_rng(2))
+    again = ev.make_partial_map(world, path, lidar=lidar, noise=noise, rng=np.random.default_rng(2))
+    assert np.array_equal(noisy.data, again.data)
+    assert noisy.occupied.sum() > 1.2 * clean.occupied.sum()  # blurred, thicker walls
+    walls = world.world_to_cell(noisy.cell_to_world(np.argwhere(noisy.occupied)))
+    dist = np.full(len(walls), np.inf)
+    occ = np.argwhere(world.occupied)
+    for k in range(0, len(walls), 500):  # chunked nearest-wall distance, cells
+        d = np.linalg.norm(walls[k : k + 500, None, :] - occ[None, :, :], axis=2)
+        dist[k : k + 500] = d.min(axis=1)
+    # 5 cm = 1 cell per axis and 1 degree at up to 3 m: within a few cells.
+    assert np.percentile(dist, 99) <= 4.0
+    with pytest.raises(ValueError, match="noise"):
+        ev.MapperNoise(xy=-1.0)
