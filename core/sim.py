@@ -598,7 +598,7 @@ def run(
         try:
             poses = state.world.poses()
             for step in range(ticks + 1):
-                t = step * dt
+                t = round(step * dt, 9)  # no 0.30000000000000004 in records
                 if step > 0:
                     commands = [
                         c.command(state.observation(i, t - dt))

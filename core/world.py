@@ -34,6 +34,12 @@ BoolGrid = NDArray[np.bool_]
 
 #: Robots are heavy enough that contact impulses do not spin them up between sub-steps.
 _ROBOT_MASS_KG = 20.0
+#: Drive servo limits: enough to reach any commanded speed within one sub-step, far below
+#: what would let a robot shove another through a wall.
+_DRIVE_FORCE_N = 2000.0
+_DRIVE_TORQUE_NM = 2000.0
+#: Overlap pymunk tolerates between touching shapes, metres.
+_COLLISION_SLOP_M = 0.002
 #: Random starts keep this much free space (metres) beyond the robot's radius.
 _START_MARGIN_M = 0.1
 _START_TRIES = 2000
@@ -213,9 +219,15 @@ def _random_start(
 
 
 class Robot:
-    """A differential-drive robot: pymunk disc plus the limited velocity it is driving at."""
+    """A differential-drive robot: a pymunk disc servoed to its commanded velocity.
 
-    __slots__ = ("spec", "body", "shape", "v", "omega")
+    The drive is Chipmunk's "tank" arrangement: a kinematic control body moves at the
+    commanded (v, omega) and pulls the robot through a pivot and a gear joint with finite
+    force, so contacts (hard constraints) win and the robot stops at walls and pushes
+    against other robots instead of passing through them.
+    """
+
+    __slots__ = ("spec", "body", "shape", "control", "joints", "v", "omega")
 
     def __init__(self, spec: RobotSpec, start: Pose2D) -> None:
         self.spec = spec
@@ -227,6 +239,15 @@ class Robot:
         self.shape.friction = 0.0
         self.shape.elasticity = 0.0
         self.shape.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
+        self.control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self.control.position = (start.x, start.y)
+        pivot = pymunk.PivotJoint(self.control, self.body, (0.0, 0.0), (0.0, 0.0))
+        pivot.max_bias = 0.0  # match velocities only; never pull towards the control body
+        pivot.max_force = _DRIVE_FORCE_N
+        gear = pymunk.GearJoint(self.control, self.body, 0.0, 1.0)
+        gear.max_bias = 0.0
+        gear.max_force = _DRIVE_TORQUE_NM
+        self.joints = (pivot, gear)
         self.v = 0.0
         self.omega = 0.0
 
@@ -251,10 +272,10 @@ class Robot:
         return v, omega
 
     def drive(self) -> None:
-        """Set the body's velocity from the current (v, omega) and heading."""
+        """Point the control body's velocity along the current heading."""
         a = self.body.angle
-        self.body.velocity = (self.v * math.cos(a), self.v * math.sin(a))
-        self.body.angular_velocity = self.omega
+        self.control.velocity = (self.v * math.cos(a), self.v * math.sin(a))
+        self.control.angular_velocity = self.omega
 
 
 class World:
@@ -275,10 +296,12 @@ class World:
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.space.damping = 1.0
+        # pymunk's defaults are for pixels (0.1 of overlap allowed); ours are metres.
+        self.space.collision_slop = _COLLISION_SLOP_M
         self.wall_count = self._add_walls()
         self.robots = [Robot(spec, pose) for spec, pose in robots]
         for robot in self.robots:
-            self.space.add(robot.body, robot.shape)
+            self.space.add(robot.body, robot.shape, robot.control, *robot.joints)
 
     def _add_walls(self) -> int:
         grid = self.info.grid

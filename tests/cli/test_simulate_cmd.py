@@ -1,0 +1,73 @@
+"""``collabslam simulate``: outputs, overrides, refusals and bad input as one line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from collabslam.cli.app import app
+
+runner = CliRunner()
+SCENARIO = "scenarios/office_2robots.yaml"
+
+
+def test_simulate_writes_the_run_and_summarises(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    res = runner.invoke(
+        app,
+        [
+            "simulate",
+            SCENARIO,
+            "-o",
+            str(out),
+            "--duration",
+            "1",
+            "--seed",
+            "5",
+            "--scans-every",
+            "2",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert "10 ticks" in res.stdout and "robot_0" in res.stdout
+    header = json.loads((out / "log.jsonl").read_text().splitlines()[0])
+    assert header["seed"] == 5 and header["scenario"]["duration"] == 1.0
+    assert header["scenario"]["scans_every"] == 2
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["ticks"] == 10 and not metrics["interrupted"]
+    assert json.loads((out / "detections.json").read_text())["format"] == "collabslam-hints"
+
+
+def test_existing_run_needs_overwrite(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ["simulate", SCENARIO, "-o", str(out), "--duration", "0.5", "-q"]
+    assert runner.invoke(app, args).exit_code == 0
+    res = runner.invoke(app, args)
+    assert res.exit_code == 1 and "--overwrite" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+    assert runner.invoke(app, [*args, "--overwrite"]).exit_code == 0
+
+
+def test_bad_scenario_is_one_line_and_writes_nothing(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        Path(SCENARIO)
+        .read_text()
+        .replace("duration:", "duratoin:")
+        .replace("../maps/office.yaml", str(Path("maps/office.yaml").resolve()))
+    )
+    res = runner.invoke(app, ["simulate", str(bad), "-o", str(tmp_path / "run")])
+    assert res.exit_code == 1
+    assert "duratoin" in res.output and "did you mean 'duration'" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+
+
+def test_missing_map_and_missing_out(tmp_path: Path) -> None:
+    bad = tmp_path / "s.yaml"
+    bad.write_text("map: nowhere.yaml\nrobots: [{name: a, start: [1, 1, 0]}]\n")
+    res = runner.invoke(app, ["simulate", str(bad), "-o", str(tmp_path / "run")])
+    assert res.exit_code == 1 and "nowhere.yaml" in res.output
+    assert runner.invoke(app, ["simulate", SCENARIO]).exit_code == 2
