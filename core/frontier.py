@@ -6,7 +6,7 @@ the goal utility of m-explore's explore_lite (Horner 2016: travel cost against f
 
 Method, all vectorised on the grid:
 
-1. Frontier cells: free cells with an unknown 4-neighbour.
+1. Frontier cells: free cells with an unknown 4-neighbour (beyond the edge is unknown).
 2. Regions: 8-connected components of frontier cells with at least ``min_size_m`` of
    frontier (``cells * resolution``).
 3. Approach cells: cells where the robot fits (the costmap) that lie within
@@ -145,9 +145,15 @@ class Frontier:
 
 
 def frontier_cells(grid: OccupancyGrid) -> BoolGrid:
-    """(H, W) bool: free cells with at least one unknown 4-neighbour."""
+    """(H, W) bool: free cells with at least one unknown 4-neighbour; beyond the grid's edge
+    counts as unknown (a SLAM map is cropped to what it has seen)."""
     cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-    near_unknown = cv2.dilate(grid.unknown.astype(np.uint8), cross, borderValue=0) > 0
+    near_unknown = (
+        cv2.dilate(
+            grid.unknown.astype(np.uint8), cross, borderType=cv2.BORDER_CONSTANT, borderValue=1
+        )
+        > 0
+    )
     return grid.free & near_unknown
 
 
