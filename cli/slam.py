@@ -1,15 +1,82 @@
-"""``collabslam slam``: Build a map from a ROS bag with the per-robot SLAM."""
+"""``collabslam slam``: build a map from a ROS 1 or ROS 2 bag with the per-robot SLAM."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
 
-from collabslam.cli.options import not_built
+from collabslam.cli.options import JsonOpt, OverwriteOpt, QuietOpt, emit_json, fail, guarded
+
+BagArg = Annotated[Path, typer.Argument(help="ROS 1 .bag file or ROS 2 bag folder.")]
 
 
-def slam() -> None:
-    """Build a map from a ROS bag with the per-robot SLAM. (not built yet)"""
-    not_built("slam", 5)
+@guarded
+def slam(
+    bag: BagArg,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Map YAML to write.")],
+    scan_topic: Annotated[
+        str | None, typer.Option(help="LaserScan topic (default: the only one).")
+    ] = None,
+    odom_frame: Annotated[str, typer.Option(help="Odometry frame of /tf.")] = "odom",
+    base_frame: Annotated[str, typer.Option(help="Robot base frame of /tf.")] = "base_link",
+    resolution: Annotated[float, typer.Option(min=0.005, help="Map cell size, metres.")] = 0.05,
+    no_matching: Annotated[
+        bool, typer.Option("--no-matching", help="Map at the odometry poses (no scan matching).")
+    ] = False,
+    max_scans: Annotated[
+        int | None, typer.Option(min=1, help="Use only the first N scans.")
+    ] = None,
+    overwrite: OverwriteOpt = False,
+    as_json: JsonOpt = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Build a map_server map from a bag's laser scans and /tf odometry."""
+    import time
+
+    from rich.progress import Progress
+
+    from collabslam import mapio
+    from collabslam.bag import read_scans
+    from collabslam.cli.options import console
+    from collabslam.slam import Slam, SlamConfig
+
+    if out.suffix.lower() not in (".yaml", ".yml"):
+        fail(f"{out}: map output must end in .yaml or .yml")
+    if not overwrite and out.exists():
+        fail(f"{out}: exists (pass --overwrite to replace it)")
+    data = read_scans(
+        bag, scan_topic=scan_topic, odom_frame=odom_frame, base_frame=base_frame,
+        max_scans=max_scans,
+    )  # fmt: skip
+    mapper = Slam(
+        SlamConfig(resolution=resolution, matching=not no_matching, laser_pose=data.laser_pose)
+    )
+    start = time.perf_counter()
+    with Progress(console=console(stderr=True), disable=quiet, transient=True) as progress:
+        task = progress.add_task(f"slam {bag.name}", total=len(data.scans))
+        for scan in data.scans:
+            mapper.update(scan.odom, scan.ranges, scan.angles, max_range=data.range_max)
+            progress.advance(task)
+    elapsed = time.perf_counter() - start
+    grid = mapper.grid()
+    mapio.write(out, grid, overwrite=overwrite)
+    stats = mapper.stats
+    summary = {
+        "bag": str(bag), "map": str(out), "topic": data.topic, "scans": len(data.scans),
+        "dropped_scans": data.dropped, "invalid_beams": data.invalid_beams,
+        "duration_s": data.duration, "size_cells": [grid.width, grid.height],
+        "final_pose": mapper.pose.to_json(), "matching": stats.to_json(), "time_s": elapsed,
+    }  # fmt: skip
+    if as_json:
+        emit_json(summary)
+    elif not quiet:
+        console(stderr=True).print(
+            f"{out}: {grid.width} x {grid.height} cells at {resolution} m from {len(data.scans)} "
+            f"scans on {data.topic} ({data.duration:.0f} s of data, {data.dropped} dropped); "
+            f"matched {stats.matched}, rejected {stats.rejected}; {elapsed:.1f} s"
+        )
 
 
 def register(app: typer.Typer) -> None:

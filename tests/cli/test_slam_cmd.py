@@ -1,0 +1,87 @@
+"""``collabslam slam``: a short slice of the real bag, synthetic bags for the error cases."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from collabslam import mapio
+from collabslam.cli.app import app
+from tests.conftest import SHARED_BAGS
+from tests.core.test_bag import BagSpec, write_bag
+
+runner = CliRunner()
+
+
+def real_bag() -> Path:
+    bag = SHARED_BAGS / "seed_lgfloor2.bag"
+    if not bag.exists():
+        pytest.skip(f"{bag} not present (the real bag lives in ../shared, see README)")
+    return bag
+
+
+def test_slam_builds_a_map_from_the_real_bag(tmp_path: Path) -> None:
+    out = tmp_path / "lg.yaml"
+    res = runner.invoke(app, ["slam", str(real_bag()), "-o", str(out), "--max-scans", "60",
+                              "--json", "-q"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["scans"] == 60 and summary["topic"] == "/base_scan"
+    assert summary["matching"]["matched"] >= 55
+    grid = mapio.read(out)
+    assert grid.resolution == pytest.approx(0.05)
+    assert grid.occupied.sum() > 200 and grid.free.sum() > 5000
+    assert summary["size_cells"] == [grid.width, grid.height]
+
+
+def test_no_matching_and_resolution_options(tmp_path: Path) -> None:
+    out = tmp_path / "odo.yaml"
+    res = runner.invoke(app, ["slam", str(real_bag()), "-o", str(out), "--max-scans", "20",
+                              "--no-matching", "--resolution", "0.1", "--json", "-q"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["matching"]["matched"] == 0
+    assert mapio.read(out).resolution == pytest.approx(0.1)
+
+
+def test_existing_output_is_refused_without_overwrite(tmp_path: Path) -> None:
+    bag = write_bag(tmp_path, BagSpec(), ros1=True)
+    out = tmp_path / "m.yaml"
+    assert runner.invoke(app, ["slam", str(bag), "-o", str(out), "-q"]).exit_code == 0
+    before = out.read_bytes()
+    res = runner.invoke(app, ["slam", str(bag), "-o", str(out), "-q"])
+    assert res.exit_code == 1 and "--overwrite" in res.stderr
+    assert out.read_bytes() == before
+    assert (
+        runner.invoke(app, ["slam", str(bag), "-o", str(out), "-q", "--overwrite"]).exit_code == 0
+    )
+
+
+@pytest.mark.parametrize(
+    ("spec", "args", "message"),
+    [
+        (BagSpec(scan_topics=()), [], "no sensor_msgs/LaserScan topic"),
+        (BagSpec(odom_frame="world"), [], "no transform odom -> base_link"),
+        (BagSpec(), ["--base-frame", "base_footprint"], "no transform odom -> base_footprint"),
+        (BagSpec(), ["--scan-topic", "/other"], "no LaserScan topic '/other'"),
+        (BagSpec(angle_increment=0.0), [], "angle_increment 0.0"),
+    ],
+)
+def test_bad_bags_give_one_line_and_no_output(
+    tmp_path: Path, spec: BagSpec, args: list[str], message: str
+) -> None:
+    bag = write_bag(tmp_path, spec, ros1=False)
+    out = tmp_path / "m.yaml"
+    res = runner.invoke(app, ["slam", str(bag), "-o", str(out), *args])
+    assert res.exit_code == 1
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and str(bag) in lines[0]
+    assert not out.exists() and not out.with_suffix(".pgm").exists()
+
+
+def test_output_must_be_yaml(tmp_path: Path) -> None:
+    bag = write_bag(tmp_path, BagSpec(), ros1=True)
+    res = runner.invoke(app, ["slam", str(bag), "-o", str(tmp_path / "m.pgm")])
+    assert res.exit_code == 1 and ".yaml" in res.stderr

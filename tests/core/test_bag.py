@@ -1,0 +1,214 @@
+"""Bag reading: synthetic ROS 1 and ROS 2 bags written with rosbags, then the real bag."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from collabslam.bag import read_scans
+from collabslam.errors import BagError
+from tests.conftest import SHARED_BAGS
+
+BEAMS = 9
+
+
+@dataclass
+class BagSpec:
+    """What a synthetic bag holds (times in seconds)."""
+
+    scan_topics: Sequence[str] = ("/scan",)
+    scan_times: Sequence[float] = (0.05, 0.15, 0.25)
+    odom_times: Sequence[float] = (0.0, 0.1, 0.2, 0.3)
+    odom_frame: str = "/odom"
+    with_laser_tf: bool = True
+    angle_increment: float = math.pi / 8
+    ranges: list[float] = field(default_factory=lambda: [1.0] * BEAMS)
+
+
+def _typestore(ros1: bool) -> Any:
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    if not ros1:
+        return get_typestore(Stores.ROS2_HUMBLE)
+    store = get_typestore(Stores.ROS1_NOETIC)
+    store.register(
+        get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
+    )
+    return store
+
+
+def _header(ts: Any, t: float, frame: str) -> Any:
+    header_t = ts.types["std_msgs/msg/Header"]
+    stamp = ts.types["builtin_interfaces/msg/Time"](sec=int(t), nanosec=int(round((t % 1) * 1e9)))
+    if "seq" in header_t.__dataclass_fields__:
+        return header_t(seq=0, stamp=stamp, frame_id=frame)
+    return header_t(stamp=stamp, frame_id=frame)
+
+
+def _tf(ts: Any, t: float, parent: str, child: str, x: float, yaw: float) -> Any:
+    g = "geometry_msgs/msg/"
+    tr = ts.types[g + "Transform"](
+        translation=ts.types[g + "Vector3"](x=x, y=0.0, z=0.0),
+        rotation=ts.types[g + "Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+    )
+    stamped = ts.types[g + "TransformStamped"](
+        header=_header(ts, t, parent), child_frame_id=child, transform=tr
+    )
+    return ts.types["tf2_msgs/msg/TFMessage"](transforms=[stamped])
+
+
+def _scan(ts: Any, t: float, spec: BagSpec) -> Any:
+    return ts.types["sensor_msgs/msg/LaserScan"](
+        header=_header(ts, t, "laser"),
+        angle_min=-math.pi / 2,
+        angle_max=math.pi / 2,
+        angle_increment=spec.angle_increment,
+        time_increment=0.0,
+        scan_time=0.1,
+        range_min=0.1,
+        range_max=5.0,
+        ranges=np.array(spec.ranges, np.float32),
+        intensities=np.zeros(0, np.float32),
+    )
+
+
+def write_bag(path: Path, spec: BagSpec, *, ros1: bool) -> Path:
+    """A bag with odometry moving 1 m/s along x and turning 1 rad/s, a static laser 0.2 m
+    ahead of the base (via an intermediate frame), and the given scans."""
+    ts = _typestore(ros1)
+    messages: list[tuple[float, str, str, Any]] = []
+    for t in spec.odom_times:
+        messages.append((t, "/tf", "tf2_msgs/msg/TFMessage",
+                         _tf(ts, t, spec.odom_frame, "/base_link", t, t)))  # fmt: skip
+    if spec.with_laser_tf:
+        messages.append((0.0, "/tf_static", "tf2_msgs/msg/TFMessage",
+                         _tf(ts, 0.0, "base_link", "mount", 0.15, 0.0)))  # fmt: skip
+        messages.append((0.0, "/tf_static", "tf2_msgs/msg/TFMessage",
+                         _tf(ts, 0.0, "mount", "laser", 0.05, 0.0)))  # fmt: skip
+    for topic in spec.scan_topics:
+        for t in spec.scan_times:
+            messages.append((t, topic, "sensor_msgs/msg/LaserScan", _scan(ts, t, spec)))
+    messages.sort(key=lambda m: m[0])
+    if ros1:
+        from rosbags.rosbag1 import Writer as Writer1
+
+        out = path / "test.bag"
+        with Writer1(out) as writer:
+            conns = {}
+            for _t, topic, msgtype, _m in messages:
+                if topic not in conns:
+                    conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
+            for t, topic, msgtype, msg in messages:
+                stamp = int((t + 1.0) * 1e9)
+                writer.write(conns[topic], stamp, ts.serialize_ros1(msg, msgtype))
+        return out
+    from rosbags.rosbag2 import Writer as Writer2
+
+    out = path / "test_ros2"
+    with Writer2(out, version=8) as writer2:
+        conns = {}
+        for _t, topic, msgtype, _m in messages:
+            if topic not in conns:
+                conns[topic] = writer2.add_connection(topic, msgtype, typestore=ts)
+        for t, topic, msgtype, msg in messages:
+            writer2.write(conns[topic], int((t + 1.0) * 1e9), ts.serialize_cdr(msg, msgtype))
+    return out
+
+
+@pytest.fixture(params=[True, False], ids=["ros1", "ros2"])
+def ros1(request: pytest.FixtureRequest) -> bool:
+    return bool(request.param)
+
+
+def test_scans_with_interpolated_odometry_and_laser_chain(tmp_path: Path, ros1: bool) -> None:
+    ranges = [1.0, float("nan"), float("inf"), float("-inf"), 0.0, 0.05, 7.0, 2.5, 4.99]
+    bag = write_bag(tmp_path, BagSpec(ranges=ranges), ros1=ros1)
+    data = read_scans(bag)
+    assert data.topic == "/scan" and data.laser_frame == "laser"
+    assert data.laser_pose.x == pytest.approx(0.2) and data.laser_pose.theta == pytest.approx(0)
+    assert len(data.scans) == 3 and data.dropped == 0
+    scan = data.scans[1]
+    assert scan.stamp == pytest.approx(0.15)
+    # Odometry moves 1 m/s, 1 rad/s: halfway between the 0.1 s and 0.2 s transforms.
+    assert scan.odom.x == pytest.approx(0.15, abs=1e-6)
+    assert scan.odom.theta == pytest.approx(0.15, abs=1e-6)
+    np.testing.assert_allclose(scan.angles, -math.pi / 2 + math.pi / 8 * np.arange(BEAMS))
+    # REP 117: NaN / -inf / below range_min are invalid; +inf / above range_max: no return.
+    r = scan.ranges
+    assert np.isnan(r[[1, 3, 4, 5]]).all()
+    assert np.isinf(r[[2, 6]]).all() and (r[[2, 6]] > 0).all()
+    np.testing.assert_allclose(r[[0, 7, 8]], [1.0, 2.5, 4.99], rtol=1e-6)
+    assert data.invalid_beams == 3 * 4
+
+
+def test_scans_outside_the_odometry_are_dropped(tmp_path: Path) -> None:
+    spec = BagSpec(scan_times=(0.05, 0.15, 0.9), odom_times=(0.0, 0.1, 0.2))
+    data = read_scans(write_bag(tmp_path, spec, ros1=True))
+    assert len(data.scans) == 2 and data.dropped == 1
+
+
+def test_no_laser_scan_topic(tmp_path: Path, ros1: bool) -> None:
+    bag = write_bag(tmp_path, BagSpec(scan_topics=()), ros1=ros1)
+    with pytest.raises(BagError, match="no sensor_msgs/LaserScan topic"):
+        read_scans(bag)
+
+
+def test_missing_odometry_tf_names_the_frames(tmp_path: Path, ros1: bool) -> None:
+    bag = write_bag(tmp_path, BagSpec(odom_frame="world"), ros1=ros1)
+    with pytest.raises(BagError, match="no transform odom -> base_link") as err:
+        read_scans(bag)
+    assert "world -> base_link" in str(err.value)
+    assert read_scans(bag, odom_frame="/world").scans  # frames are configurable
+
+
+def test_missing_laser_tf(tmp_path: Path) -> None:
+    bag = write_bag(tmp_path, BagSpec(with_laser_tf=False), ros1=True)
+    with pytest.raises(BagError, match="no transform base_link -> laser"):
+        read_scans(bag)
+
+
+def test_zero_angle_increment_is_a_bad_scan(tmp_path: Path, ros1: bool) -> None:
+    bag = write_bag(tmp_path, BagSpec(angle_increment=0.0), ros1=ros1)
+    with pytest.raises(BagError, match="scan 0 .*angle_increment 0.0"):
+        read_scans(bag)
+
+
+def test_several_scan_topics_need_a_choice(tmp_path: Path) -> None:
+    bag = write_bag(tmp_path, BagSpec(scan_topics=("/front", "/rear")), ros1=True)
+    with pytest.raises(BagError, match="several LaserScan topics"):
+        read_scans(bag)
+    assert read_scans(bag, scan_topic="/rear").topic == "/rear"
+    with pytest.raises(BagError, match="no LaserScan topic '/side'"):
+        read_scans(bag, scan_topic="/side")
+
+
+def test_not_a_bag(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.bag"
+    junk.write_bytes(b"not a bag at all")
+    with pytest.raises(BagError, match="junk.bag"):
+        read_scans(junk)
+    with pytest.raises(BagError, match="no such bag"):
+        read_scans(tmp_path / "missing.bag")
+
+
+def test_real_bag_first_scans() -> None:
+    bag = SHARED_BAGS / "seed_lgfloor2.bag"
+    if not bag.exists():
+        pytest.skip(f"{bag} not present (the real bag lives in ../shared, see README)")
+    data = read_scans(bag, max_scans=20)
+    assert data.topic == "/base_scan" and len(data.scans) == 20
+    assert data.laser_pose.x == pytest.approx(0.135)
+    scan = data.scans[0]
+    assert scan.ranges.shape == (512,)
+    assert scan.angles[0] == pytest.approx(-math.pi / 2, abs=1e-6)
+    assert scan.angles[-1] - scan.angles[0] == pytest.approx(math.pi, abs=0.01)
+    # The Hokuyo reports 0 for beams without a usable return: invalid, not walls.
+    assert np.isnan(scan.ranges).sum() > 0
+    assert np.nanmax(scan.ranges) <= 5.6
+    assert (scan.odom.x, scan.odom.y) == pytest.approx((-1.577, -7.415), abs=1e-3)
