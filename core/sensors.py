@@ -177,10 +177,11 @@ class Lidar:
         cfg = self.config
         if cfg.range_std <= 0.0:
             return true.copy()
-        noisy = true + rng.normal(0.0, cfg.range_std, size=true.shape)
-        finite = np.isfinite(true)
-        noisy[finite] = np.clip(noisy[finite], 0.0, cfg.max_range)
-        noisy[~finite] = np.inf
+        noisy = rng.standard_normal(true.shape)
+        noisy *= cfg.range_std
+        noisy += true  # inf stays inf
+        # Clip finite returns into [0, max_range]; no-return beams (inf) stay inf.
+        np.clip(noisy, 0.0, cfg.max_range, out=noisy, where=noisy < np.inf)
         return noisy
 
 

@@ -604,11 +604,11 @@ def run(
                         c.command(state.observation(i, t - dt))
                         for i, c in enumerate(state.controllers)
                     ]
-                    before = [r.pose for r in state.world.robots]
+                    before = poses
                     state.world.step(commands, dt)
                     poses = state.world.poses()
                     for i, odom in enumerate(state.odoms):
-                        odom.update(before[i], state.world.robots[i].pose)
+                        odom.update(Pose2D(*before[i]), Pose2D(*poses[i]))
                 scanned = state.scan_due(t)
                 found = state.sense(t, poses) if scanned else []
                 writer.write_block(state.records(t, step, poses, scanned, found))

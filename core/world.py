@@ -358,4 +358,8 @@ class World:
 
     def poses(self) -> NDArray[np.float64]:
         """(R, 3) true poses (x m, y m, theta rad) in the map frame."""
-        return np.array([r.pose.as_array() for r in self.robots]).reshape(-1, 3)
+        out = np.array(
+            [(*r.body.position, r.body.angle) for r in self.robots], dtype=np.float64
+        ).reshape(-1, 3)
+        out[:, 2] = (out[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
+        return out
