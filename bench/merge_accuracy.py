@@ -21,6 +21,7 @@ worlds or a different ``--cases`` reproduces the same pairs.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import statistics
@@ -217,6 +218,56 @@ def plot(outs: list[Outcome], path: Path) -> None:
     plt.close(fig)
 
 
+def _grey(g: Any) -> np.ndarray:
+    """Picture of a grid, row 0 at the top (as a map image): walls black, free white."""
+    im = np.full(g.shape, 0.6)
+    im[g.free] = 1.0
+    im[g.occupied] = 0.0
+    return im[::-1]
+
+
+def plot_pairs(world: Any, name: str, path: Path, seed: int) -> None:
+    """One case per overlap: A and B each in their own frame, and B's walls (red) drawn
+    into A (black) with the TRUE transform."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from collabslam.geometry import apply
+
+    fig, axes = plt.subplots(len(OVERLAPS), 3, figsize=(11, 3.4 * len(OVERLAPS)))
+    for row, o in zip(axes, OVERLAPS, strict=True):
+        rng = np.random.default_rng(
+            [seed, WORLDS.index(name) if name in WORLDS else 100, OVERLAPS.index(o), 0]
+        )
+        case = evaluation.make_pair(world, overlap=o, rng=rng, name=name)
+        row[0].imshow(_grey(case.a), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        row[0].set_title(f"A (target {o:.0%}, measured {case.overlap:.0%})", fontsize=9)
+        row[1].imshow(_grey(case.b), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        t = case.transform
+        row[1].set_title(
+            f"B (true T_ab: {t.x:.1f} m, {t.y:.1f} m, {math.degrees(t.theta):.0f} deg)", fontsize=9
+        )
+        rgb = np.repeat(_grey(case.a)[..., None], 3, axis=2)
+        pts = apply(case.transform, case.b.cell_to_world(np.argwhere(case.b.occupied)))
+        rc = case.a.world_to_cell(pts)
+        rc = rc[case.a.in_bounds(rc)]
+        rgb[case.a.height - 1 - rc[:, 0], rc[:, 1]] = (0.85, 0.1, 0.1)
+        row[2].imshow(rgb, interpolation="nearest")
+        row[2].set_title("B's walls (red) in A's frame, true transform", fontsize=9)
+        for ax in row:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.suptitle(f"Evaluation pairs from {name} (LIDAR 180 deg, 5.6 m, along random tours)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=80)
+    tmp.replace(path)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--maps", type=Path, default=Path("../shared/maps"))
@@ -228,6 +279,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dump", type=Path, help="write per-case evidence JSON here")
     ap.add_argument("--figure", type=Path, default=Path("docs/figures/merge_eval_confidence.png"))
     ap.add_argument("--no-figure", action="store_true")
+    ap.add_argument(
+        "--pair-figure",
+        type=Path,
+        metavar="PNG",
+        help="draw example pairs of the first world to this PNG and exit",
+    )
     ap.add_argument(
         "--noise",
         default="0,0",
@@ -245,6 +302,12 @@ def main(argv: list[str] | None = None) -> int:
     if not args.maps.is_dir():
         print(f"maps folder {args.maps} not found", file=sys.stderr)
         return 1
+    if args.pair_figure:
+        plot_pairs(
+            mapio.read(args.maps / f"{worlds[0]}.yaml"), worlds[0], args.pair_figure, args.seed
+        )
+        print(f"figure: {args.pair_figure}")
+        return 0
     outs: list[Outcome] = []
     gen_times: list[float] = []
     for wi, name in enumerate(worlds):
@@ -264,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{m} {sum(x.success for x in done if x.method == m)}/{cases}" for m in methods
             )
             print(f"{name:24} overlap {o:.0%}: {line}", file=sys.stderr, flush=True)
-    print(f"mapper noise: {xy} m, {th} deg per scan (std)")
+    digest = hashlib.sha1(Path(merge.__file__).read_bytes()).hexdigest()[:10]
+    print(f"mapper noise: {xy} m, {th} deg per scan (std); merge.py sha1 {digest}")
     print(
         f"{len(outs) // max(1, len(methods))} cases; generation median "
         f"{statistics.median(gen_times):.2f} s/case (machine shared with other jobs)"
