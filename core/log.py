@@ -8,8 +8,8 @@ object per line, each with ``"type"`` and ``"t"`` (simulated seconds):
   ``lidar``;
 - ``tick``: ``step`` and per robot ``true``, ``odom``, ``slam`` poses ``[x, y, theta]``
   (``slam`` null without SLAM) and the executed ``cmd`` ``[v, omega]``;
-- ``scan``: ``robot`` and ``ranges`` (metres; ``null`` = no return within range, the
-  LaserScan ``inf``), beams as in the header's ``lidar``;
+- ``scan``: ``robot`` and ``ranges_mm`` (integer millimetres; ``null`` = no return within
+  range, the LaserScan ``inf``), beams as in the header's ``lidar``;
 - ``detection``: one Algorithm 1 detection (the hints fields);
 - ``summary`` (last line of a finished or interrupted run): ``ticks``, ``interrupted``.
 
@@ -36,9 +36,10 @@ from collabslam.errors import LogFormatError, OutputExistsError
 LOG_FORMAT = "collabslam-log"
 LOG_VERSION = 1
 RECORD_TYPES = ("header", "tick", "scan", "detection", "summary")
-#: Decimals kept in the log: 1e-6 m / rad for poses, 0.1 mm for ranges.
+#: Decimals kept in the log for poses: 1e-6 m / rad. Ranges are whole millimetres (a tenth
+#: of the default range noise; integers also encode about 3x faster than floats).
 POSE_DECIMALS = 6
-RANGE_DECIMALS = 4
+RANGE_SCALE = 1000.0
 
 
 def dumps(record: dict[str, Any]) -> str:
@@ -54,15 +55,18 @@ def pose_list(x: float, y: float, theta: float) -> list[float]:
     ]
 
 
-def ranges_list(ranges: NDArray[np.float64]) -> list[float | None]:
-    """(B,) ranges -> JSON list, ``inf``/``nan`` (no return) as null."""
-    rounded = np.round(ranges, RANGE_DECIMALS).tolist()
-    return [v if math.isfinite(v) else None for v in rounded]
+def ranges_list(ranges: NDArray[np.float64]) -> list[int | None]:
+    """(B,) ranges in metres -> JSON list of millimetres, no return (``inf``/``nan``) as null."""
+    finite = np.isfinite(ranges)
+    mm = np.rint(np.where(finite, ranges, 0.0) * RANGE_SCALE).astype(np.int64).tolist()
+    if finite.all():
+        return mm
+    return [v if ok else None for v, ok in zip(mm, finite.tolist(), strict=True)]
 
 
-def ranges_array(values: list[float | None]) -> NDArray[np.float64]:
-    """Inverse of :func:`ranges_list`: null -> inf."""
-    return np.array([np.inf if v is None else v for v in values], dtype=np.float64)
+def ranges_array(values: list[int | None]) -> NDArray[np.float64]:
+    """Inverse of :func:`ranges_list`: millimetres -> metres, null -> inf."""
+    return np.array([np.inf if v is None else v for v in values], dtype=np.float64) / RANGE_SCALE
 
 
 class LogWriter:
@@ -227,10 +231,10 @@ def scan_steps(path: str | Path) -> Iterator[ScanStep]:
             current, scans, tick_line = record, {}, number
         elif kind == "scan" and current is not None:
             try:
-                scans[str(record["robot"])] = ranges_array(record["ranges"])
+                scans[str(record["robot"])] = ranges_array(record["ranges_mm"])
             except (KeyError, TypeError, ValueError):
                 raise LogFormatError(
-                    f"line {number}: scan record without robot and ranges", path=path
+                    f"line {number}: scan record without robot and ranges_mm", path=path
                 ) from None
     step = flush()
     if step is not None:

@@ -525,7 +525,7 @@ class _Run:
                     "type": "scan",
                     "t": round(t, 6),
                     "robot": name,
-                    "ranges": runlog.ranges_list(self.scan[i]),
+                    "ranges_mm": runlog.ranges_list(self.scan[i]),
                 }
                 for i, name in enumerate(self.names)
             ]

@@ -27,7 +27,7 @@ def write(path: Path) -> None:
                     "type": "scan",
                     "t": 0.1,
                     "robot": "a",
-                    "ranges": log.ranges_list(np.array([1.0, np.inf, 2.5])),
+                    "ranges_mm": log.ranges_list(np.array([1.0, np.inf, 2.5])),
                 },
             ]
         )
@@ -40,7 +40,7 @@ def test_round_trip(tmp_path: Path) -> None:
     records = list(log.read_records(path))
     assert [r["type"] for r in records] == ["header", "tick", "scan", "summary"]
     assert records[0]["format"] == log.LOG_FORMAT and records[0]["version"] == log.LOG_VERSION
-    assert records[2]["ranges"] == [1.0, None, 2.5]
+    assert records[2]["ranges_mm"] == [1000, None, 2500]
     (step,) = log.scan_steps(path)
     assert step.true == {"a": (1.0, 2.0, 0.0)} and step.own == {"a": (0.0, 0.0, 0.0)}
     assert np.array_equal(step.scans["a"], [1.0, np.inf, 2.5])
@@ -97,7 +97,7 @@ def test_tick_without_poses_is_reported(tmp_path: Path) -> None:
         w.write_block(
             [
                 {"type": "tick", "t": 0.1, "robots": {"a": {}}},
-                {"type": "scan", "t": 0.1, "robot": "a", "ranges": [1, 2, 3]},
+                {"type": "scan", "t": 0.1, "robot": "a", "ranges_mm": [1, 2, 3]},
             ]
         )
     with pytest.raises(LogFormatError, match="line 2: tick record without robot poses"):
