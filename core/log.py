@@ -21,7 +21,6 @@ wall clock goes in: the same scenario and seed give a byte-identical log.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
