@@ -14,8 +14,8 @@ Usage (from the repo root; figures depend on machine load)::
     nice python bench/merge_accuracy.py --quick         # smoke size (CI)
     nice python bench/merge_accuracy.py --cases 20 --dump runs/merge_eval.json
 
-Case ``i`` of world ``w`` at overlap ``o`` is seeded by (seed, w, o, i), so any subset of
-worlds or a different ``--cases`` reproduces the same pairs.
+Case ``i`` of world ``w`` at overlap ``o`` is seeded by ``evaluation.case_rng(seed, w, o,
+i)``, so any subset of worlds or a different ``--cases`` reproduces the same pairs.
 """
 
 from __future__ import annotations
@@ -238,10 +238,9 @@ def plot_pairs(world: Any, name: str, path: Path, seed: int) -> None:
 
     fig, axes = plt.subplots(len(OVERLAPS), 3, figsize=(11, 3.4 * len(OVERLAPS)))
     for row, o in zip(axes, OVERLAPS, strict=True):
-        rng = np.random.default_rng(
-            [seed, WORLDS.index(name) if name in WORLDS else 100, OVERLAPS.index(o), 0]
+        case = evaluation.make_pair(
+            world, overlap=o, rng=evaluation.case_rng(seed, name, o, 0), name=name
         )
-        case = evaluation.make_pair(world, overlap=o, rng=rng, name=name)
         row[0].imshow(_grey(case.a), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
         row[0].set_title(f"A (target {o:.0%}, measured {case.overlap:.0%})", fontsize=9)
         row[1].imshow(_grey(case.b), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
@@ -310,13 +309,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     outs: list[Outcome] = []
     gen_times: list[float] = []
-    for wi, name in enumerate(worlds):
+    for name in worlds:
         world = mapio.read(args.maps / f"{name}.yaml")
-        for oi, o in enumerate(OVERLAPS):
+        for o in OVERLAPS:
             for i in range(cases):
-                rng = np.random.default_rng(
-                    [args.seed, WORLDS.index(name) if name in WORLDS else 100 + wi, oi, i]
-                )
+                rng = evaluation.case_rng(args.seed, name, o, i)
                 t0 = time.perf_counter()
                 case = evaluation.make_pair(world, overlap=o, rng=rng, name=name, noise=noise)
                 gen_times.append(time.perf_counter() - t0)

@@ -32,6 +32,8 @@ Everything is seeded by the ``rng`` argument and deterministic.
 from __future__ import annotations
 
 import math
+import zlib
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -583,6 +585,46 @@ class _ShiftOverlap:
             known_b = _known_in_world(self.world, _subset(self.scans, shift, shift + self.n))
             self.cache[shift] = known_overlap(self.known_a, known_b)
         return self.cache[shift]
+
+
+def case_rng(seed: int, world: str, overlap: float, index: int) -> np.random.Generator:
+    """The generator of case ``index`` of ``world`` at ``overlap``: it depends only on these
+    (the world by a CRC-32 of its name), so any subset of worlds, overlaps or case counts
+    reproduces the same pairs."""
+    key = zlib.crc32(world.encode("utf-8"))
+    return np.random.default_rng([seed, key, int(round(overlap * 1000)), index])
+
+
+def iter_cases(
+    worlds: Mapping[str, OccupancyGrid],
+    *,
+    overlaps: Sequence[float] = (0.3, 0.5, 0.7),
+    cases: int = 10,
+    seed: int = 0,
+    lidar: LidarConfig = LidarConfig(),
+    paths: PathConfig = PathConfig(),
+    noise: MapperNoise | None = None,
+) -> Iterator[MergeCase]:
+    """Every (world, overlap, index) case, world by world, each seeded by :func:`case_rng`.
+
+    Parameters
+    ----------
+    worlds : world maps by name (the name seeds the cases and is recorded in them).
+    overlaps : target overlaps, each in (0, 1].
+    cases : pairs per world per overlap.
+    """
+    for name, world in worlds.items():
+        for overlap in overlaps:
+            for i in range(cases):
+                yield make_pair(
+                    world,
+                    overlap=overlap,
+                    rng=case_rng(seed, name, overlap, i),
+                    name=name,
+                    lidar=lidar,
+                    paths=paths,
+                    noise=noise,
+                )
 
 
 def _subset(scans: _Scans, start: int, stop: int) -> _Scans:

@@ -174,3 +174,16 @@ def test_mapper_noise_blurs_walls_but_keeps_them_close() -> None:
     assert np.percentile(dist, 99) <= 4.0
     with pytest.raises(ValueError, match="noise"):
         ev.MapperNoise(xy=-1.0)
+
+
+def test_iter_cases_seeds_each_case_independently() -> None:
+    world = room(100, 140)
+    paths = ev.PathConfig(clearance=0.2, leg=2.0, length=4.0)
+    lidar = ev.LidarConfig(beams=90)
+    two = list(ev.iter_cases({"room": world}, overlaps=(0.5,), cases=2, paths=paths, lidar=lidar))
+    one = list(ev.iter_cases({"room": world}, overlaps=(0.5,), cases=1, paths=paths, lidar=lidar))
+    assert [c.world for c in two] == ["room", "room"]
+    assert np.array_equal(one[0].a.data, two[0].a.data)
+    assert not np.array_equal(two[0].path_a, two[1].path_a)
+    other = ev.case_rng(0, "other", 0.5, 0).random()
+    assert other != ev.case_rng(0, "room", 0.5, 0).random()
