@@ -1,6 +1,7 @@
 # Two Pioneers in the bundled office (maps/office.yaml, 20 x 15 m at 0.05 m/cell).
 # They start at opposite ends of the east-west corridor, facing each other, with the
-# paper's LIDAR (180 degrees, 5.6 m, 500 beams at 10 Hz). Schema: docs/simulate.md.
+# paper's LIDAR (180 degrees, 5.6 m, 500 beams at 10 Hz); each builds its own SLAM map, which
+# `collabslam merge` then merges. Schema: docs/simulate.md.
 map: ../maps/office.yaml        # relative to this file
 duration: 120.0                 # s
 dt: 0.1                         # s
@@ -29,6 +30,7 @@ detection:
 controller:
   type: wander
   params: {speed: 0.4}
-slam:
-  enabled: false
+slam:                           # core/slam.py per robot; maps in RUN_DIR/<robot>.yaml
+  enabled: true
+  every: 30.0                   # s between intermediate map writes (0 = only at the end)
 scans_every: 1

@@ -38,6 +38,11 @@ def test_simulate_writes_the_run_and_summarises(tmp_path: Path) -> None:
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["ticks"] == 10 and not metrics["interrupted"]
     assert json.loads((out / "detections.json").read_text())["format"] == "collabslam-hints"
+    # The shipped scenario runs SLAM: one map per robot, readable by map_server rules.
+    from collabslam import mapio
+
+    assert mapio.read(out / "robot_0.yaml").resolution == 0.05
+    assert sorted(metrics["maps"]) == ["robot_0.yaml", "robot_1.yaml"]
 
 
 def test_existing_run_needs_overwrite(tmp_path: Path) -> None:
