@@ -9,7 +9,8 @@ cells (1 or sqrt 2), with ``cost`` the costmap's extra cost per metre (``inf`` =
 A diagonal step is allowed only when both cells it passes between are traversable, so a
 path never cuts a corner of an obstacle. :func:`plan` reports costs and lengths in metres.
 
-The search kernel is numba-compiled with an array binary heap (lazy deletion);
+The search kernel is numba-compiled with an array binary heap (lazy deletion) on a grid
+padded with one ring of blocked cells;
 :func:`search_reference` is the slow obvious version (``heapq``) that the tests compare it
 with, and the tests also check optimality against an independent Dijkstra (scipy).
 """
@@ -32,130 +33,130 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 SQRT2 = math.sqrt(2.0)
-#: Neighbour offsets (drow, dcol): 4 orthogonal first, then 4 diagonal.
-_DR = np.array([-1, 1, 0, 0, -1, -1, 1, 1], np.int64)
-_DC = np.array([0, 0, -1, 1, -1, 1, -1, 1], np.int64)
-_DL = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2])
+#: Neighbour steps (drow, dcol, length in cells) of the reference search.
+_STEPS = (
+    (-1, 0, 1.0),
+    (1, 0, 1.0),
+    (0, -1, 1.0),
+    (0, 1, 1.0),
+    (-1, -1, SQRT2),
+    (-1, 1, SQRT2),
+    (1, -1, SQRT2),
+    (1, 1, SQRT2),
+)
 #: Ties in f are broken toward larger g (deeper nodes) by inflating h by this relative
 #: amount; bounds suboptimality by the same factor and cuts expansions on open floors.
 TIE_BREAK = 1e-7
 
 
 @numba.njit(cache=True)
-def _octile(r0: int, c0: int, r1: int, c1: int) -> float:
-    dr = abs(r0 - r1)
-    dc = abs(c0 - c1)
-    lo = min(dr, dc)
-    return float(dr + dc) + (1.4142135623730951 - 2.0) * lo
-
-
-@numba.njit(cache=True)
-def _heap_push(keys: FloatArray, vals: IntArray, size: int, key: float, val: int) -> int:
-    i = size
-    keys[i] = key
-    vals[i] = val
-    while i > 0:
-        parent = (i - 1) >> 1
-        if keys[parent] <= keys[i]:
-            break
-        keys[parent], keys[i] = keys[i], keys[parent]
-        vals[parent], vals[i] = vals[i], vals[parent]
-        i = parent
-    return size + 1
-
-
-@numba.njit(cache=True)
-def _heap_pop(keys: FloatArray, vals: IntArray, size: int) -> int:
-    """Remove the root (caller reads keys[0], vals[0] first); returns the new size."""
-    size -= 1
-    keys[0] = keys[size]
-    vals[0] = vals[size]
-    i = 0
-    while True:
-        left = 2 * i + 1
-        if left >= size:
-            break
-        child = left
-        if left + 1 < size and keys[left + 1] < keys[left]:
-            child = left + 1
-        if keys[i] <= keys[child]:
-            break
-        keys[child], keys[i] = keys[i], keys[child]
-        vals[child], vals[i] = vals[i], vals[child]
-        i = child
-    return size
-
-
-@numba.njit(cache=True)
 def _search(
-    cost: NDArray[np.float32],
-    start: int,
-    goal: int,
-    use_heuristic: bool,
-    dr: IntArray,
-    dc: IntArray,
-    dl: FloatArray,
-) -> tuple[FloatArray, IntArray, int]:
-    """A* (or Dijkstra when ``goal < 0`` or not ``use_heuristic``) over a flat costmap.
+    padded: NDArray[np.float32], start: int, goal: int, use_heuristic: bool
+) -> tuple[FloatArray, NDArray[np.int32], int]:
+    """A* (Dijkstra when ``goal < 0`` or not ``use_heuristic``) over a costmap padded with
+    one ring of ``inf`` cells (so no bounds checks); indices are flat in the padded grid.
+
+    The open set is an array binary heap with lazy deletion (a cell may be pushed again
+    with a better f; stale entries are skipped when popped). Each entry is one uint64: the
+    float32 bit pattern of f (monotonic for f >= 0) above the 32-bit cell index, so a
+    comparison is one integer compare. g stays float64; only the queue order is rounded
+    to float32 (relative 6e-8).
 
     Returns (g, parent, expanded): g in cells (inf where not reached; with a goal, exact
-    only on the closed set), parent flat index (-1 none).
+    only on the closed set), parent flat padded index (-1 none).
     """
-    h, w = cost.shape
+    h, w = padded.shape
     n = h * w
-    flat = cost.ravel()
+    flat = padded.ravel()
     g = np.full(n, np.inf)
-    parent = np.full(n, -1, np.int64)
+    parent = np.full(n, -1, np.int32)
     closed = np.zeros(n, np.bool_)
-    cap = 1024
-    keys = np.empty(cap)
-    vals = np.empty(cap, np.int64)
-    size = 0
-    gr, gc = (goal // w, goal % w) if goal >= 0 else (0, 0)
+    # 4 orthogonal steps, then 4 diagonal ones with the two orthogonal cells they pass
+    offs = np.array([-w, w, -1, 1, -w - 1, -w + 1, w - 1, w + 1], np.int64)
+    side_a = np.array([0, 0, 0, 0, -w, -w, w, w], np.int64)
+    side_b = np.array([0, 0, 0, 0, -1, 1, -1, 1], np.int64)
+    length = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2])
     heur = use_heuristic and goal >= 0
+    gr = goal // w if goal >= 0 else 0
+    gc = goal - gr * w if goal >= 0 else 0
     scale = 1.0 + TIE_BREAK
+    low = np.uint64(0xFFFFFFFF)
+    shift = np.uint64(32)
+    f32 = np.zeros(1, np.float32)
+    f32_bits = f32.view(np.uint32)
+    cap = 1 << 16
+    heap = np.empty(cap, np.uint64)
     g[start] = 0.0
-    f0 = _octile(start // w, start % w, gr, gc) * scale if heur else 0.0
-    size = _heap_push(keys, vals, size, f0, start)
+    heap[0] = np.uint64(start)
+    size = 1
     expanded = 0
     while size > 0:
-        cur = vals[0]
-        size = _heap_pop(keys, vals, size)
+        cur = np.int64(heap[0] & low)
+        # pop the root: move the last entry down from the top (hole sift-down)
+        size -= 1
+        last = heap[size]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and heap[child + 1] < heap[child]:
+                child += 1
+            if last <= heap[child]:
+                break
+            heap[i] = heap[child]
+            i = child
+        heap[i] = last
         if closed[cur]:
             continue
         closed[cur] = True
         expanded += 1
         if cur == goal:
             break
-        r = cur // w
-        c = cur % w
         gcur = g[cur]
         for k in range(8):
-            nr = r + dr[k]
-            nc = c + dc[k]
-            if nr < 0 or nr >= h or nc < 0 or nc >= w:
+            nxt = cur + offs[k]
+            if closed[nxt]:
                 continue
-            nxt = nr * w + nc
             cn = flat[nxt]
-            if closed[nxt] or not math.isfinite(cn):
+            if cn == np.inf:
                 continue
-            if k >= 4 and not (math.isfinite(flat[r * w + nc]) and math.isfinite(flat[nr * w + c])):
+            if k >= 4 and (flat[cur + side_a[k]] == np.inf or flat[cur + side_b[k]] == np.inf):
                 continue  # no corner cutting: both cells beside the diagonal must be free
-            ng = gcur + dl[k] * (1.0 + cn)
-            if ng < g[nxt]:
-                g[nxt] = ng
-                parent[nxt] = cur
-                f = ng + (_octile(nr, nc, gr, gc) * scale if heur else 0.0)
-                if size >= cap:
-                    cap *= 2
-                    nk = np.empty(cap)
-                    nv = np.empty(cap, np.int64)
-                    nk[:size] = keys[:size]
-                    nv[:size] = vals[:size]
-                    keys = nk
-                    vals = nv
-                size = _heap_push(keys, vals, size, f, nxt)
+            ng = gcur + length[k] * (1.0 + cn)
+            if ng >= g[nxt]:
+                continue
+            g[nxt] = ng
+            parent[nxt] = cur
+            f = ng
+            if heur:
+                r = nxt // w
+                dr = abs(r - gr)
+                dc = abs(nxt - r * w - gc)
+                f += ((dr + dc) + (SQRT2 - 2.0) * min(dr, dc)) * scale
+            f32[0] = f
+            key = (np.uint64(f32_bits[0]) << shift) | np.uint64(nxt)
+            if size >= cap:
+                cap *= 2
+                grown = np.empty(cap, np.uint64)
+                grown[:size] = heap[:size]
+                heap = grown
+            j = size  # push: sift the hole up
+            size += 1
+            while j > 0:
+                p = (j - 1) >> 1
+                if heap[p] <= key:
+                    break
+                heap[j] = heap[p]
+                j = p
+            heap[j] = key
     return g, parent, expanded
+
+
+def _pad(cost: NDArray[np.float32]) -> NDArray[np.float32]:
+    padded = np.full((cost.shape[0] + 2, cost.shape[1] + 2), np.inf, np.float32)
+    padded[1:-1, 1:-1] = cost
+    return padded
 
 
 def search(
@@ -173,14 +174,15 @@ def search(
     (path, cost_cells, expanded): path (N, 2) int64 (row, col) from start to goal, empty
     (0, 2) when unreachable; its cost in cell units (inf when unreachable); nodes expanded.
     """
-    cost = np.ascontiguousarray(cost, dtype=np.float32)
-    w = cost.shape[1]
-    s = start[0] * w + start[1]
-    t = goal[0] * w + goal[1]
-    g, parent, expanded = _search(cost, s, t, True, _DR, _DC, _DL)
+    if cost.size >= 2**32:
+        raise CollabslamError(f"grid of {cost.shape} cells is too large for the planner")
+    w = cost.shape[1] + 2
+    s = (start[0] + 1) * w + start[1] + 1
+    t = (goal[0] + 1) * w + goal[1] + 1
+    g, parent, expanded = _search(_pad(cost), s, t, True)
     if not math.isfinite(g[t]):
         return np.zeros((0, 2), np.int64), math.inf, int(expanded)
-    return _backtrack(parent, t, w), float(g[t]), int(expanded)
+    return _backtrack(parent, t, w) - 1, float(g[t]), int(expanded)
 
 
 def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatArray:
@@ -188,17 +190,28 @@ def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatAr
 
     Returns (H, W) float64 path cost in cell units from ``start`` (inf where unreachable).
     """
-    cost = np.ascontiguousarray(cost, dtype=np.float32)
-    w = cost.shape[1]
-    g, _, _ = _search(cost, start[0] * w + start[1], -1, False, _DR, _DC, _DL)
-    return g.reshape(cost.shape)
+    h, w = cost.shape
+    g, _, _ = _search(_pad(cost), (start[0] + 1) * (w + 2) + start[1] + 1, -1, False)
+    return g.reshape(h + 2, w + 2)[1:-1, 1:-1].copy()
 
 
-def _backtrack(parent: IntArray, goal: int, width: int) -> IntArray:
-    chain = [goal]
-    while parent[chain[-1]] >= 0:
-        chain.append(int(parent[chain[-1]]))
-    idx = np.array(chain[::-1], np.int64)
+@numba.njit(cache=True)
+def _chain(parent: NDArray[np.int32], goal: int) -> IntArray:
+    n = 1
+    cur = goal
+    while parent[cur] >= 0:
+        cur = parent[cur]
+        n += 1
+    out = np.empty(n, np.int64)
+    cur = goal
+    for i in range(n - 1, -1, -1):
+        out[i] = cur
+        cur = parent[cur]
+    return out
+
+
+def _backtrack(parent: NDArray[np.int32], goal: int, width: int) -> IntArray:
+    idx = _chain(parent, goal)
     return np.stack([idx // width, idx % width], axis=1)
 
 
@@ -228,7 +241,7 @@ def search_reference(
         if cur == goal:
             break
         r, c = cur
-        for dr, dc, length in zip(_DR.tolist(), _DC.tolist(), _DL.tolist(), strict=True):
+        for dr, dc, length in _STEPS:
             nr, nc = r + dr, c + dc
             if not free(nr, nc) or (nr, nc) in done:
                 continue
@@ -389,26 +402,37 @@ def step_costs(cost: NDArray[np.float32], path: IntArray) -> FloatArray:
     return length * (1.0 + cost[path[1:, 0], path[1:, 1]].astype(np.float64))
 
 
+@numba.njit(cache=True)
+def _shortcut_kernel(cost: NDArray[np.float32], path: IntArray, cum: FloatArray) -> IntArray:
+    n = path.shape[0]
+    keep = np.empty(n, np.int64)
+    keep[0] = 0
+    m = 1
+    i = 0
+    while i < n - 1:
+        j = i + 1
+        while j + 1 < n:
+            seg = _segment_cost(cost, path[i, 0], path[i, 1], path[j + 1, 0], path[j + 1, 1])
+            if seg > cum[j + 1] - cum[i] + 1e-9:
+                break
+            j += 1
+        keep[m] = j
+        m += 1
+        i = j
+    return keep[:m]
+
+
 def shortcut(cost: NDArray[np.float32], path: IntArray) -> IntArray:
-    """Greedy line-of-sight shortcutting: from each kept vertex jump to the farthest later
-    vertex whose straight segment crosses only traversable cells and costs no more than the
-    stretch of path it replaces. Returns the kept vertices (K, 2), first and last included."""
+    """Greedy line-of-sight shortcutting: from each kept vertex, extend a straight segment
+    along the path for as long as it crosses only traversable cells and costs no more than
+    the stretch of path it replaces (:func:`segment_cost`). Returns the kept vertices
+    (K, 2), first and last included; the result is never costlier than ``path``."""
     if len(path) <= 2:
         return path.copy()
     cum = np.concatenate([[0.0], np.cumsum(step_costs(cost, path))])
-    cost32 = np.ascontiguousarray(cost, np.float32)
-    keep = [0]
-    i = 0
-    n = len(path)
-    while i < n - 1:
-        j = n - 1
-        while j > i + 1:
-            seg = _segment_cost(cost32, path[i, 0], path[i, 1], path[j, 0], path[j, 1])
-            if seg <= cum[j] - cum[i] + 1e-9:
-                break
-            j -= 1
-        keep.append(j)
-        i = j
+    keep = _shortcut_kernel(
+        np.ascontiguousarray(cost, np.float32), np.ascontiguousarray(path, np.int64), cum
+    )
     return path[keep]
 
 
