@@ -38,7 +38,7 @@ def merge(
     min_acceptance: Annotated[
         float, typer.Option(help="Least omega (eq. 1) to be confident.")
     ] = 0.90,
-    min_overlap: Annotated[int, typer.Option(help="Least cells known in both maps.")] = 2000,
+    min_overlap: Annotated[int, typer.Option(help="Least cells known in both maps.")] = 4000,
     hints: Annotated[
         Path | None, typer.Option(help="Rendezvous hints JSON (docs/merge.md).", show_default=False)
     ] = None,

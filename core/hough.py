@@ -43,7 +43,8 @@ def _spectrum_kernel(xs: FloatArray, ys: FloatArray, angles: FloatArray, rmax: f
         s = math.sin(angles[k])
         hist[:] = 0.0
         for i in range(xs.shape[0]):
-            j = int(math.floor(xs[i] * c + ys[i] * s + rmax + 1.0))
+            # the argument is >= 1 (points are centred, |rho| <= rmax): int() is floor here
+            j = int(xs[i] * c + ys[i] * s + rmax + 1.0)
             hist[j] += 1.0
         acc = 0.0
         for j in range(nrho):

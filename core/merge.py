@@ -62,13 +62,13 @@ C_OCC = 2
 #: Default minimum omega (eq. 1) for a confident merge; calibrated in docs/merge.md.
 DEFAULT_MIN_ACCEPTANCE = 0.90
 #: Default minimum overlap, in cells (of A's resolution) known in both maps.
-DEFAULT_MIN_OVERLAP = 2000
+DEFAULT_MIN_OVERLAP = 4000
 #: Minimum fraction of overlapping wall cells within MATCH_DIST of the other map's walls.
 DEFAULT_MIN_WALL_AGREEMENT = 0.5
 #: Largest fraction of overlapping wall cells lying in the other map's clear free space.
-DEFAULT_MAX_CONTRADICTION = 0.10
+DEFAULT_MAX_CONTRADICTION = 0.02
 #: Minimum relative score margin over the best clearly different hypothesis.
-DEFAULT_MIN_MARGIN = 0.15
+DEFAULT_MIN_MARGIN = 0.10
 
 #: A wall cell "agrees" when the other map has a wall within this many cells.
 MATCH_DIST = 1.5
@@ -77,7 +77,14 @@ CLEAR_DIST = 2.5
 #: Distance (cells) over which the refinement score falls from 1 to 0.
 SCORE_DIST = 3.0
 #: Penalty, per wall cell, for a wall landing in the other map's clear free space.
-CONTRA_PENALTY = 2.0
+CONTRA_PENALTY = 10.0
+#: The same penalty inside the refinement's lookup table (milder, so the search is not
+#: pushed away from a right answer by a few noisy walls before it has converged).
+REFINE_PENALTY = 2.0
+#: The ranking score is multiplied by omega to this power: alignments whose free space
+#: runs into the other map's walls (low omega, typically tiny overlaps that pair walls
+#: back to back) must not win on a handful of matched walls.
+OMEGA_POWER = 4.0
 #: Hypotheses whose RMS wall displacement differs by more than this (cells) are distinct.
 DISTINCT_CELLS = 8.0
 #: Coarse correlation grids have about this many cells along the longer map side.
@@ -90,10 +97,16 @@ REFINE_CANDIDATES = 64
 REFINE_POINTS = 2500
 #: Wall cells used for the first, one-cell-accurate refinement of every candidate.
 COARSE_REFINE_POINTS = 400
+#: Moves of the pattern search at one step size before the step is halved anyway.
+PATTERN_MOVES = 6
 #: Candidates refined to half a cell with REFINE_POINTS wall cells.
 FINE_REFINE = 6
 #: Known cells used for omega (a stride subsample beyond this; counts are rescaled).
-OMEGA_CELLS = 300_000
+OMEGA_CELLS = 150_000
+#: Wall cells of each map used for the evidence counts (stride subsample; rescaled).
+EVIDENCE_WALLS = 8000
+#: Wall cells used for a Hough spectrum (stride subsample: the spectrum is normalised).
+SPECTRUM_POINTS = 6000
 #: Maps larger than this (cells, after cropping to the known area) are searched at a coarser
 #: working resolution, so memory and time stay bounded (a 10000 x 10000 map costs ~1 GB
 #: otherwise); the transform is still in metres.
@@ -125,7 +138,8 @@ class Hypothesis:
     transform: Pose2D
     #: Omega of equation 1 over the overlap (0 when there is no overlap).
     acceptance: float
-    #: Ranking score: (matched - CONTRA_PENALTY * contradicting wall cells) / (2 min walls).
+    #: Ranking score: omega^OMEGA_POWER (matched - CONTRA_PENALTY contradicting wall cells)
+    #: / (2 min walls); 1 = every wall of the smaller map matched both ways, omega 1.
     score: float = 0.0
     #: Cells (of A's resolution) known in both maps.
     overlap: int = 0
@@ -224,6 +238,12 @@ class Prepared:
     walls: FloatArray  # (K, 2) wall cell centres (x, y) = (col + 0.5, row + 0.5)
     dt: NDArray[np.float32]  # (H, W) distance (cells) to the nearest wall
     centre: FloatArray = field(default_factory=lambda: np.zeros(2))
+    # a stride sample of the walls (at most EVIDENCE_WALLS) for the evidence counts
+    wx: FloatArray = field(default_factory=lambda: np.zeros(0))
+    wy: FloatArray = field(default_factory=lambda: np.zeros(0))
+    wcls: U8 = field(default_factory=lambda: np.zeros(0, np.uint8))
+    #: walls per sampled wall
+    wweight: float = 1.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -305,8 +325,20 @@ def prepare(grid: OccupancyGrid, res: float, *, label: str = "map") -> Prepared:
     cls = np.ascontiguousarray(cls)
     rows, cols = np.nonzero(cls == C_OCC)
     walls = np.stack([cols + 0.5, rows + 0.5], axis=1).astype(np.float64)
-    dt = cv2.distanceTransform((cls != C_OCC).astype(np.uint8), cv2.DIST_L2, 5)
-    return Prepared(cls, origin, res, walls, dt, walls.mean(axis=0))
+    dt = cv2.distanceTransform((cls != C_OCC).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_3)
+    sample = _subsample(walls, EVIDENCE_WALLS)
+    return Prepared(
+        cls,
+        origin,
+        res,
+        walls,
+        dt,
+        walls.mean(axis=0),
+        np.ascontiguousarray(sample[:, 0]),
+        np.ascontiguousarray(sample[:, 1]),
+        np.full(sample.shape[0], C_OCC, np.uint8),
+        walls.shape[0] / sample.shape[0],
+    )
 
 
 def working_resolution(
@@ -371,6 +403,51 @@ def score_poses_reference(
         y = np.floor(s * d[:, 0] + c * d[:, 1] + ty).astype(np.int64)
         ok = (x >= 0) & (x < lut.shape[1]) & (y >= 0) & (y < lut.shape[0])
         out[n] = float(lut[y[ok], x[ok]].astype(np.float64).sum())
+    return out
+
+
+@numba.njit(cache=True)
+def _score_inverse(
+    lut_b: NDArray[np.float32],
+    xs: FloatArray,
+    ys: FloatArray,
+    cx: float,
+    cy: float,
+    thetas: FloatArray,
+    txs: FloatArray,
+    tys: FloatArray,
+) -> FloatArray:
+    # A's points into B's table under the inverse of p_a = R(theta)(p_b - c) + t
+    h, w = lut_b.shape
+    out = np.zeros(thetas.shape[0])
+    for p in range(thetas.shape[0]):
+        c = math.cos(thetas[p])
+        s = math.sin(thetas[p])
+        acc = 0.0
+        for i in range(xs.shape[0]):
+            dx = xs[i] - txs[p]
+            dy = ys[i] - tys[p]
+            col = int(math.floor(c * dx + s * dy + cx))
+            row = int(math.floor(-s * dx + c * dy + cy))
+            if 0 <= row < h and 0 <= col < w:
+                acc += lut_b[row, col]
+        out[p] = acc
+    return out
+
+
+def score_inverse_reference(
+    lut_b: NDArray[np.float32], pts_a: FloatArray, centre: FloatArray, poses: FloatArray
+) -> FloatArray:
+    """Slow version of the reverse half of the refinement score: sum of B's table at A's
+    points mapped by the inverse of ``p_a = R(theta)(p_b - centre) + t``."""
+    out = np.zeros(poses.shape[0])
+    for n, (theta, tx, ty) in enumerate(poses):
+        c, s = math.cos(theta), math.sin(theta)
+        d = pts_a - np.array([tx, ty])
+        x = np.floor(c * d[:, 0] + s * d[:, 1] + centre[0]).astype(np.int64)
+        y = np.floor(-s * d[:, 0] + c * d[:, 1] + centre[1]).astype(np.int64)
+        ok = (x >= 0) & (x < lut_b.shape[1]) & (y >= 0) & (y < lut_b.shape[0])
+        out[n] = float(lut_b[y[ok], x[ok]].astype(np.float64).sum())
     return out
 
 
@@ -498,32 +575,51 @@ def _centre_form(m: Pose2D, centre: FloatArray) -> tuple[float, FloatArray]:
 # ------------------------------------------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class _Lut:
-    """Refinement lookup of map A and the subsampled wall points of map B."""
+    """Refinement tables of both maps and subsampled wall points of both: the score of a
+    pose counts B's walls in A's table and A's walls in B's table (one map's walls in the
+    other's clear free space are penalised in either direction)."""
 
-    lut: NDArray[np.float32]
-    xs: FloatArray
+    lut: NDArray[np.float32]  # A's table
+    xs: FloatArray  # B's wall points
     ys: FloatArray
     cx: float
     cy: float
+    lut_b: NDArray[np.float32]
+    xa: FloatArray  # A's wall points
+    ya: FloatArray
 
     @staticmethod
-    def of(lut: NDArray[np.float32], pts: FloatArray, centre: FloatArray) -> _Lut:
+    def of(
+        lut: NDArray[np.float32],
+        pts: FloatArray,
+        centre: FloatArray,
+        lut_b: NDArray[np.float32] | None = None,
+        pts_a: FloatArray | None = None,
+    ) -> _Lut:
+        if lut_b is None or pts_a is None:
+            lut_b, pts_a = np.zeros((1, 1), np.float32), np.zeros((0, 2))
         return _Lut(
             lut,
             np.ascontiguousarray(pts[:, 0]),
             np.ascontiguousarray(pts[:, 1]),
             float(centre[0]),
             float(centre[1]),
+            lut_b,
+            np.ascontiguousarray(pts_a[:, 0]),
+            np.ascontiguousarray(pts_a[:, 1]),
         )
 
     def score(self, thetas: FloatArray, txs: FloatArray, tys: FloatArray) -> FloatArray:
-        return _score_poses(self.lut, self.xs, self.ys, self.cx, self.cy, thetas, txs, tys)
+        fwd = _score_poses(self.lut, self.xs, self.ys, self.cx, self.cy, thetas, txs, tys)
+        return fwd + _score_inverse(
+            self.lut_b, self.xa, self.ya, self.cx, self.cy, thetas, txs, tys
+        )
 
 
 def _refine_lut(pa: Prepared) -> NDArray[np.float32]:
     near = np.clip(1.0 - pa.dt / np.float32(SCORE_DIST + 1.0), 0.0, 1.0).astype(np.float32)
     clear = (pa.cls == C_FREE) & (pa.dt > CLEAR_DIST)
-    near[clear] = -CONTRA_PENALTY
+    near[clear] = -REFINE_PENALTY
     return near
 
 
@@ -602,17 +698,18 @@ def _translation_peaks(
     return out
 
 
-def _refine(
+def refine_reference(
     lut: _Lut, theta: float, t: FloatArray, *, step: float, dtheta: float, min_step: float = 0.5
 ) -> tuple[float, float, FloatArray]:
     """Pattern search on (theta, tx, ty): 3 x 3 x 3 neighbourhoods, halving the steps when
-    no neighbour improves. Returns (score, theta, t)."""
+    no neighbour improves (at most PATTERN_MOVES moves per step). Returns (score, theta, t).
+    Slow version of :func:`_refine`."""
     offs = np.array([-1.0, 0.0, 1.0])
     gt, gx, gy = (a.ravel() for a in np.meshgrid(offs, offs, offs, indexing="ij"))
     best = float(lut.score(np.array([theta]), np.array([t[0]]), np.array([t[1]]))[0])
     tx, ty = float(t[0]), float(t[1])
     while step >= min_step:
-        for _ in range(6):
+        for _ in range(PATTERN_MOVES):
             scores = lut.score(theta + gt * dtheta, tx + gx * step, ty + gy * step)
             k = int(np.argmax(scores))
             if scores[k] <= best + 1e-9:
@@ -622,6 +719,85 @@ def _refine(
         step /= 2.0
         dtheta /= 2.0
     return best, theta, np.array([tx, ty])
+
+
+@numba.njit(cache=True)
+def _pattern_kernel(
+    lut: NDArray[np.float32],
+    xs: FloatArray,
+    ys: FloatArray,
+    cx: float,
+    cy: float,
+    lut_b: NDArray[np.float32],
+    xa: FloatArray,
+    ya: FloatArray,
+    theta: float,
+    tx: float,
+    ty: float,
+    step: float,
+    dtheta: float,
+    min_step: float,
+    moves: int,
+) -> tuple[float, float, float, float]:
+    gt = np.empty(27)
+    gx = np.empty(27)
+    gy = np.empty(27)
+    k = 0
+    for i in range(3):
+        for j in range(3):
+            for m in range(3):
+                gt[k] = i - 1.0
+                gx[k] = j - 1.0
+                gy[k] = m - 1.0
+                k += 1
+    one = np.empty(1)
+    one[0] = theta
+    onex = np.empty(1)
+    onex[0] = tx
+    oney = np.empty(1)
+    oney[0] = ty
+    best = (
+        _score_poses(lut, xs, ys, cx, cy, one, onex, oney)[0]
+        + _score_inverse(lut_b, xa, ya, cx, cy, one, onex, oney)[0]
+    )
+    while step >= min_step:
+        for _ in range(moves):
+            pt, px, py = theta + gt * dtheta, tx + gx * step, ty + gy * step
+            scores = _score_poses(lut, xs, ys, cx, cy, pt, px, py) + _score_inverse(
+                lut_b, xa, ya, cx, cy, pt, px, py
+            )
+            k = int(np.argmax(scores))
+            if scores[k] <= best + 1e-9:
+                break
+            best = scores[k]
+            theta, tx, ty = theta + gt[k] * dtheta, tx + gx[k] * step, ty + gy[k] * step
+        step /= 2.0
+        dtheta /= 2.0
+    return best, theta, tx, ty
+
+
+def _refine(
+    lut: _Lut, theta: float, t: FloatArray, *, step: float, dtheta: float, min_step: float = 0.5
+) -> tuple[float, float, FloatArray]:
+    """Fast :func:`refine_reference` (the same search, compiled)."""
+    best, th, tx, ty = _pattern_kernel(
+        lut.lut,
+        lut.xs,
+        lut.ys,
+        lut.cx,
+        lut.cy,
+        lut.lut_b,
+        lut.xa,
+        lut.ya,
+        float(theta),
+        float(t[0]),
+        float(t[1]),
+        float(step),
+        float(dtheta),
+        float(min_step),
+        PATTERN_MOVES,
+    )
+    return float(best), float(th), np.array([tx, ty])
 
 
 @dataclass(frozen=True, slots=True)
@@ -648,44 +824,30 @@ def evaluate(
     om = _cross_counts(
         pa.cls, pa.dt, pts[:, 0], pts[:, 1], cls_pts, c, s, m.x, m.y, MATCH_DIST, CLEAR_DIST
     )
-    wb = _cross_counts(
-        pa.cls,
-        pa.dt,
-        pb.walls[:, 0],
-        pb.walls[:, 1],
-        np.full(pb.walls.shape[0], C_OCC, np.uint8),
-        c,
-        s,
-        m.x,
-        m.y,
-        MATCH_DIST,
-        CLEAR_DIST,
+    wb = (
+        _cross_counts(
+            pa.cls, pa.dt, pb.wx, pb.wy, pb.wcls, c, s, m.x, m.y, MATCH_DIST, CLEAR_DIST
+        ).astype(np.float64)
+        * pb.wweight
     )
     inv = invert(m)
     ci, si = math.cos(inv.theta), math.sin(inv.theta)
-    wa = _cross_counts(
-        pb.cls,
-        pb.dt,
-        pa.walls[:, 0],
-        pa.walls[:, 1],
-        np.full(pa.walls.shape[0], C_OCC, np.uint8),
-        ci,
-        si,
-        inv.x,
-        inv.y,
-        MATCH_DIST,
-        CLEAR_DIST,
+    wa = (
+        _cross_counts(
+            pb.cls, pb.dt, pa.wx, pa.wy, pa.wcls, ci, si, inv.x, inv.y, MATCH_DIST, CLEAR_DIST
+        ).astype(np.float64)
+        * pa.wweight
     )
     agr, dis = int(om[1]), int(om[2])
     omega = agr / (agr + dis) if agr + dis > 0 else 0.0
-    walls_overlap = int(wb[3] + wa[3])
-    matched = int(wb[4] + wa[4])
-    contra = int(wb[5] + wa[5])
+    walls_overlap = float(wb[3] + wa[3])
+    matched = float(wb[4] + wa[4])
+    contra = float(wb[5] + wa[5])
     smaller = 2 * min(pa.walls.shape[0], pb.walls.shape[0])
     return Hypothesis(
         transform=cells_to_world(m, pa, pb),
         acceptance=float(omega),
-        score=float((matched - CONTRA_PENALTY * contra) / smaller),
+        score=float(omega**OMEGA_POWER * (matched - CONTRA_PENALTY * contra) / smaller),
         overlap=int(om[0]) * weight,
         wall_agreement=matched / walls_overlap if walls_overlap else 0.0,
         contradiction=contra / walls_overlap if walls_overlap else 0.0,
@@ -818,7 +980,8 @@ def merge_pair(
     # 1. rotations from the Hough spectra
     angles = hough.spectrum_angles(math.radians(theta_res_deg))
     cc = hough.spectrum_correlation(
-        hough.hough_spectrum(pa.walls, angles), hough.hough_spectrum(pb.walls, angles)
+        hough.hough_spectrum(_subsample(pa.walls, SPECTRUM_POINTS), angles),
+        hough.hough_spectrum(_subsample(pb.walls, SPECTRUM_POINTS), angles),
     )
     psis = hough.rotation_peaks(cc, angles, hypotheses)
     eps = math.radians(epsilon_deg)
@@ -861,8 +1024,15 @@ def merge_pair(
     # 3. refinement, coarse to fine: every candidate with few wall points down to one-cell
     # steps, then the distinct best with more points down to half a cell.
     table = _refine_lut(pa)
-    lut_few = _Lut.of(table, _subsample(pb.walls, COARSE_REFINE_POINTS), centre)
-    lut_many = _Lut.of(table, pts_b, centre)
+    table_b = _refine_lut(pb)
+    lut_few = _Lut.of(
+        table,
+        _subsample(pb.walls, COARSE_REFINE_POINTS),
+        centre,
+        table_b,
+        _subsample(pa.walls, COARSE_REFINE_POINTS),
+    )
+    lut_many = _Lut.of(table, pts_b, centre, table_b, _subsample(pa.walls, REFINE_POINTS))
     r2 = float(((pb.walls - centre) ** 2).sum(axis=1).mean())
     dtheta = math.radians(theta_res_deg) / 2.0
     starts: list[tuple[float, FloatArray, HypothesisSource, float, float]] = [
@@ -885,15 +1055,21 @@ def merge_pair(
         cands.append(_Candidate(fine, th, tt, source))
     cands.sort(key=lambda c: -c.fine)
     distinct: list[_Candidate] = []
-    limit = 2 * len(psis) + len(hints) + 4
+    limit = hypotheses + len(hints) + 4
+    kept_t = np.zeros((len(cands), 2))
+    kept_th = np.zeros(len(cands))
     for cand in cands:
-        same = next((k for k, d in enumerate(distinct) if _centre_rms(cand, d, r2) <= 2.0), None)
-        if same is None:
-            if len(distinct) < limit:
+        n = len(distinct)
+        d2 = ((kept_t[:n] - cand.t) ** 2).sum(axis=1)
+        d2 += 2.0 * (1.0 - np.cos(kept_th[:n] - cand.theta)) * r2  # see _centre_rms
+        hits = np.flatnonzero(d2 <= 4.0)
+        if hits.size == 0:
+            if n < limit:
                 distinct.append(cand)
+                kept_t[n], kept_th[n] = cand.t, cand.theta
         elif cand.source is not HypothesisSource.HOUGH:
             # a rendezvous candidate converged to this alignment: say so
-            distinct[same] = replace(distinct[same], source=cand.source)
+            distinct[hits[0]] = replace(distinct[hits[0]], source=cand.source)
     for k in range(min(FINE_REFINE, len(distinct))):
         d = distinct[k]
         fine, th, tt = _refine(lut_many, d.theta, d.t, step=1.0, dtheta=dtheta / 2.0)

@@ -279,3 +279,29 @@ def test_real_warehouse_pair_merges_confidently() -> None:
     # a pose 3 cells off scores clearly worse than the answer
     off = merge.evaluate_transform(a, b, compose(r.transform, Pose2D(0.15, 0.0, 0.0)))
     assert off.score < r.score - 0.2
+
+
+def test_inverse_score_and_pattern_search_match_references(world: OccupancyGrid) -> None:
+    a, b, _ = pair(world, 25.0)
+    pa, pb = merge.prepare(a, 0.05), merge.prepare(b, 0.05)
+    lut_b = merge._refine_lut(pb)
+    pts_a = pa.walls[::9]
+    poses = np.array([[0.1, 40.0, 30.0], [-0.4, 200.0, 150.0], [2.0, -10.0, 5.0]])
+    fast = merge._score_inverse(
+        lut_b,
+        np.ascontiguousarray(pts_a[:, 0]),
+        np.ascontiguousarray(pts_a[:, 1]),
+        float(pb.centre[0]),
+        float(pb.centre[1]),
+        poses[:, 0],
+        poses[:, 1],
+        poses[:, 2],
+    )
+    slow = merge.score_inverse_reference(lut_b, pts_a, pb.centre, poses)
+    np.testing.assert_allclose(fast, slow, rtol=1e-5)
+    lut = merge._Lut.of(merge._refine_lut(pa), pb.walls[::5], pb.centre, lut_b, pts_a)
+    start = np.array([150.0, 120.0])
+    got = merge._refine(lut, 0.4, start, step=4.0, dtheta=0.01)
+    want = merge.refine_reference(lut, 0.4, start, step=4.0, dtheta=0.01)
+    assert got[0] == pytest.approx(want[0]) and got[1] == pytest.approx(want[1])
+    np.testing.assert_allclose(got[2], want[2])
