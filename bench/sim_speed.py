@@ -8,6 +8,10 @@ Target (issue 4): 2 robots, 360-beam LIDAR at 10 Hz on ../shared/maps/seed_meeti
 - ``run``: the whole ``sim.run`` loop (adds the wander controllers, tick records and the
   JSON Lines log; scans are not logged, ``--scans`` logs every scan too).
 
+Both are given in CPU time (``time.process_time``: what the simulation itself costs, not
+counting time the process waits for a core on a shared machine) and, for ``run``, also in
+wall-clock time (what ``simulate`` reports).
+
 Run from the repository root (keep it short on a shared machine)::
 
     nice python bench/sim_speed.py --duration 60
@@ -56,17 +60,17 @@ def core_breakdown(s: scenario.Scenario) -> dict[str, float]:
     n = len(state.names)
     commands = [(0.4, 0.3)] * n
     for step in range(1, s.ticks + 1):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         before = [r.pose for r in state.world.robots]
         state.world.step(commands, s.dt)
         poses = state.world.poses()
-        t1 = time.perf_counter()
+        t1 = time.process_time()
         for i, odom in enumerate(state.odoms):
             odom.update(before[i], state.world.robots[i].pose)
-        t2 = time.perf_counter()
+        t2 = time.process_time()
         truth = state.lidar.true_ranges(poses, state.radii)
         scan = state.lidar.measure(truth, rng)
-        t3 = time.perf_counter()
+        t3 = time.process_time()
         own = [o.pose for o in state.odoms]
         detect_step(
             step * s.dt,
@@ -81,7 +85,7 @@ def core_breakdown(s: scenario.Scenario) -> dict[str, float]:
             state.detector,
             rng,
         )
-        t4 = time.perf_counter()
+        t4 = time.process_time()
         parts["physics"] += t1 - t0
         parts["odometry"] += t2 - t1
         parts["lidar"] += t3 - t2
@@ -102,10 +106,13 @@ def main() -> int:
         return 1
     counts = [int(c) for c in args.robots.split(",")]
     sim.run(make(2, 1.0, 1), tempfile.mkdtemp(), overwrite=True)  # compile numba kernels
-    print(f"seed_meeting, 360 beams at 10 Hz, dt 0.1 s, {args.duration:g} s simulated")
     print(
-        f"{'robots':>6} {'core x':>8} {'run x':>8} {'ms/tick':>8}  core split "
-        "(physics / odometry / lidar / detect, % of core)"
+        f"seed_meeting, 360 beams at 10 Hz, dt 0.1 s, {args.duration:g} s simulated; "
+        "real-time factors (x) and CPU ms per tick"
+    )
+    print(
+        f"{'robots':>6} {'core cpu':>9} {'run cpu':>8} {'run wall':>9} {'ms/tick':>8}  "
+        "core split: physics / odometry / lidar / detect (%)"
     )
     for n in counts:
         s = make(n, args.duration, 1 if args.scans else 10**9)
@@ -115,8 +122,9 @@ def main() -> int:
             result = sim.run(s, Path(tmp) / "run")
         split = " / ".join(f"{100 * parts[k] / core:.0f}" for k in parts)
         print(
-            f"{n:>6} {1 / core:>8.0f} {result.real_time_factor:>8.0f} "
-            f"{1000 * result.wall_s / result.ticks:>8.3f}  {split}"
+            f"{n:>6} {1 / core:>9.0f} {result.t_end / result.cpu_s:>8.0f} "
+            f"{result.real_time_factor:>9.0f} {1000 * result.cpu_s / result.ticks:>8.3f}  "
+            f"{split}"
         )
     return 0
 

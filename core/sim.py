@@ -320,7 +320,8 @@ class RobotMetrics:
 
 @dataclass(frozen=True, slots=True)
 class RunResult:
-    """What :func:`run` did. ``wall_s`` is the loop's wall-clock time (not in the log)."""
+    """What :func:`run` did. ``wall_s`` and ``cpu_s`` are the loop's wall-clock and process
+    CPU times (not in the log)."""
 
     run_dir: Path
     ticks: int
@@ -329,6 +330,7 @@ class RunResult:
     detections: tuple[Detection, ...]
     robots: dict[str, RobotMetrics]
     wall_s: float
+    cpu_s: float = 0.0
     maps: tuple[Path, ...] = field(default_factory=tuple)
 
     @property
@@ -346,6 +348,7 @@ class RunResult:
             "robots": {n: m.to_json() for n, m in self.robots.items()},
             "maps": [p.name for p in self.maps],
             "wall_s": round(self.wall_s, 3),
+            "cpu_s": round(self.cpu_s, 3),
             "real_time_factor": round(self.real_time_factor, 1),
         }
 
@@ -591,7 +594,7 @@ def run(
     written, committed = -1, 0  # last tick written to the log; detections it holds
     interrupted = False
     failure: BaseException | None = None
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     with runlog.LogWriter(
         run_dir / LOG_NAME, _header(scenario, state.info, state.starts), overwrite=True
     ) as writer:
@@ -647,7 +650,7 @@ def run(
                 }
             ]
         )
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     if failure is None:
         state.write_maps(run_dir)
     result = RunResult(
@@ -658,6 +661,7 @@ def run(
         detections=tuple(state.detections),
         robots=state.metrics(),
         wall_s=wall,
+        cpu_s=cpu,
         maps=tuple(state.maps_written),
     )
     mapio.write_bytes_atomic(

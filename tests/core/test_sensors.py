@@ -6,10 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from collabslam import sensors, world
 from collabslam.geometry import Pose2D, relative, wrap_angle
 from collabslam.grid import OccupancyGrid
+from collabslam.raycast import cast_rays_many
 from collabslam.scenario import LidarConfig, OdometryNoise
 
 RES = 0.05
@@ -72,6 +75,56 @@ def test_mount_offset_moves_the_sensor_ahead() -> None:
     cfg = LidarConfig(beams=3, fov_deg=180, max_range=10.0, range_std=0.0, mount_x=0.135)
     r = sensors.Lidar(cfg, info).true_ranges(np.array([[2.0, 2.0, 0.0]]), np.array([0.2]))[0]
     assert r == pytest.approx([2.0, 2.0 - 0.135, 2.0])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_sphere_traced_walls_match_the_plain_traversal(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((60, 80)) < rng.uniform(0.0, 0.05)
+    blocked[20:40, 30:33] = True  # a thick wall and open space around it
+    origin = Pose2D(-1.0, 0.5, float(rng.uniform(-0.5, 0.5)))
+    free = np.argwhere(~blocked)
+    cells = free[rng.integers(len(free), size=6)].astype(float) + rng.uniform(0, 1, (6, 2))
+    c, s_ = math.cos(origin.theta), math.sin(origin.theta)
+    gx, gy = cells[:, 1] * RES, cells[:, 0] * RES
+    poses = np.c_[
+        origin.x + c * gx - s_ * gy, origin.y + s_ * gx + c * gy, rng.uniform(-math.pi, math.pi, 6)
+    ]
+    angles = LidarConfig(beams=120, fov_deg=360).angles()
+    max_range = float(rng.uniform(0.5, 6.0))
+    fast = sensors.cast_walls(
+        blocked, sensors.free_radius(blocked), RES, origin, poses, angles, max_range
+    )
+    plain = cast_rays_many(blocked, RES, origin, poses, angles, max_range, outside_blocked=True)
+    assert np.array_equal(np.isinf(fast), np.isinf(plain))
+    finite = np.isfinite(plain)
+    assert np.abs(fast[finite] - plain[finite]).max(initial=0.0) < 1e-9
+
+
+def test_sphere_traced_walls_match_on_seed_meeting() -> None:
+    from pathlib import Path
+
+    from collabslam import mapio
+
+    path = Path("../shared/maps/seed_meeting.yaml")
+    if not path.exists():
+        pytest.skip("../shared/maps/seed_meeting.yaml is not available")
+    info = world.map_info(mapio.read(path))
+    rng = np.random.default_rng(0)
+    free = np.argwhere(~info.blocked)
+    xy = info.grid.cell_to_world(free[rng.integers(len(free), size=40)])
+    poses = np.c_[xy, rng.uniform(-math.pi, math.pi, 40)]
+    angles = LidarConfig(beams=360, fov_deg=360).angles()
+    g = info.grid
+    fast = sensors.cast_walls(
+        info.blocked, sensors.free_radius(info.blocked), g.resolution, g.origin, poses, angles, 5.6
+    )
+    plain = cast_rays_many(
+        info.blocked, g.resolution, g.origin, poses, angles, 5.6, outside_blocked=True
+    )
+    assert np.array_equal(np.isinf(fast), np.isinf(plain))
+    assert np.abs(fast[np.isfinite(plain)] - plain[np.isfinite(plain)]).max() < 1e-9
 
 
 def test_disc_kernel_matches_the_reference() -> None:
