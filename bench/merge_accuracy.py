@@ -80,9 +80,11 @@ def _evidence(r: merge.PairResult) -> dict[str, Any]:
     }
 
 
-def run_case(case: evaluation.MergeCase, method: str) -> Outcome:
+def run_case(
+    case: evaluation.MergeCase, method: str, options: dict[str, float] | None = None
+) -> Outcome:
     if method == "hough":
-        r = merge.merge_pair(case.a, case.b)
+        r = merge.merge_pair(case.a, case.b, **(options or {}))
     else:
         r = merge_features.merge_pair_features(case.a, case.b)
     err = evaluation.rms_error(case.b, r.transform, case.transform)
@@ -279,6 +281,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--figure", type=Path, default=Path("docs/figures/merge_eval_confidence.png"))
     ap.add_argument("--no-figure", action="store_true")
     ap.add_argument(
+        "--hough-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword for merge.merge_pair, e.g. hypotheses=20 (repeatable)",
+    )
+    ap.add_argument(
         "--pair-figure",
         type=Path,
         metavar="PNG",
@@ -292,6 +301,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     xy, th = (float(v) for v in args.noise.split(","))
+    hough_options: dict[str, float] = {}
+    for item in args.hough_option:
+        key, _, value = item.partition("=")
+        hough_options[key] = int(value) if value.lstrip("-").isdigit() else float(value)
     noise = evaluation.MapperNoise(xy, math.radians(th))
     worlds = [w for w in args.worlds.split(",") if w]
     methods = [m for m in args.methods.split(",") if m]
@@ -318,14 +331,17 @@ def main(argv: list[str] | None = None) -> int:
                 case = evaluation.make_pair(world, overlap=o, rng=rng, name=name, noise=noise)
                 gen_times.append(time.perf_counter() - t0)
                 for m in methods:
-                    outs.append(run_case(case, m))
+                    outs.append(run_case(case, m, hough_options))
             done = [x for x in outs if x.world == name and x.target == o]
             line = " ".join(
                 f"{m} {sum(x.success for x in done if x.method == m)}/{cases}" for m in methods
             )
             print(f"{name:24} overlap {o:.0%}: {line}", file=sys.stderr, flush=True)
     digest = hashlib.sha1(Path(merge.__file__).read_bytes()).hexdigest()[:10]
-    print(f"mapper noise: {xy} m, {th} deg per scan (std); merge.py sha1 {digest}")
+    print(
+        f"mapper noise: {xy} m, {th} deg per scan (std); merge.py sha1 {digest}; "
+        f"merge_pair options {hough_options or 'default'}"
+    )
     print(
         f"{len(outs) // max(1, len(methods))} cases; generation median "
         f"{statistics.median(gen_times):.2f} s/case (machine shared with other jobs)"
