@@ -10,8 +10,8 @@ SLAM mapper draws it, not resampled from the world raster.
 
 Two robots' paths are consecutive stretches of one random tour through the world's free
 space (geodesic legs between random goals on a coarse clearance grid, like an exploring
-robot's), so their *overlap* is set by how much of the tour they share (found by
-bisection). Overlap is defined as
+robot's), so their *overlap* is set by how much of the tour they share (a few shifts are
+probed, then bisected). Overlap is defined as
 
     overlap = |known(A) ∩ known(B)| / min(|known(A)|, |known(B)|)
 
@@ -238,9 +238,9 @@ def _backtrack(dist: NDArray[np.int32], goal: tuple[int, int]) -> NDArray[np.int
 
 
 def default_path_length(world: OccupancyGrid, nav: BoolGrid) -> float:
-    """Per-robot path length in metres: the navigable area (m^2) divided by 12 m,
-    clipped to [10, 50] m, so each robot sees a good part of
-    the world but far from all of it."""
+    """Per-robot path length in metres: the navigable area (m^2) divided by 12 m, clipped
+    to [10, 50] m, so each robot sees a good part of the world but far from all of it (with
+    a 5.6 m LIDAR this leaves room for 30 % overlap in every world of the bench)."""
     area = float(nav.sum()) * world.resolution**2
     return float(np.clip(area / 12.0, 10.0, 50.0))
 

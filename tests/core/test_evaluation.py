@@ -187,3 +187,33 @@ def test_iter_cases_seeds_each_case_independently() -> None:
     assert not np.array_equal(two[0].path_a, two[1].path_a)
     other = ev.case_rng(0, "other", 0.5, 0).random()
     assert other != ev.case_rng(0, "room", 0.5, 0).random()
+
+
+def wavefront_reference(nav: np.ndarray, start: tuple[int, int]) -> np.ndarray:
+    """Slow, obvious 8-connected BFS with a queue."""
+    from collections import deque
+
+    dist = np.full(nav.shape, -1, np.int32)
+    dist[start] = 0
+    queue = deque([start])
+    while queue:
+        r, c = queue.popleft()
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                inside = 0 <= rr < nav.shape[0] and 0 <= cc < nav.shape[1]
+                if inside and nav[rr, cc] and dist[rr, cc] < 0:
+                    dist[rr, cc] = dist[r, c] + 1
+                    queue.append((rr, cc))
+    return dist
+
+
+def test_wavefront_matches_plain_bfs() -> None:
+    rng = np.random.default_rng(4)
+    nav = rng.random((40, 50)) > 0.35
+    nav[5, 7] = True
+    fast = ev._wavefront(nav, (5, 7))
+    assert np.array_equal(fast, wavefront_reference(nav, (5, 7)))
+    path = ev._backtrack(fast, tuple(np.argwhere(fast == fast.max())[0]))
+    assert tuple(path[0]) == (5, 7) and nav[path[:, 0], path[:, 1]].all()
+    assert (np.abs(np.diff(path, axis=0)).max(axis=1) == 1).all()  # 8-connected steps
