@@ -120,48 +120,130 @@ def _pct(k: int, n: int) -> str:
     return f"{100.0 * k / n:5.1f}%" if n else "    -"
 
 
-def print_tables(outs: list[Outcome]) -> bool:
-    """Print the tables; True when the Hough method meets every target."""
-    ok = True
-    print("\nper method and target overlap (success: RMS <= 3 cells)")
-    print(
-        f"{'method':9} {'overlap':>7} {'n':>4} {'meas.ovl':>8} {'success':>8} {'target':>7}"
-        f" {'confident':>9} {'conf+wrong':>10} {'succ|conf':>9} {'t median':>9} {'t p90':>7}"
+def _outcome(c: dict[str, Any]) -> Outcome:
+    """An Outcome back from a --dump case."""
+    keys = (
+        "acceptance",
+        "overlap_cells",
+        "wall_agreement",
+        "contradiction",
+        "margin",
+        "score",
+        "reasons",
     )
+    return Outcome(
+        method=c["method"],
+        world=c["world"],
+        target=c["target_overlap"],
+        overlap=c["overlap"],
+        error=c["error_cells"],
+        success=c["success"],
+        confident=c["confident"],
+        time_s=c["time_s"],
+        true=c.get("true", {}),
+        evidence={k: c[k] for k in keys},
+        hypotheses=c["hypotheses"],
+    )
+
+
+def _row(sel: list[Outcome]) -> dict[str, Any]:
+    n = len(sel)
+    conf = [x for x in sel if x.confident]
+    times = sorted(x.time_s for x in sel)
+    return {
+        "n": n,
+        "overlap": statistics.mean(x.overlap for x in sel),
+        "success": sum(x.success for x in sel),
+        "confident": len(conf),
+        "wrong": sum(not x.success for x in conf),
+        "right_conf": sum(x.success for x in conf),
+        "t50": statistics.median(times),
+        "t90": times[min(n - 1, int(math.ceil(0.9 * n)) - 1)],
+    }
+
+
+def tables(outs: list[Outcome], *, markdown: bool = False) -> tuple[str, bool]:
+    """The result tables as text (or Markdown); True when the Hough method meets every
+    target (success per overlap, and confident-but-wrong <= 1 % per overlap)."""
+    ok = True
+    head = [
+        "method",
+        "overlap",
+        "n",
+        "meas. overlap",
+        "success",
+        "target",
+        "confident",
+        "confident-but-wrong",
+        "success if confident",
+        "t median",
+        "t p90",
+    ]
+    rows: list[list[str]] = []
     for method in METHODS:
-        for o in OVERLAPS:
-            sel = [x for x in outs if x.method == method and x.target == o]
+        groups = [
+            (f"{o:.0%}", [x for x in outs if x.method == method and x.target == o])
+            for o in OVERLAPS
+        ]
+        groups.append(("all", [x for x in outs if x.method == method]))
+        for label, sel in groups:
             if not sel:
                 continue
-            n = len(sel)
-            succ = sum(x.success for x in sel)
-            conf = [x for x in sel if x.confident]
-            wrong = sum(1 for x in conf if not x.success)
-            times = sorted(x.time_s for x in sel)
-            p90 = times[min(n - 1, int(math.ceil(0.9 * n)) - 1)]
-            print(
-                f"{method:9} {o:7.0%} {n:4d} {statistics.mean(x.overlap for x in sel):8.2f}"
-                f" {_pct(succ, n):>8} {TARGETS[o]:7.0%} {_pct(len(conf), n):>9}"
-                f" {_pct(wrong, n):>10} {_pct(sum(x.success for x in conf), len(conf)):>9}"
-                f" {statistics.median(times):8.3f}s {p90:6.3f}s"
+            r = _row(sel)
+            target = TARGETS.get(float(label[:-1]) / 100, 0.0) if label != "all" else 0.0
+            rows.append(
+                [
+                    method,
+                    label,
+                    str(r["n"]),
+                    f"{r['overlap']:.2f}",
+                    _pct(r["success"], r["n"]),
+                    f"{target:.0%}" if target else "",
+                    _pct(r["confident"], r["n"]),
+                    _pct(r["wrong"], r["n"]),
+                    _pct(r["right_conf"], r["confident"]),
+                    f"{r['t50']:.3f} s",
+                    f"{r['t90']:.3f} s",
+                ]
             )
-            if method == "hough":
-                ok &= succ / n >= TARGETS[o] and wrong / n <= MAX_CONFIDENT_WRONG
-    print("\nper world (all overlaps): success / confident / confident-but-wrong")
+            if method == "hough" and label != "all":
+                ok &= r["success"] / r["n"] >= target
+                ok &= r["wrong"] / r["n"] <= MAX_CONFIDENT_WRONG
     worlds = sorted({x.world for x in outs})
-    print(f"{'world':24} " + " ".join(f"{m:>26}" for m in METHODS))
+    whead = ["world"] + [f"{m}: success / confident / conf.-wrong" for m in METHODS]
+    wrows = []
     for w in worlds:
-        cells = []
+        cells = [w]
         for method in METHODS:
             sel = [x for x in outs if x.method == method and x.world == w]
-            n = len(sel)
-            conf = [x for x in sel if x.confident]
+            if not sel:
+                cells.append("")
+                continue
+            r = _row(sel)
             cells.append(
-                f"{_pct(sum(x.success for x in sel), n)} {_pct(len(conf), n)}"
-                f" {_pct(sum(not x.success for x in conf), n)}"
+                f"{_pct(r['success'], r['n'])} / {_pct(r['confident'], r['n'])} / "
+                f"{_pct(r['wrong'], r['n'])}"
             )
-        print(f"{w:24} " + " ".join(f"{c:>26}" for c in cells))
-    return ok
+        wrows.append(cells)
+    out = []
+    for title, hd, body in (
+        ("per method and target overlap (success: RMS <= 3 cells)", head, rows),
+        ("per world, all overlaps", whead, wrows),
+    ):
+        if markdown:
+            out.append(f"**{title}**\n")
+            out.append("| " + " | ".join(hd) + " |")
+            out.append("|" + "---|" * len(hd))
+            out.extend("| " + " | ".join(c.strip() for c in r) + " |" for r in body)
+        else:
+            widths = [max(len(hd[i]), *(len(r[i]) for r in body)) for i in range(len(hd))]
+            out.append(f"\n{title}")
+            out.append("  ".join(h.rjust(wd) for h, wd in zip(hd, widths, strict=True)))
+            out.extend(
+                "  ".join(c.rjust(wd) for c, wd in zip(r, widths, strict=True)) for r in body
+            )
+        out.append("")
+    return "\n".join(out), ok
 
 
 def plot(outs: list[Outcome], path: Path) -> None:
@@ -280,6 +362,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dump", type=Path, help="write per-case evidence JSON here")
     ap.add_argument("--figure", type=Path, default=Path("docs/figures/merge_eval_confidence.png"))
     ap.add_argument("--no-figure", action="store_true")
+    ap.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
+    ap.add_argument(
+        "--from-dump",
+        type=Path,
+        metavar="JSON",
+        help="re-print tables and figure from an earlier --dump, run nothing",
+    )
     ap.add_argument(
         "--hough-option",
         action="append",
@@ -311,6 +400,14 @@ def main(argv: list[str] | None = None) -> int:
     cases = args.cases
     if args.quick:
         worlds, cases = worlds[:2], 1
+    if args.from_dump:
+        outs = [_outcome(c) for c in json.loads(args.from_dump.read_text())["cases"]]
+        text, ok = tables(outs, markdown=args.markdown)
+        print(text)
+        if not args.no_figure:
+            plot(outs, args.figure)
+            print(f"figure: {args.figure}")
+        return 0
     if not args.maps.is_dir():
         print(f"maps folder {args.maps} not found", file=sys.stderr)
         return 1
@@ -346,7 +443,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(outs) // max(1, len(methods))} cases; generation median "
         f"{statistics.median(gen_times):.2f} s/case (machine shared with other jobs)"
     )
-    ok = print_tables(outs)
+    text, ok = tables(outs, markdown=args.markdown)
+    print(text)
     if args.dump:
         doc = {
             "format": "collabslam-merge-eval",
