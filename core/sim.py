@@ -236,7 +236,12 @@ class WanderController:
         return self.speed * slow, max(-1.0, min(1.0, steer)) * self.turn_rate
 
 
-CONTROLLERS: dict[str, ControllerFactory] = {"wander": WanderController.from_context}
+#: Controllers by name: a factory, or the import path of one (imported on first use, so a
+#: built-in name costs nothing until a scenario asks for it).
+CONTROLLERS: dict[str, ControllerFactory | str] = {
+    "wander": WanderController.from_context,
+    "explore": "collabslam.exploration:from_context",  # Algorithm 3 (core/exploration.py)
+}
 
 
 def _default_slam(ctx: SlamContext) -> SlamLike:
@@ -260,7 +265,7 @@ def _default_slam(ctx: SlamContext) -> SlamLike:
     return slam_type(config)
 
 
-SLAM_BACKENDS: dict[str, SlamFactory] = {"default": _default_slam}
+SLAM_BACKENDS: dict[str, SlamFactory | str] = {"default": _default_slam}
 
 
 def register_controller(name: str, factory: ControllerFactory) -> None:
@@ -277,15 +282,16 @@ def resolve_factory(
     kind: str, config: PluginConfig, registry: Mapping[str, Any], source: Path | None
 ) -> Any:
     """A factory by registry name, or by ``"module:attribute"`` import path."""
-    if config.type in registry:
-        return registry[config.type]
-    if ":" in config.type:
-        module_name, _, attr = config.type.partition(":")
+    target = registry.get(config.type, config.type)
+    if not isinstance(target, str):
+        return target
+    if ":" in target:
+        module_name, _, attr = target.partition(":")
         try:
             return getattr(importlib.import_module(module_name), attr)
         except (ImportError, AttributeError) as exc:
             raise ScenarioError(
-                f"{kind}.type: cannot import {config.type!r} ({exc})", path=source
+                f"{kind}.type: cannot import {target!r} ({exc})", path=source
             ) from None
     raise ScenarioError(
         f"{kind}.type: unknown {kind} {config.type!r}; known: "
