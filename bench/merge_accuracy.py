@@ -362,6 +362,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dump", type=Path, help="write per-case evidence JSON here")
     ap.add_argument("--figure", type=Path, default=Path("docs/figures/merge_eval_confidence.png"))
     ap.add_argument("--no-figure", action="store_true")
+    ap.add_argument(
+        "--resolution-b",
+        type=float,
+        metavar="M",
+        help="draw map B at this resolution (A keeps the world's)",
+    )
     ap.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     ap.add_argument(
         "--from-dump",
@@ -425,7 +431,14 @@ def main(argv: list[str] | None = None) -> int:
             for i in range(cases):
                 rng = evaluation.case_rng(args.seed, name, o, i)
                 t0 = time.perf_counter()
-                case = evaluation.make_pair(world, overlap=o, rng=rng, name=name, noise=noise)
+                case = evaluation.make_pair(
+                    world,
+                    overlap=o,
+                    rng=rng,
+                    name=name,
+                    noise=noise,
+                    resolution_b=args.resolution_b,
+                )
                 gen_times.append(time.perf_counter() - t0)
                 for m in methods:
                     outs.append(run_case(case, m, hough_options))

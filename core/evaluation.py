@@ -484,6 +484,7 @@ def make_pair(
     lidar: LidarConfig = LidarConfig(),
     paths: PathConfig = PathConfig(),
     noise: MapperNoise | None = None,
+    resolution_b: float | None = None,
     attempts: int = 4,
 ) -> MergeCase:
     """Two robots' partial maps of ``world`` with about ``overlap`` shared known area.
@@ -498,7 +499,8 @@ def make_pair(
 
     Both maps are expressed in random frames (:func:`random_frame`) with different origins
     and 0-20 cells of random unknown padding, and drawn with the mapper error ``noise``
-    (the overlap is measured on the noise-free scans).
+    (the overlap is measured on the noise-free scans). ``resolution_b`` draws B at another
+    resolution than the world's (robots with different map settings); A keeps the world's.
     """
     if not 0.0 < overlap <= 1.0:
         raise ValueError(f"overlap must be in (0, 1], got {overlap}")
@@ -553,6 +555,7 @@ def make_pair(
         path_b,
         lidar=lidar,
         frame=frame_b,
+        resolution=resolution_b,
         pad_cells=int(rng.integers(0, 21)),
         noise=noise,
         rng=rng,
@@ -604,6 +607,7 @@ def iter_cases(
     lidar: LidarConfig = LidarConfig(),
     paths: PathConfig = PathConfig(),
     noise: MapperNoise | None = None,
+    resolution_b: float | None = None,
 ) -> Iterator[MergeCase]:
     """Every (world, overlap, index) case, world by world, each seeded by :func:`case_rng`.
 
@@ -624,6 +628,7 @@ def iter_cases(
                     lidar=lidar,
                     paths=paths,
                     noise=noise,
+                    resolution_b=resolution_b,
                 )
 
 

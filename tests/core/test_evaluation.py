@@ -217,3 +217,16 @@ def test_wavefront_matches_plain_bfs() -> None:
     path = ev._backtrack(fast, tuple(np.argwhere(fast == fast.max())[0]))
     assert tuple(path[0]) == (5, 7) and nav[path[:, 0], path[:, 1]].all()
     assert (np.abs(np.diff(path, axis=0)).max(axis=1) == 1).all()  # 8-connected steps
+
+
+def test_pair_with_a_coarser_map_b() -> None:
+    world = room(120, 160)
+    paths = ev.PathConfig(clearance=0.25, leg=3.0, length=6.0)
+    case = ev.make_pair(
+        world, overlap=0.6, rng=np.random.default_rng(8), paths=paths, resolution_b=0.1
+    )
+    assert case.a.resolution == world.resolution and case.b.resolution == 0.1
+    walls = apply(case.frame_b, case.b.cell_to_world(np.argwhere(case.b.occupied)))
+    cells = world.world_to_cell(walls)
+    # A 0.1 m cell centre is within one 0.05 m world cell of the wall it was drawn from.
+    assert near(world.occupied, world, cells).mean() > 0.95
