@@ -450,7 +450,8 @@ def main(argv: list[str] | None = None) -> int:
     digest = hashlib.sha1(Path(merge.__file__).read_bytes()).hexdigest()[:10]
     print(
         f"mapper noise: {xy} m, {th} deg per scan (std); merge.py sha1 {digest}; "
-        f"merge_pair options {hough_options or 'default'}"
+        f"merge_pair options {hough_options or 'default'}; "
+        f"B resolution {args.resolution_b or 'as the world'}"
     )
     print(
         f"{len(outs) // max(1, len(methods))} cases; generation median "
