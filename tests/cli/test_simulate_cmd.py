@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from collabslam.cli.app import app
@@ -76,3 +77,44 @@ def test_missing_map_and_missing_out(tmp_path: Path) -> None:
     res = runner.invoke(app, ["simulate", str(bad), "-o", str(tmp_path / "run")])
     assert res.exit_code == 1 and "nowhere.yaml" in res.output
     assert runner.invoke(app, ["simulate", SCENARIO]).exit_code == 2
+
+
+def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) -> None:
+    import shutil
+    import signal
+    import subprocess
+    import time
+
+    exe = shutil.which("collabslam")
+    if exe is None:
+        pytest.skip("the collabslam console script is not installed")
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(
+        Path(SCENARIO)
+        .read_text()
+        .replace("../maps/office.yaml", str(Path("maps/office.yaml").resolve()))
+        .replace("enabled: true", "enabled: false")
+    )
+    out = tmp_path / "run"
+    proc = subprocess.Popen(  # SIGINT must not be ignored in the child (it is for background jobs)
+        [exe, "simulate", str(scenario), "-o", str(out), "--duration", "3600", "-q"],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    log_file = out / "log.jsonl"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (
+        not log_file.exists() or log_file.read_bytes().count(b'"type":"tick"') < 20
+    ):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1 and "interrupted at t =" in err
+    from collabslam import log
+
+    records = list(log.read_records(log_file))  # every line valid
+    assert records[-1]["type"] == "summary" and records[-1]["interrupted"] is True
+    last_tick = [r for r in records if r["type"] == "tick"][-1]
+    assert records[-1]["t"] == last_tick["t"] > 0
+    assert json.loads((out / "metrics.json").read_text())["interrupted"] is True
