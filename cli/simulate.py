@@ -30,6 +30,15 @@ def simulate(
             "--scans-every", help="Log every K-th scan (detect can only use logged scans)."
         ),
     ] = None,
+    unknown_free: Annotated[
+        bool | None,
+        typer.Option(
+            "--unknown-free/--unknown-solid",
+            help="Treat the map's unknown cells as free (as Stage does) or as walls "
+            "(overrides the scenario; default: walls).",
+            show_default=False,
+        ),
+    ] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Run a scenario headless; write RUN_DIR/log.jsonl, detections.json, metrics.json and,
@@ -42,7 +51,9 @@ def simulate(
         loaded = stage.load(scenario_file)
     else:
         loaded = scenario.load(scenario_file)
-    loaded = loaded.with_overrides(duration=duration, seed=seed, scans_every=scans_every)
+    loaded = loaded.with_overrides(
+        duration=duration, seed=seed, scans_every=scans_every, unknown_is_free=unknown_free
+    )
     result = _run(loaded, out, overwrite=overwrite, quiet=quiet)
     if result.interrupted:
         fail(

@@ -235,19 +235,26 @@ class Scenario:
         duration: float | None = None,
         seed: int | None = None,
         scans_every: int | None = None,
+        unknown_is_free: bool | None = None,
     ) -> Scenario:
         """The same scenario with command-line overrides applied (and checked)."""
         out = self
         if duration is not None:
-            if not (math.isfinite(duration) and duration > 0):
-                raise ScenarioError(f"duration: must be > 0 seconds, got {duration}")
+            if not (math.isfinite(duration) and duration >= self.dt):
+                raise ScenarioError(
+                    f"duration: must be at least one time step ({self.dt:g} s), got {duration:g}"
+                )
             out = replace(out, duration=float(duration))
         if seed is not None:
+            if seed < 0:
+                raise ScenarioError(f"seed: must be >= 0, got {seed}")
             out = replace(out, seed=int(seed))
         if scans_every is not None:
             if scans_every < 1:
                 raise ScenarioError(f"scans_every: must be >= 1, got {scans_every}")
             out = replace(out, scans_every=int(scans_every))
+        if unknown_is_free is not None:
+            out = replace(out, unknown_is_free=unknown_is_free)
         return out
 
     def to_json(self) -> dict[str, Any]:

@@ -102,6 +102,11 @@ def test_overrides_are_checked() -> None:
         parse().with_overrides(duration=0.0)
     with pytest.raises(ScenarioError, match="scans_every"):
         parse().with_overrides(scans_every=0)
+    with pytest.raises(ScenarioError, match="at least one time step"):
+        parse().with_overrides(duration=0.01)
+    with pytest.raises(ScenarioError, match="seed"):
+        parse().with_overrides(seed=-1)
+    assert parse().with_overrides(unknown_is_free=True).unknown_is_free
 
 
 def test_load_errors_name_the_file(tmp_path: Path) -> None:
