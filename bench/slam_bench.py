@@ -267,11 +267,13 @@ def bench_sim(duration: float, seed: int) -> None:
     results = {}
     for matching in (True, False):
         slam = Slam(SlamConfig(matching=matching))
-        times = []
+        times = []  # (wall s, process CPU s) of the updates that fused their scan
         for o, r in zip(odom, scans, strict=True):
-            t0 = time.perf_counter()
+            coasted = slam.stats.coasted
+            t0, c0 = time.perf_counter(), time.process_time()
             slam.update(Pose2D(*o), r, angles, max_range=max_range)
-            times.append(time.perf_counter() - t0)
+            if slam.stats.coasted == coasted:
+                times.append((time.perf_counter() - t0, time.process_time() - c0))
         grid = slam.grid()
         omega = acceptance(grid.data, resample_into(world, relative(start, Pose2D()), grid))
         results[matching] = (rmse(slam.trajectory, truth_rel), omega, np.array(times), slam)
@@ -285,11 +287,12 @@ def bench_sim(duration: float, seed: int) -> None:
         f"  map at true start pose: omega SLAM {s_omega:.3f}, odometry only {o_omega:.3f} "
         f"(target >= 0.95)"
     )
+    wall, cpu = s_times[1:, 0] * 1e3, s_times[1:, 1] * 1e3
     print(
-        f"  update cost (matching + mapping, 360 beams): "
-        f"median {np.median(s_times[1:]) * 1e3:.2f} ms, "
-        f"p90 {np.percentile(s_times[1:], 90) * 1e3:.2f} ms (target <= 5 ms); "
-        f"mapping only median {np.median(o_times[1:]) * 1e3:.2f} ms"
+        f"  cost of one fused update (matching + mapping, 360 beams), {len(wall)} updates: "
+        f"median {np.median(wall):.2f} ms wall / {np.median(cpu):.2f} ms CPU, "
+        f"p90 {np.percentile(wall, 90):.2f} ms wall (target <= 5 ms); "
+        f"mapping only median {np.median(o_times[1:, 0]) * 1e3:.2f} ms"
     )
     print(f"  matcher: {slam.stats.to_json()}")
     _figure_sim(world, start, slam, true, FIGURES / "slam_meeting.png")

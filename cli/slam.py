@@ -28,6 +28,9 @@ def slam(
     max_scans: Annotated[
         int | None, typer.Option(min=1, help="Use only the first N scans.")
     ] = None,
+    deskew: Annotated[
+        bool, typer.Option("--deskew", help="Undo the motion during each sweep (time_increment).")
+    ] = False,
     overwrite: OverwriteOpt = False,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
@@ -48,7 +51,7 @@ def slam(
         fail(f"{out}: exists (pass --overwrite to replace it)")
     data = read_scans(
         bag, scan_topic=scan_topic, odom_frame=odom_frame, base_frame=base_frame,
-        max_scans=max_scans,
+        max_scans=max_scans, deskew=deskew,
     )  # fmt: skip
     mapper = Slam(
         SlamConfig(resolution=resolution, matching=not no_matching, laser_pose=data.laser_pose)

@@ -153,7 +153,7 @@ def read_scans(
     odom_frame: str = "odom",
     base_frame: str = "base_link",
     max_scans: int | None = None,
-    mid_beam: bool = False,
+    deskew: bool = False,
 ) -> BagScans:
     """Read a bag's laser scans with interpolated odometry.
 
@@ -163,9 +163,10 @@ def read_scans(
     scan_topic : the LaserScan topic; None picks the only one.
     odom_frame, base_frame : the odometry transform's parent and child frames.
     max_scans : keep at most this many scans (the first ones); None keeps all.
-    mid_beam : take the odometry at the middle beam's time (header stamp plus half the
-        sweep, from ``time_increment``) rather than at the header stamp (what tf lookups in
-        gmapping do).
+    deskew : undo the motion during each sweep (beam ``i`` is measured at the header stamp
+        plus ``i * time_increment``): every return is moved, with the interpolated
+        odometry, into the laser frame at the middle beam's time, which becomes the scan's
+        stamp. Scans without a usable ``time_increment`` are kept as they are.
 
     Raises
     ------
@@ -185,7 +186,7 @@ def read_scans(
         ]
         odom: list[tuple[float, float, float, float]] = []
         links: dict[str, tuple[str, Pose2D]] = {}
-        raw_scans: list[tuple[float, FloatArray, FloatArray, str, float]] = []
+        raw_scans: list[tuple[float, float, FloatArray, FloatArray, str, float]] = []
         invalid_total = 0
         for conn, _t, data in reader.messages(connections=wanted):
             msg = reader.deserialize(data, conn.msgtype)
@@ -194,11 +195,8 @@ def read_scans(
                     continue
                 ranges, angles, invalid = _scan_arrays(msg, len(raw_scans), bag)
                 invalid_total += invalid
-                # The header stamps the first beam; odometry is taken at the middle beam.
-                sweep = float(msg.time_increment) * (ranges.size - 1) if mid_beam else 0.0
-                sweep = sweep if math.isfinite(sweep) and abs(sweep) < 1.0 else 0.0
                 raw_scans.append(
-                    (_stamp(msg.header.stamp) + 0.5 * sweep, ranges, angles,
+                    (_stamp(msg.header.stamp), float(msg.time_increment), ranges, angles,
                      _frame(msg.header.frame_id), float(msg.range_max))
                 )  # fmt: skip
                 continue
@@ -220,24 +218,32 @@ def read_scans(
             f"no transform {odom_frame} -> {base_frame} on /tf (transforms seen: {seen})",
             path=bag,
         )
-    laser_frame = raw_scans[0][3]
+    laser_frame = raw_scans[0][4]
     laser_pose = _chain(links, base_frame, laser_frame, bag)
 
     table = np.array(sorted(odom))
     times = table[:, 0]
-    yaw = np.unwrap(table[:, 3])
     scans: list[BagScan] = []
     dropped = 0
-    for stamp, ranges, angles, _frame_id, _rmax in raw_scans:
+    odometry = _Odometry(table[:, 0], table[:, 1], table[:, 2], np.unwrap(table[:, 3]))
+    for first, increment, ranges, angles, _frame_id, _rmax in raw_scans:
+        sweep = increment * (ranges.size - 1)
+        if not (deskew and math.isfinite(sweep) and 0.0 < sweep < 1.0):
+            sweep = 0.0
+        # The header stamps the first beam; a de-skewed scan is seen from its middle beam.
+        stamp = first + 0.5 * sweep
         if stamp < times[0] - _STAMP_TOLERANCE_S or stamp > times[-1] + _STAMP_TOLERANCE_S:
             dropped += 1
             continue
-        pose = Pose2D(
-            float(np.interp(stamp, times, table[:, 1])),
-            float(np.interp(stamp, times, table[:, 2])),
-            math.remainder(float(np.interp(stamp, times, yaw)), 2 * math.pi),
-        )
-        scans.append(BagScan(stamp, pose, ranges, angles))
+        pose = odometry.at(np.array([stamp]))
+        if sweep > 0.0:
+            beam_times = first + increment * np.arange(ranges.size, dtype=np.float64)
+            ranges, angles = _deskew(ranges, angles, odometry.at(beam_times), pose, laser_pose)
+        scans.append(
+            BagScan(stamp, Pose2D(float(pose[0, 0]), float(pose[0, 1]),
+                                  math.remainder(float(pose[0, 2]), 2 * math.pi)),
+                    ranges, angles)
+        )  # fmt: skip
     if not scans:
         raise BagError(
             f"no scan on '{topic}' lies within the odometry's time span "
@@ -249,11 +255,52 @@ def read_scans(
         topic=topic,
         laser_frame=laser_frame,
         laser_pose=laser_pose,
-        range_max=max(s[4] for s in raw_scans),
+        range_max=max(s[5] for s in raw_scans),
         scans=tuple(scans),
         dropped=dropped,
         invalid_beams=invalid_total,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class _Odometry:
+    """Odometry samples (times s, x m, y m, unwrapped yaw rad), interpolated linearly."""
+
+    t: FloatArray
+    x: FloatArray
+    y: FloatArray
+    yaw: FloatArray
+
+    def at(self, times: FloatArray) -> FloatArray:
+        """(N, 3) poses at (N,) times (clamped to the ends)."""
+        return np.column_stack(
+            (np.interp(times, self.t, self.x), np.interp(times, self.t, self.y),
+             np.interp(times, self.t, self.yaw))
+        )  # fmt: skip
+
+
+def _deskew(
+    ranges: FloatArray, angles: FloatArray, beam_poses: FloatArray, ref: FloatArray,
+    laser: Pose2D,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """Re-express each beam, measured with the base at ``beam_poses[i]`` (odometry frame),
+    in the laser frame of the base pose ``ref`` (1, 3). Returns new (ranges, angles)."""
+    x0, y0, yaw0 = ref[0]
+    c0, s0 = math.cos(yaw0), math.sin(yaw0)
+    dx, dy = beam_poses[:, 0] - x0, beam_poses[:, 1] - y0
+    bx, by, bt = c0 * dx + s0 * dy, -s0 * dx + c0 * dy, beam_poses[:, 2] - yaw0
+    # laser pose at each beam, in the reference base frame
+    lx = bx + np.cos(bt) * laser.x - np.sin(bt) * laser.y
+    ly = by + np.sin(bt) * laser.x + np.cos(bt) * laser.y
+    heading = bt + laser.theta + angles
+    finite = np.isfinite(ranges)
+    r = np.where(finite, ranges, 0.0)
+    px, py = lx + r * np.cos(heading) - laser.x, ly + r * np.sin(heading) - laser.y
+    cl, sl = math.cos(laser.theta), math.sin(laser.theta)
+    qx, qy = cl * px + sl * py, -sl * px + cl * py
+    new_ranges = np.where(finite, np.hypot(qx, qy), ranges)
+    new_angles = np.where(finite, np.arctan2(qy, qx), angles + bt)
+    return new_ranges, new_angles
 
 
 def _chain(links: dict[str, tuple[str, Pose2D]], base: str, laser: str, path: Path) -> Pose2D:

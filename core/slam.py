@@ -50,6 +50,9 @@ from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 FloatArray = NDArray[np.float64]
 Float32Grid = NDArray[np.float32]
 
+#: Distance quantum of the lookup table's Gaussian: 1/8 cell.
+_LUT_STEPS = 8
+
 #: Cells of unknown map added beyond a scan's reach whenever the grid grows (amortises copies).
 _GROW_MARGIN_M = 4.0
 
@@ -64,8 +67,8 @@ class SlamConfig:
     l_free, l_occ : log-odds added to a crossed cell / a hit cell (once per scan).
     l_min, l_max : clamp of the log odds.
     occupied_above, free_below : log-odds thresholds of :meth:`Slam.grid` (occupied if
-        ``> occupied_above``, free if ``< free_below``, else unknown). ``0.5`` is one hit;
-        ``-0.5`` needs two free crossings.
+        ``> occupied_above``, free if ``< free_below``, else unknown). ``1.0`` needs two
+        hits (more than crossings can take away); ``-0.5`` needs two free crossings.
     max_clear_range : a beam with no return clears free space only this far.
     laser_pose : pose of the laser in the robot's base frame.
 
@@ -81,6 +84,10 @@ class SlamConfig:
     min_match_score : mean table value below which a match is rejected.
     min_match_points : fewer hit points than this skips matching.
     match_occupied_above : log odds above which a cell is a wall of the lookup table.
+    refine_levels : halvings of the final bilinear polish (from half a cell and half a step).
+    min_travel, min_turn : a scan is fused (matched and mapped) only once the predicted
+        pose has moved this far or turned this much since the last fused scan; the others
+        just dead-reckon on odometry (gmapping's linearUpdate / angularUpdate). 0 fuses all.
     """
 
     resolution: float = 0.05
@@ -88,7 +95,7 @@ class SlamConfig:
     l_occ: float = 0.85
     l_min: float = -2.0
     l_max: float = 3.5
-    occupied_above: float = 0.5
+    occupied_above: float = 1.0
     free_below: float = -0.5
     max_clear_range: float = 4.0
     laser_pose: Pose2D = field(default_factory=Pose2D)
@@ -104,8 +111,8 @@ class SlamConfig:
     min_match_points: int = 20
     match_occupied_above: float = 0.0
     refine_levels: int = 4
-    min_travel: float = 0.0
-    min_turn: float = 0.0
+    min_travel: float = 0.3
+    min_turn: float = 0.15
 
     def __post_init__(self) -> None:
         positive = {
@@ -157,6 +164,7 @@ class SlamStats:
     matched: int
     rejected: int
     skipped: int
+    coasted: int
     mean_score: float
 
     def to_json(self) -> dict[str, float | int]:
@@ -165,6 +173,7 @@ class SlamStats:
             "matched": self.matched,
             "rejected": self.rejected,
             "skipped": self.skipped,
+            "coasted": self.coasted,
             "mean_score": self.mean_score,
         }
 
@@ -192,8 +201,21 @@ def _integrate_kernel(
     """
     h, w = log_odds.shape
     n = end_rc.shape[0]
-    touched_r = np.empty(16, np.int64)
-    touched_c = np.empty(16, np.int64)
+    r0 = start_rc[0]
+    c0 = start_rc[1]
+    row0 = int(math.floor(r0))
+    col0 = int(math.floor(c0))
+    # Every beam visits |d row| + |d col| + 1 cells: size the touched list once (growing it
+    # inside the loop would cost a reference-count update per cell).
+    bound = n
+    for b in range(n):
+        bound += (
+            abs(int(math.floor(end_rc[b, 0])) - row0)
+            + abs(int(math.floor(end_rc[b, 1])) - col0)
+            + 1
+        )
+    touched_r = np.empty(bound, np.int64)
+    touched_c = np.empty(bound, np.int64)
     count = 0
     for b in range(n):
         if is_hit[b]:
@@ -201,16 +223,9 @@ def _integrate_kernel(
             c = int(math.floor(end_rc[b, 1]))
             if 0 <= r < h and 0 <= c < w and mark[r, c] == 0:
                 mark[r, c] = 2
-                if count == touched_r.shape[0]:
-                    touched_r = np.concatenate((touched_r, np.empty(count, np.int64)))
-                    touched_c = np.concatenate((touched_c, np.empty(count, np.int64)))
                 touched_r[count] = r
                 touched_c[count] = c
                 count += 1
-    r0 = start_rc[0]
-    c0 = start_rc[1]
-    row0 = int(math.floor(r0))
-    col0 = int(math.floor(c0))
     for b in range(n):
         r1 = end_rc[b, 0]
         c1 = end_rc[b, 1]
@@ -253,9 +268,6 @@ def _integrate_kernel(
                 break
             if 0 <= row < h and 0 <= col < w and mark[row, col] == 0:
                 mark[row, col] = 1
-                if count == touched_r.shape[0]:
-                    touched_r = np.concatenate((touched_r, np.empty(count, np.int64)))
-                    touched_c = np.concatenate((touched_c, np.empty(count, np.int64)))
                 touched_r[count] = row
                 touched_c[count] = col
                 count += 1
@@ -488,9 +500,13 @@ def lookup_tables(
     every fine value in the block that starts at (r, c).
     """
     src = np.where(occupied, 0, 255).astype(np.uint8)
-    dist = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    scale = -0.5 * (resolution / sigma_hit) ** 2
-    fine = np.exp(dist * dist * np.float32(scale)).astype(np.float32)
+    dist = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_5)
+    # exp() through a 256-entry table of distances in 1/_LUT_STEPS cells (saturating at
+    # 255 / _LUT_STEPS cells, where the Gaussian is below 1e-13 for any sigma_hit <= 4 cells).
+    index = cv2.convertScaleAbs(dist, alpha=_LUT_STEPS)
+    steps = np.arange(256, dtype=np.float64) / _LUT_STEPS * resolution
+    table = np.exp(-0.5 * (steps / sigma_hit) ** 2).astype(np.float32)
+    fine = np.asarray(cv2.LUT(index, table), dtype=np.float32)
     k = int(coarse_factor)
     if k == 1:
         return fine, fine
@@ -528,6 +544,9 @@ class Slam:
         #: Map-frame (x, y) of the lower-left corner of cell (0, 0); the grid never rotates.
         self._corner = np.array([-side * res / 2, -side * res / 2])
         self._pose: Pose2D | None = None
+        #: Pose of the last scan fused into the map (matching and mapping).
+        self._key: Pose2D | None = None
+        self._coasted = 0
         self._last_odom: Pose2D | None = None
         self._first_odom: Pose2D | None = None
         self._poses: list[Pose2D] = []
@@ -561,6 +580,7 @@ class Slam:
             matched=n,
             rejected=self._rejected,
             skipped=self._skipped,
+            coasted=self._coasted,
             mean_score=self._score_sum / n if n else 0.0,
         )
 
@@ -642,6 +662,15 @@ class Slam:
         hit_base = apply(cfg.laser_pose, hit_pts)
 
         pose = prior
+        if self._key is not None and (cfg.min_travel > 0 or cfg.min_turn > 0):
+            moved = relative(self._key, prior)
+            if math.hypot(moved.x, moved.y) < cfg.min_travel and abs(moved.theta) < cfg.min_turn:
+                # Too little motion since the last fused scan: dead-reckon, keep the map.
+                self._coasted += 1
+                self._pose = pose
+                self._poses.append(pose)
+                self._odom_poses.append(relative(self._first_odom, odom))
+                return pose
         if not cfg.matching or self._pose is None:
             pass
         elif hit_base.shape[0] < cfg.min_match_points:
@@ -658,6 +687,7 @@ class Slam:
                 self._score_sum += match.mean
 
         self._integrate(pose, r, a, hit, miss)
+        self._key = pose
         self._pose = pose
         self._poses.append(pose)
         self._odom_poses.append(relative(self._first_odom, odom))

@@ -25,12 +25,13 @@ def real_bag() -> Path:
 
 def test_slam_builds_a_map_from_the_real_bag(tmp_path: Path) -> None:
     out = tmp_path / "lg.yaml"
-    res = runner.invoke(app, ["slam", str(real_bag()), "-o", str(out), "--max-scans", "60",
+    res = runner.invoke(app, ["slam", str(real_bag()), "-o", str(out), "--max-scans", "150",
                               "--json", "-q"])  # fmt: skip
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)
-    assert summary["scans"] == 60 and summary["topic"] == "/base_scan"
-    assert summary["matching"]["matched"] >= 55
+    assert summary["scans"] == 150 and summary["topic"] == "/base_scan"
+    fused = summary["matching"]["updates"] - summary["matching"]["coasted"]
+    assert summary["matching"]["matched"] == fused - 1 >= 3  # the robot drives off
     grid = mapio.read(out)
     assert grid.resolution == pytest.approx(0.05)
     assert grid.occupied.sum() > 200 and grid.free.sum() > 5000

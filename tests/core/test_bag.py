@@ -28,6 +28,7 @@ class BagSpec:
     odom_frame: str = "/odom"
     with_laser_tf: bool = True
     angle_increment: float = math.pi / 8
+    time_increment: float = 0.0
     ranges: list[float] = field(default_factory=lambda: [1.0] * BEAMS)
 
 
@@ -69,7 +70,7 @@ def _scan(ts: Any, t: float, spec: BagSpec) -> Any:
         angle_min=-math.pi / 2,
         angle_max=math.pi / 2,
         angle_increment=spec.angle_increment,
-        time_increment=0.0,
+        time_increment=spec.time_increment,
         scan_time=0.1,
         range_min=0.1,
         range_max=5.0,
@@ -145,6 +146,31 @@ def test_scans_with_interpolated_odometry_and_laser_chain(tmp_path: Path, ros1: 
     assert np.isinf(r[[2, 6]]).all() and (r[[2, 6]] > 0).all()
     np.testing.assert_allclose(r[[0, 7, 8]], [1.0, 2.5, 4.99], rtol=1e-6)
     assert data.invalid_beams == 3 * 4
+
+
+def test_deskew_moves_every_return_into_the_middle_beams_frame(tmp_path: Path) -> None:
+    from collabslam.geometry import Pose2D, apply, compose, invert
+
+    spec = BagSpec(
+        time_increment=0.01, scan_times=(0.1,), ranges=[1.0 + 0.1 * i for i in range(BEAMS)]
+    )
+    bag = write_bag(tmp_path, spec, ros1=True)
+    plain = read_scans(bag).scans[0]
+    fixed = read_scans(bag, deskew=True).scans[0]
+    assert plain.stamp == pytest.approx(0.1) and fixed.stamp == pytest.approx(0.14)
+    laser = Pose2D(0.2, 0.0, 0.0)
+    ref = compose(Pose2D(0.14, 0.0, 0.14), laser)  # odometry: x = t m, yaw = t rad
+    for i in range(BEAMS):
+        t = 0.1 + 0.01 * i
+        seen = compose(Pose2D(t, 0.0, t), laser)
+        a = plain.angles[i]
+        world = apply(
+            seen, np.array([[plain.ranges[i] * math.cos(a), plain.ranges[i] * math.sin(a)]])
+        )
+        want = apply(invert(ref), world)[0]
+        got = fixed.ranges[i] * np.array([math.cos(fixed.angles[i]), math.sin(fixed.angles[i])])
+        np.testing.assert_allclose(got, want, atol=1e-5)
+    assert fixed.odom.theta == pytest.approx(0.14)
 
 
 def test_scans_outside_the_odometry_are_dropped(tmp_path: Path) -> None:

@@ -76,7 +76,7 @@ def test_one_beam_frees_its_path_marks_its_hit_and_nothing_beyond() -> None:
 
 
 def test_no_return_beams_clear_only_up_to_the_limit_and_nan_is_ignored() -> None:
-    cfg = SlamConfig(max_clear_range=1.0, matching=False)
+    cfg = SlamConfig(max_clear_range=1.0, matching=False, min_travel=0.0, min_turn=0.0)
     slam = Slam(cfg)
     ranges = np.array([np.inf, 9.0, np.nan, -1.0])
     angles = np.array([0.0, math.pi / 2, math.pi, -math.pi / 2])
@@ -147,8 +147,10 @@ def test_slam_corrects_a_known_odometry_error_within_a_cell() -> None:
     heading = np.abs(
         np.remainder(slam.trajectory[:, 2] - truth[:, 2] + math.pi, 2 * math.pi) - math.pi
     )
-    assert heading.max() < 0.02
-    assert slam.stats.matched == len(truths) - 1
+    assert heading.max() < 0.03  # dead-reckoned updates between fused scans drift a little
+    stats = slam.stats
+    assert stats.coasted > 0 and stats.rejected == 0 and stats.skipped == 0
+    assert stats.matched == stats.updates - stats.coasted - 1  # the first scan has no map
 
 
 def test_map_walls_land_on_the_true_walls() -> None:
@@ -170,7 +172,7 @@ def test_map_walls_land_on_the_true_walls() -> None:
 
 
 def test_first_update_is_the_origin_and_grid_grows() -> None:
-    slam = Slam(SlamConfig(matching=False))
+    slam = Slam(SlamConfig(matching=False, occupied_above=0.5))  # one hit makes a wall
     angles = np.linspace(-math.pi, math.pi, 90, endpoint=False)
     ranges = np.full(90, 1.0)
     assert slam.update(Pose2D(7.0, -3.0, 2.0), ranges, angles, max_range=5.6) == Pose2D()
@@ -201,6 +203,15 @@ def test_bad_arguments() -> None:
         SlamConfig(resolution=0.0)
     with pytest.raises(ValueError, match="l_free"):
         SlamConfig(l_free=0.3)
+
+
+def test_small_motions_dead_reckon_until_the_fusing_threshold() -> None:
+    slam = Slam(SlamConfig(matching=False, min_travel=0.3, min_turn=0.15))
+    angles = np.linspace(-1.0, 1.0, 50)
+    for x in (0.0, 0.1, 0.2, 0.31, 0.35):
+        slam.update(Pose2D(x, 0.0, 0.0), np.full(50, 2.0), angles, max_range=5.0)
+    assert slam.stats.coasted == 3  # 0.1, 0.2 (from 0.0) and 0.35 (from 0.31)
+    np.testing.assert_allclose(slam.trajectory[:, 0], [0.0, 0.1, 0.2, 0.31, 0.35], atol=1e-12)
 
 
 def test_all_invalid_scan_keeps_the_odometry_and_does_not_crash() -> None:
