@@ -475,50 +475,78 @@ def random_frame(rng: np.random.Generator, *, offset: float = 20.0) -> Pose2D:
     return Pose2D(float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
 
 
-def make_pair(
+@dataclass(frozen=True, slots=True, eq=False)
+class MergeGroup:
+    """``n`` robots' partial maps of one world, for evaluating n-map merges.
+
+    Attributes
+    ----------
+    maps : the partial maps, each in its own frame.
+    transforms : true ``T_0k`` for every map ``k`` (identity for map 0), metres/radians.
+    overlaps : measured overlap of consecutive robots ``(k - 1, k)``, ``n - 1`` values.
+    target_overlap : the overlap asked for between consecutive robots.
+    world : name of the world map.
+    paths : (K, 3) world-frame scan poses of each robot.
+    frames : pose of each map's frame in the world frame.
+    """
+
+    maps: tuple[OccupancyGrid, ...]
+    transforms: tuple[Pose2D, ...]
+    overlaps: tuple[float, ...]
+    target_overlap: float
+    world: str
+    paths: tuple[FloatArray, ...] = field(repr=False)
+    frames: tuple[Pose2D, ...] = ()
+
+
+def make_group(
     world: OccupancyGrid,
     *,
+    robots: int,
     overlap: float,
     rng: np.random.Generator,
     name: str = "world",
     lidar: LidarConfig = LidarConfig(),
     paths: PathConfig = PathConfig(),
     noise: MapperNoise | None = None,
-    resolution_b: float | None = None,
+    resolutions: Sequence[float | None] = (),
     attempts: int = 4,
-) -> MergeCase:
-    """Two robots' partial maps of ``world`` with about ``overlap`` shared known area.
+) -> MergeGroup:
+    """``robots`` partial maps of ``world``; consecutive robots share about ``overlap``.
 
-    One random tour of three robot-path lengths is made; robot A drives its first ``n``
-    poses and robot B the ``n`` poses starting at shift ``s``. ``s`` is chosen by probing
-    :data:`_SHIFT_PROBES` shifts and bisecting inside the first bracket around the target,
-    so the measured overlap (module docstring) is within :data:`OVERLAP_TOLERANCE` of
-    ``overlap``. If no shift reaches it
-    (a tour that revisits places), a new tour is tried, up to ``attempts`` times, and the
-    closest case is returned: its ``overlap`` field is always the measured value.
+    One random tour of ``robots + 1`` robot-path lengths is made; robot ``k`` drives the
+    ``n`` poses starting at ``k * s``. The shift ``s`` is chosen for robots 0 and 1 by
+    probing :data:`_SHIFT_PROBES` shifts and bisecting inside the first bracket around the
+    target, so their measured overlap (module docstring) is within
+    :data:`OVERLAP_TOLERANCE` of ``overlap``; later consecutive pairs share the same stretch
+    length and so about the same overlap (each is measured and recorded). If no shift reaches
+    the target (a tour that revisits places), a new tour is tried, up to ``attempts`` times,
+    and the closest is kept.
 
-    Both maps are expressed in random frames (:func:`random_frame`) with different origins
-    and 0-20 cells of random unknown padding, and drawn with the mapper error ``noise``
-    (the overlap is measured on the noise-free scans). ``resolution_b`` draws B at another
-    resolution than the world's (robots with different map settings); A keeps the world's.
+    Every map is expressed in its own random frame (:func:`random_frame`) with its own origin
+    and 0-20 cells of random unknown padding, drawn with the mapper error ``noise`` (overlaps
+    are measured on noise-free scans); ``resolutions[k]``, when given and not None, draws map
+    ``k`` at that resolution instead of the world's.
     """
+    if robots < 2:
+        raise ValueError(f"a group needs at least 2 robots, got {robots}")
     if not 0.0 < overlap <= 1.0:
         raise ValueError(f"overlap must be in (0, 1], got {overlap}")
     nav = navigable(world, paths.clearance)
     length = paths.length if paths.length is not None else default_path_length(world, nav)
     best: tuple[float, int, FloatArray, int] | None = None  # (error, n, tour, shift)
     for _ in range(attempts):
-        tour = random_tour(world, 3.0 * length, rng=rng, cfg=paths)
-        n = max(2, min(tour.shape[0] // 2, int(round(length / paths.step))))
+        tour = random_tour(world, (robots + 1) * length, rng=rng, cfg=paths)
+        n = max(2, min(tour.shape[0] // robots, int(round(length / paths.step))))
         measure = _ShiftOverlap(world, _scan(world, tour, lidar, rng), n)
         measured = measure.cache
-
-        # overlap(shift) is not monotone when the tour comes back to places it saw: scan
+        max_shift = (tour.shape[0] - n) // (robots - 1)
+        # overlap(shift) is not monotone when the tour comes back to places it saw: probe
         # shifts coarsely, then bisect inside the first bracket that straddles the target.
-        grid = np.unique(np.linspace(0, tour.shape[0] - n, _SHIFT_PROBES).astype(int))
-        values = [measure(int(k)) for k in grid]
-        for k in range(len(grid) - 1):
-            lo, hi = int(grid[k]), int(grid[k + 1])
+        probes = np.unique(np.linspace(0, max_shift, _SHIFT_PROBES).astype(int))
+        values = [measure(int(k)) for k in probes]
+        for k in range(len(probes) - 1):
+            lo, hi = int(probes[k]), int(probes[k + 1])
             if values[k] >= overlap >= values[k + 1]:
                 while hi - lo > 1 and abs(measure(lo) - overlap) > OVERLAP_TOLERANCE:
                     mid = (lo + hi) // 2
@@ -535,42 +563,75 @@ def make_pair(
             break
     assert best is not None
     _, n, tour, shift = best
-    path_a, path_b = tour[:n].copy(), tour[shift : shift + n].copy()
-    scans_a = _scan(world, path_a, lidar, rng)
-    scans_b = _scan(world, path_b, lidar, rng)
-    got = known_overlap(_known_in_world(world, scans_a), _known_in_world(world, scans_b))
-    frame_a = random_frame(rng)
-    frame_b = random_frame(rng)
-    a = make_partial_map(
-        world,
-        path_a,
-        lidar=lidar,
-        frame=frame_a,
-        pad_cells=int(rng.integers(0, 21)),
-        noise=noise,
-        rng=rng,
+    robot_paths = tuple(tour[k * shift : k * shift + n].copy() for k in range(robots))
+    known = [_known_in_world(world, _scan(world, p, lidar, rng)) for p in robot_paths]
+    got = tuple(known_overlap(known[k - 1], known[k]) for k in range(1, robots))
+    frames = tuple(random_frame(rng) for _ in range(robots))
+    res = list(resolutions) + [None] * (robots - len(resolutions))
+    maps = tuple(
+        make_partial_map(
+            world,
+            p,
+            lidar=lidar,
+            frame=f,
+            resolution=r,
+            pad_cells=int(rng.integers(0, 21)),
+            noise=noise,
+            rng=rng,
+        )
+        for p, f, r in zip(robot_paths, frames, res, strict=True)
     )
-    b = make_partial_map(
-        world,
-        path_b,
-        lidar=lidar,
-        frame=frame_b,
-        resolution=resolution_b,
-        pad_cells=int(rng.integers(0, 21)),
-        noise=noise,
-        rng=rng,
-    )
-    return MergeCase(
-        a=a,
-        b=b,
-        transform=compose(invert(frame_a), frame_b),
-        overlap=got,
+    to_first = invert(frames[0])
+    return MergeGroup(
+        maps=maps,
+        transforms=tuple(compose(to_first, f) for f in frames),
+        overlaps=got,
         target_overlap=overlap,
         world=name,
-        path_a=path_a,
-        path_b=path_b,
-        frame_a=frame_a,
-        frame_b=frame_b,
+        paths=robot_paths,
+        frames=frames,
+    )
+
+
+def make_pair(
+    world: OccupancyGrid,
+    *,
+    overlap: float,
+    rng: np.random.Generator,
+    name: str = "world",
+    lidar: LidarConfig = LidarConfig(),
+    paths: PathConfig = PathConfig(),
+    noise: MapperNoise | None = None,
+    resolution_b: float | None = None,
+    attempts: int = 4,
+) -> MergeCase:
+    """Two robots' partial maps of ``world`` with about ``overlap`` shared known area: a
+    :func:`make_group` of two (see there for how paths, frames and noise are made).
+    ``resolution_b`` draws B at another resolution than the world's (robots with different
+    map settings); A keeps the world's."""
+    g = make_group(
+        world,
+        robots=2,
+        overlap=overlap,
+        rng=rng,
+        name=name,
+        lidar=lidar,
+        paths=paths,
+        noise=noise,
+        resolutions=(None, resolution_b),
+        attempts=attempts,
+    )
+    return MergeCase(
+        a=g.maps[0],
+        b=g.maps[1],
+        transform=g.transforms[1],
+        overlap=g.overlaps[0],
+        target_overlap=overlap,
+        world=name,
+        path_a=g.paths[0],
+        path_b=g.paths[1],
+        frame_a=g.frames[0],
+        frame_b=g.frames[1],
     )
 
 

@@ -230,3 +230,17 @@ def test_pair_with_a_coarser_map_b() -> None:
     cells = world.world_to_cell(walls)
     # A 0.1 m cell centre is within one 0.05 m world cell of the wall it was drawn from.
     assert near(world.occupied, world, cells).mean() > 0.95
+
+
+def test_group_of_three_robots() -> None:
+    world = room(120, 160)
+    paths = ev.PathConfig(clearance=0.25, leg=3.0, length=5.0)
+    g = ev.make_group(world, robots=3, overlap=0.5, rng=np.random.default_rng(9), paths=paths)
+    assert len(g.maps) == 3 and len(g.overlaps) == 2
+    assert g.transforms[0] == Pose2D(0.0, 0.0, 0.0) or np.allclose(g.transforms[0].as_array(), 0.0)
+    for grid, t, frame in zip(g.maps, g.transforms, g.frames, strict=True):
+        assert np.allclose(compose(g.frames[0], t).as_array(), frame.as_array())
+        walls = apply(frame, grid.cell_to_world(np.argwhere(grid.occupied)))
+        assert near(world.occupied, world, world.world_to_cell(walls)).mean() > 0.99
+    with pytest.raises(ValueError, match="2 robots"):
+        ev.make_group(world, robots=1, overlap=0.5, rng=np.random.default_rng(0))
