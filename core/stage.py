@@ -9,7 +9,8 @@ inheritance, ``include``) and uses:
 - the model with a ``bitmap`` (the floorplan): ``bitmap`` (relative to the world file),
   ``size [x y z]`` and ``pose [x y z yaw_deg]``; the bitmap is stretched over ``size`` and
   centred at ``pose``, so Stage world coordinates are the map frame;
-- every ``position`` model (directly or through defines): ``pose [x y z yaw_deg]``,
+- every ``position`` model (directly or through defines): ``pose [x y z yaw_deg]`` (or
+  Stage 3's ``[x y yaw_deg]``),
   ``name`` (default ``robot_<i>``), ``size [x y z]`` (the disc diameter is the larger side);
 - the first ``ranger`` (or old-style ``laser``) inside a position model: ``sensor( range
   [min max] fov DEG samples N )`` (Stage 4) or ``range_max``/``fov``/``samples`` (Stage 3),
@@ -205,7 +206,12 @@ def _numbers(value: Value | None, n: int, key: str, line: int, path: Path) -> li
 
 
 def _pose(block: Block, path: Path) -> Pose2D:
-    x, y, _, yaw = _numbers(block.props.get("pose"), 4, "pose", block.line, path)
+    """``pose [x y z yaw_deg]`` (Stage 4) or ``pose [x y yaw_deg]`` (Stage 3)."""
+    value = block.props.get("pose")
+    if isinstance(value, list) and len(value) == 3:
+        x, y, yaw = _numbers(value, 3, "pose", block.line, path)
+    else:
+        x, y, _, yaw = _numbers(value, 4, "pose", block.line, path)
     return Pose2D(x, y, math.radians(yaw))
 
 
@@ -249,7 +255,7 @@ def load(path: str | Path, *, seed: int = 0) -> Scenario:
     bitmap = plan.props["bitmap"]
     if not isinstance(bitmap, str):
         raise ScenarioError(f"line {plan.line}: bitmap must be a file name", path=path)
-    sx, sy, _ = _numbers(plan.props.get("size"), 3, "size", plan.line, path)
+    sx, sy = _numbers(plan.props.get("size"), 2, "size", plan.line, path)  # [x y] or [x y z]
     if not (sx > 0 and sy > 0):
         raise ScenarioError(f"line {plan.line}: floorplan size must be positive", path=path)
     robots: list[RobotSpec] = []

@@ -10,6 +10,7 @@ import pytest
 
 from collabslam import sim, stage, world
 from collabslam.errors import ScenarioError
+from collabslam.geometry import Pose2D
 
 SHARED_BITMAP = Path("../shared/maps/seed_meeting.pgm")
 
@@ -118,7 +119,7 @@ def test_defines_inherit_and_instances_override(tmp_path: Path) -> None:
     define base position ( size [0.3 0.3 0.2] laser ( range_max 4 fov 90 samples 91 ) )
     define bot base ( name "x" )
     bot ( pose [1 2 0 90] name "y" )
-    bot ( pose [3 2 0 0] )
+    bot ( pose [3 2 45] )
     floorplan ( bitmap "b.pgm" size [1 1 1] )
     """
     root, defines = stage.parse_world(text, tmp_path / "t.world")
@@ -130,6 +131,7 @@ def test_defines_inherit_and_instances_override(tmp_path: Path) -> None:
     s = stage.load(tmp_path / "t.world")
     assert [r.name for r in s.robots] == ["y", "x"]
     assert s.robots[0].start is not None and s.robots[0].start.theta == pytest.approx(math.pi / 2)
+    assert s.robots[1].start == Pose2D(3.0, 2.0, math.pi / 4)  # Stage 3's [x y yaw]
     assert (s.lidar.beams, s.lidar.fov_deg, s.lidar.max_range) == (91, 90.0, 4.0)
 
 
@@ -147,6 +149,7 @@ def test_include_is_inlined(tmp_path: Path) -> None:
     [
         ('floorplan ( bitmap "b.pgm" size [1 1 1]\n\n', "not closed"),
         ('position ( pose [1 2] )\nmodel ( bitmap "b" size [1 1 1] )', "line 1: pose must"),
+        ('position ( pose [1 2 0] )\nmodel ( bitmap "b" size [1] )', "line 2: size must"),
         ("position ( )", "no floorplan"),
         ('model ( bitmap "b.pgm" size [1 1 1] )', "no position models"),
         (") junk", "without a matching"),
