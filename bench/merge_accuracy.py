@@ -351,6 +351,62 @@ def plot_pairs(world: Any, name: str, path: Path, seed: int) -> None:
     plt.close(fig)
 
 
+def run_groups(
+    args: argparse.Namespace,
+    worlds: list[str],
+    methods: list[str],
+    cases: int,
+    noise: evaluation.MapperNoise,
+    options: dict[str, float],
+) -> int:
+    """n-map mode: per world, overlap and case, ``args.robots`` maps merged with
+    ``merge.merge_maps``; a map is right when its T_0k is within 3 cells (RMS of its walls)."""
+    rows: dict[tuple[str, float], list[tuple[int, int, int, bool, float]]] = {}
+    for name in worlds:
+        world = mapio.read(args.maps / f"{name}.yaml")
+        for o in OVERLAPS:
+            for i in range(cases):
+                rng = evaluation.case_rng(args.seed, f"{name}/{args.robots}", o, i)
+                g = evaluation.make_group(
+                    world, robots=args.robots, overlap=o, rng=rng, name=name, noise=noise
+                )
+                for m in methods:
+                    kw: dict[str, Any] = dict(options) if m == "hough" else {}
+                    r = merge.merge_maps(list(g.maps), method=merge.MergeMethod(m), **kw)
+                    joined = right = wrong = 0
+                    for k in range(1, args.robots):
+                        t = r.transforms[k]
+                        if t is None:
+                            continue
+                        joined += 1
+                        ok = evaluation.rms_error(g.maps[k], t, g.transforms[k]) <= 3.0
+                        right += ok
+                        wrong += not ok
+                    rows.setdefault((m, o), []).append(
+                        (joined, right, wrong, right == args.robots - 1, r.time_s)
+                    )
+            print(f"{name:24} overlap {o:.0%} done", file=sys.stderr, flush=True)
+    k = args.robots - 1
+    print(
+        f"{args.robots} robots per case, {cases} cases per world and overlap; "
+        f"mapper noise {args.noise}; merge.py sha1 "
+        f"{hashlib.sha1(Path(merge.__file__).read_bytes()).hexdigest()[:10]}"
+    )
+    print(
+        f"{'method':9} {'overlap':>7} {'groups':>6} {'all right':>9} {'maps joined':>11} "
+        f"{'joined+right':>12} {'joined+wrong':>12} {'t median':>9}"
+    )
+    for (m, o), v in sorted(rows.items()):
+        n = len(v)
+        print(
+            f"{m:9} {o:7.0%} {n:6d} {_pct(sum(x[3] for x in v), n):>9} "
+            f"{_pct(sum(x[0] for x in v), n * k):>11} {_pct(sum(x[1] for x in v), n * k):>12} "
+            f"{_pct(sum(x[2] for x in v), n * k):>12} "
+            f"{statistics.median(x[4] for x in v):8.3f}s"
+        )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--maps", type=Path, default=Path("../shared/maps"))
@@ -367,6 +423,12 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         metavar="M",
         help="draw map B at this resolution (A keeps the world's)",
+    )
+    ap.add_argument(
+        "--robots",
+        type=int,
+        default=2,
+        help="robots per case; > 2 evaluates merge.merge_maps on n maps",
     )
     ap.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     ap.add_argument(
@@ -423,6 +485,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(f"figure: {args.pair_figure}")
         return 0
+    if args.robots > 2:
+        return run_groups(args, worlds, methods, cases, noise, hough_options)
     outs: list[Outcome] = []
     gen_times: list[float] = []
     for name in worlds:
