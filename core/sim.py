@@ -21,11 +21,14 @@ detection noise, then per robot: odometry, controller, SLAM), so a seed gives on
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import math
+import signal
+import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -567,6 +570,37 @@ class _Run:
         return out
 
 
+class _StopRequest:
+    """SIGINT handler: the first Ctrl-C asks the loop to stop after the current tick (so the
+    log ends at a full tick); a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+
+@contextlib.contextmanager
+def _deferred_ctrl_c() -> Iterator[_StopRequest]:
+    """Install :class:`_StopRequest` for SIGINT while the loop runs (main thread only, and
+    not where SIGINT is ignored); restore the previous handler afterwards."""
+    stop = _StopRequest()
+    previous = signal.getsignal(signal.SIGINT)
+    install = (
+        threading.current_thread() is threading.main_thread() and previous is not signal.SIG_IGN
+    )
+    if install:
+        signal.signal(signal.SIGINT, stop)
+    try:
+        yield stop
+    finally:
+        if install:
+            signal.signal(signal.SIGINT, previous)
+
+
 def run(
     scenario: Scenario,
     run_dir: str | Path,
@@ -579,7 +613,8 @@ def run(
     ``<robot>.yaml/.pgm`` when SLAM runs, at the end and every ``slam.every`` seconds).
 
     Everything is checked (outputs, map, starts, plug-ins) before the first file is
-    written. Ctrl-C stops the run at the last full tick: the log gets a summary line,
+    written. Ctrl-C (SIGINT) stops the run after the tick in progress (a second Ctrl-C at
+    once): the log gets a summary line,
     metrics.json says ``"interrupted": true``, and the result has ``interrupted`` set. Any
     other exception is recorded the same way and re-raised.
 
@@ -601,16 +636,23 @@ def run(
     interrupted = False
     failure: BaseException | None = None
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    with runlog.LogWriter(
-        run_dir / LOG_NAME, _header(scenario, state.info, state.starts), overwrite=True
-    ) as writer:
+    with (
+        runlog.LogWriter(
+            run_dir / LOG_NAME, _header(scenario, state.info, state.starts), overwrite=True
+        ) as writer,
+        _deferred_ctrl_c() as stop,
+    ):
         try:
             poses = state.world.poses()
             for step in range(ticks + 1):
+                if stop.requested:
+                    interrupted = True
+                    break
                 t = round(step * dt, 9)  # no 0.30000000000000004 in records
                 if step > 0:
+                    t_obs = round((step - 1) * dt, 9)
                     commands = [
-                        c.command(state.observation(i, t - dt))
+                        c.command(state.observation(i, t_obs))
                         for i, c in enumerate(state.controllers)
                     ]
                     before = poses
