@@ -50,15 +50,8 @@ def detect(
         mapio.write_bytes_atomic(
             out, (json.dumps(hints, indent=1) + "\n").encode(), overwrite=overwrite
         )
-    pairs: dict[str, int] = {}
-    for d in result.detections:
-        pairs[f"{d.detector} -> {d.target}"] = pairs.get(f"{d.detector} -> {d.target}", 0) + 1
-    detail = ", ".join(f"{k}: {v}" for k, v in sorted(pairs.items())) or "none"
-    console(stderr=True).print(
-        f"{len(result.detections)} detections in {result.scan_steps} "
-        f"scan steps ({detail})" + (f" -> {out}" if out else ""),
-        soft_wrap=True,
-    )
+    target = f" -> {out}" if out else ""
+    console(stderr=True).print(result.summary() + target, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from collabslam.cli.options import OutOpt, OverwriteOpt, QuietOpt, SeedOpt, console, fail, guarded
+
+if TYPE_CHECKING:
+    from collabslam.scenario import Scenario
+    from collabslam.sim import RunResult
 
 ScenarioArg = Annotated[
     Path, typer.Argument(help="Scenario YAML, or a Stage .world file.", show_default=False)
@@ -61,21 +65,11 @@ def simulate(
             "there and metrics.json says interrupted"
         )
     if not quiet:
-        lines = [
-            f"{out}: {result.ticks} ticks, {result.t_end:g} s simulated in "
-            f"{result.wall_s:.1f} s ({result.real_time_factor:.0f}x real time), "
-            f"{len(result.detections)} detections"
-        ]
-        for name, m in result.robots.items():
-            slam = "" if m.slam_error_m is None else f", SLAM error {m.slam_error_m:.2f} m"
-            lines.append(
-                f"  {name}: drove {m.distance_m:.1f} m, odometry error "
-                f"{m.odom_error_m:.2f} m{slam}, {m.detections} detections"
-            )
-        console().print("\n".join(lines), soft_wrap=True)
+        console().print(result.summary(), soft_wrap=True)
 
 
-def _run(loaded, out: Path, *, overwrite: bool, quiet: bool):  # type: ignore[no-untyped-def]
+def _run(loaded: Scenario, out: Path, *, overwrite: bool, quiet: bool) -> RunResult:
+    """Run with a rich progress bar on stderr (simulated time and real-time factor)."""
     from collabslam import sim
 
     if quiet:

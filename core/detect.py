@@ -279,6 +279,15 @@ class LogDetectionResult:
     detectors: tuple[str, ...]
     scan_steps: int
 
+    def summary(self) -> str:
+        """One line: how many detections, in how many scan steps, per detector/target pair."""
+        pairs: dict[str, int] = {}
+        for d in self.detections:
+            key = f"{d.detector} -> {d.target}"
+            pairs[key] = pairs.get(key, 0) + 1
+        detail = ", ".join(f"{k}: {v}" for k, v in sorted(pairs.items())) or "none"
+        return f"{len(self.detections)} detections in {self.scan_steps} scan steps ({detail})"
+
 
 def detect_log(
     path: str | Path,

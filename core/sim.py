@@ -346,6 +346,21 @@ class RunResult:
     def real_time_factor(self) -> float:
         return self.t_end / self.wall_s if self.wall_s > 0 else math.inf
 
+    def summary(self) -> str:
+        """A few human-readable lines (what ``simulate`` prints)."""
+        lines = [
+            f"{self.run_dir}: {self.ticks} ticks, {self.t_end:g} s simulated in "
+            f"{self.wall_s:.1f} s ({self.real_time_factor:.0f}x real time), "
+            f"{len(self.detections)} detections"
+        ]
+        for name, m in self.robots.items():
+            slam = "" if m.slam_error_m is None else f", SLAM error {m.slam_error_m:.2f} m"
+            lines.append(
+                f"  {name}: drove {m.distance_m:.1f} m, odometry error "
+                f"{m.odom_error_m:.2f} m{slam}, {m.detections} detections"
+            )
+        return "\n".join(lines)
+
     def to_json(self) -> dict[str, Any]:
         return {
             "format": METRICS_FORMAT,
