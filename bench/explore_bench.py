@@ -17,7 +17,7 @@ Usage (from the repo root; figures were taken with ``nice`` on a loaded 2-core m
 
     nice python bench/explore_bench.py --mode explore \
         --maps seed_meeting stage_hospital_section stage_cave
-    nice python bench/explore_bench.py --mode local --duration 300
+    nice python bench/explore_bench.py --mode local --duration 600 --random-starts 3
 """
 
 from __future__ import annotations
@@ -88,7 +88,9 @@ def longest_stuck(t: np.ndarray, xy: np.ndarray, radius: float) -> float:
     return worst
 
 
-def run_one(name: str, mode: str, duration: float, seed: int) -> dict[str, object]:
+def run_one(
+    name: str, mode: str, duration: float, seed: int, random_start: bool = False
+) -> dict[str, object]:
     yaml_path = (MAPS / f"{name}.yaml").resolve()
     grid = mapio.read(yaml_path)
     start, reach = start_pose(grid, 0.25)
@@ -130,7 +132,13 @@ def run_one(name: str, mode: str, duration: float, seed: int) -> dict[str, objec
     run_dir = Path("/tmp/collabslam_explore_bench") / f"{name}_{mode}"
     sim.run(scenario, run_dir, overwrite=True, hooks=sim.SimHooks(controller=make, on_tick=on_tick))
     wall = time.perf_counter() - wall
-    stuck = longest_stuck(np.array(times), np.array(track), STUCK_RADIUS_M)
+    ctrl = controllers[0]
+    end = len(times)
+    if isinstance(ctrl, Algorithm3):  # standing still once exploration is done is not stuck
+        done = [e.t for e in ctrl.events if e.what == "done"]
+        if done:
+            end = int(np.searchsorted(np.array(times), done[0]))
+    stuck = longest_stuck(np.array(times[:end]), np.array(track[:end]), STUCK_RADIUS_M)
     out: dict[str, object] = {
         "map": name,
         "mode": mode,
@@ -151,6 +159,7 @@ def run_one(name: str, mode: str, duration: float, seed: int) -> dict[str, objec
         kinds = [e.what for e in ctrl.events]
         out["events"] = {k: kinds.count(k) for k in sorted(set(kinds))}
         out["phase_end"] = ctrl.phase.value
+        out["done_s"] = next((e.t for e in ctrl.events if e.what == "done"), None)
     else:
         assert isinstance(ctrl, LocalExplorer)
         out["recoveries"] = ctrl.recoveries
@@ -187,6 +196,12 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--plot", type=Path, default=Path("docs/figures/nav_coverage.png"))
     ap.add_argument("--json", type=Path, default=None, help="also write all results here")
+    ap.add_argument(
+        "--random-starts",
+        type=int,
+        default=0,
+        help="local mode: also run from this many seeded random starts per map",
+    )
     args = ap.parse_args()
     if not MAPS.exists():
         print("../shared/maps is not present", file=sys.stderr)
@@ -194,10 +209,14 @@ def main() -> int:
     names = args.maps or sorted(p.stem for p in MAPS.glob("*.yaml"))
     results = []
     for name in names:
-        res = run_one(name, args.mode, args.duration, args.seed)
-        results.append(res)
-        brief = {k: v for k, v in res.items() if k != "coverage"}
-        print(json.dumps(brief), flush=True)
+        runs = [(args.seed, False)]
+        if args.mode == "local":
+            runs += [(args.seed + 1 + k, True) for k in range(args.random_starts)]
+        for seed, random_start in runs:
+            res = run_one(name, args.mode, args.duration, seed, random_start)
+            results.append(res)
+            brief = {k: v for k, v in res.items() if k != "coverage"}
+            print(json.dumps(brief), flush=True)
     if args.mode == "explore" and results:
         plot(results, args.plot)
         print(f"plot: {args.plot}")

@@ -439,6 +439,14 @@ def shortcut(cost: NDArray[np.float32], path: IntArray) -> IntArray:
 # -- the planner ---------------------------------------------------------------------------
 
 
+def warm_up() -> None:
+    """Load (or compile) the numba kernels on a tiny grid, so ``time_s`` measures the
+    algorithm and not numba's one-time start-up (about a second per process)."""
+    tiny = np.zeros((3, 3), np.float32)
+    search(tiny, (0, 0), (2, 2))
+    shortcut(tiny, np.array([[0, 0], [1, 1], [2, 2]], np.int64))
+
+
 @dataclass(frozen=True, slots=True)
 class PlanResult:
     """A planned path in the map frame.
@@ -451,7 +459,8 @@ class PlanResult:
     cost : A* cost of the grid path, metres (length weighted by ``1 + cost``).
     start, goal : :class:`Snap` records saying where each end ended up.
     expanded : nodes the search expanded.
-    time_s : wall time of the search (snapping, A*, shortcutting), seconds.
+    time_s : wall time of the search (snapping, A*, shortcutting), seconds, after numba's
+        one-time start-up (:func:`warm_up`).
     """
 
     path: FloatArray
@@ -498,6 +507,7 @@ def plan(
     NoPathError
         when the goal is not reachable from the start.
     """
+    warm_up()
     t0 = time.perf_counter()
     s = snap(costmap, start, what="start", max_snap_m=max_snap_m)
     t = snap(costmap, goal, what="goal", max_snap_m=max_snap_m)

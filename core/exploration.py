@@ -15,8 +15,9 @@ The cycle, as a small state machine (:class:`Phase`):
   with the blacklist), plan with A* (shortcut), follow the waypoints; replan every
   ``replan_s`` seconds as the map grows. Ends when the goal is reached (the goal is then
   blacklisted: the robot has looked from there, so a frontier that survives it cannot be
-  cleared from there), after ``nav_timeout_s``, or when the watchdog fires: the remaining
-  path length has not shrunk by ``watchdog_progress_m`` in ``watchdog_s`` (stuck), or an
+  cleared from there), after ``nav_timeout_s``, or when the watchdog fires: in
+  ``watchdog_s`` the robot neither moved ``watchdog_progress_m`` nor shortened its remaining
+  path by as much (stuck; a frontier that recedes as the map grows is not "stuck"), or an
   obstacle closer than ``obstacle_stop_m`` blocks the way ``max_blocked`` times. A goal that
   fails is blacklisted and the robot goes back to ``LOCAL`` (whose recovery backs it out).
 - ``DONE`` after ``done_after`` navigation cycles in a row found no reachable frontier: the
@@ -41,7 +42,7 @@ import numpy as np
 from collabslam import astar, costmap, frontier
 from collabslam.controller import ControllerConfig, FollowStatus, WaypointFollower
 from collabslam.errors import CollabslamError, ScenarioError
-from collabslam.explorer import ExplorerConfig, LocalExplorer, summarise
+from collabslam.explorer import ExplorerConfig, LocalExplorer, free_ahead
 from collabslam.geometry import Pose2D
 
 if TYPE_CHECKING:
@@ -68,14 +69,16 @@ class ExplorationConfig:
     obstacle_stop_m : free distance ahead (swept corridor) that stops navigation to replan.
     max_blocked : stops in one cycle before the goal is given up.
     max_goal_tries : frontiers tried per cycle when planning fails.
-    keep_goal_m : on a replan, a frontier goal this close to the current one is kept (even if
-        another now scores higher), so the robot does not dither between frontiers.
+    keep_goal_m : on a replan the current goal is kept while it still looks at a frontier
+        (:func:`frontier.still_useful`); otherwise a new goal this close to the old one is
+        preferred (even if another now scores higher), so the robot does not dither.
+    blacklist_s : seconds a failed or reached goal stays blacklisted.
     done_after : empty cycles in a row before the robot stops for good.
     smooth : shortcut the A* path before following it.
     costmap, frontier, controller, explorer : component settings.
     """
 
-    local_s: float = 10.0
+    local_s: float = 4.0
     first_local_s: float = 3.0
     replan_s: float = 4.0
     nav_timeout_s: float = 90.0
@@ -85,6 +88,7 @@ class ExplorationConfig:
     max_blocked: int = 3
     max_goal_tries: int = 3
     keep_goal_m: float = 1.0
+    blacklist_s: float = 180.0
     done_after: int = 3
     smooth: bool = True
     costmap: costmap.CostmapConfig = field(
@@ -181,6 +185,7 @@ class Algorithm3:
         self._planned_t = 0.0
         self._best_remaining = math.inf
         self._progress_t = 0.0
+        self._anchor = (0.0, 0.0)
         self._blocked = 0
         self._empty_cycles = 0
 
@@ -209,7 +214,7 @@ class Algorithm3:
 
     def _fail_goal(self, t: float, what: str) -> None:
         if self._goal is not None:
-            self.blacklist.add(self._goal)
+            self.blacklist.add(self._goal, t)
         self._log(t, what)
         self._to_local(t, self.config.local_s)
 
@@ -219,6 +224,23 @@ class Algorithm3:
         cfg = self.config
         grid = obs.slam.grid()
         cm = costmap.build(grid, cfg.costmap)
+        self.blacklist.expire(obs.t, cfg.blacklist_s)
+        if self._goal is not None and frontier.still_useful(
+            grid, cm, self._goal, config=cfg.frontier
+        ):
+            try:  # keep the goal while it still looks at a frontier (no dithering)
+                result = astar.plan(
+                    cm,
+                    (pose.x, pose.y),
+                    self._goal,
+                    smooth=cfg.smooth,
+                    max_snap_m=cfg.frontier.max_snap_m,
+                )
+            except CollabslamError:
+                pass
+            else:
+                self._follow(result, obs.t)
+                return True
         try:
             found = frontier.find_unexplored(
                 grid, pose, config=cfg.frontier, costmap=cm, blacklist=self.blacklist
@@ -245,17 +267,17 @@ class Algorithm3:
                     max_snap_m=cfg.frontier.max_snap_m,
                 )
             except CollabslamError as exc:
-                self.blacklist.add(candidate.goal)
+                self.blacklist.add(candidate.goal, obs.t)
                 self._log(obs.t, "no_path", str(exc))
                 continue
             self._empty_cycles = 0
             new_goal = self._goal is None or math.dist(self._goal, candidate.goal) > cfg.keep_goal_m
             self._goal = candidate.goal
-            self.follower.set_path(result.path[1:] if len(result.path) > 1 else result.path)
-            self._planned_t = obs.t
+            self._follow(result, obs.t)
             if new_goal:
                 self._best_remaining = math.inf
                 self._progress_t = obs.t
+                self._anchor = (pose.x, pose.y)
                 self._log(
                     obs.t,
                     "goal",
@@ -263,6 +285,10 @@ class Algorithm3:
                 )
             return True
         return False
+
+    def _follow(self, result: astar.PlanResult, t: float) -> None:
+        self.follower.set_path(result.path[1:] if len(result.path) > 1 else result.path)
+        self._planned_t = t
 
     def command(self, obs: Observation) -> tuple[float, float]:
         """(v m/s, omega rad/s) for this observation (simulator protocol)."""
@@ -293,9 +319,14 @@ class Algorithm3:
             self._to_local(t, cfg.local_s)
             return self.local.command(obs)
         remaining = self.follower.remaining_m(pose)
-        if remaining < self._best_remaining - cfg.watchdog_progress_m:
+        moved = math.hypot(pose.x - self._anchor[0], pose.y - self._anchor[1])
+        if (
+            remaining < self._best_remaining - cfg.watchdog_progress_m
+            or moved >= cfg.watchdog_progress_m
+        ):
             self._best_remaining = remaining
             self._progress_t = t
+            self._anchor = (pose.x, pose.y)
         elif t - self._progress_t > cfg.watchdog_s:
             self._fail_goal(t, "stuck")
             return self.local.command(obs)
@@ -304,7 +335,8 @@ class Algorithm3:
             self._fail_goal(t, "arrived")  # looked from there: never choose it again
             return self.local.command(obs)
         if cmd.v > 0.0 and math.isfinite(obs.scan_t):
-            ahead = summarise(obs.ranges, obs.angles, obs.max_range, cfg.explorer).ahead_m
+            # the body's own width: door jambs passing beside the robot do not count
+            ahead = free_ahead(obs.ranges, obs.angles, obs.max_range, cfg.explorer.radius)
             wx, wy = self.follower.path[min(cmd.waypoint, len(self.follower.path) - 1)]
             # only an obstacle between the robot and its waypoint stops it
             if ahead < cfg.obstacle_stop_m and ahead < math.hypot(wx - pose.x, wy - pose.y):

@@ -149,6 +149,19 @@ def summarise(
     )
 
 
+def free_ahead(
+    ranges: FloatArray, angles: FloatArray, max_range: float, half_width: float
+) -> float:
+    """Distance (m) to the nearest return ahead inside a corridor of ``half_width`` on the
+    heading; ``max_range`` when it is clear."""
+    hit = np.isfinite(ranges) & (ranges < max_range)
+    r = np.where(hit, ranges, 0.0)
+    x = r * np.cos(angles)
+    y = r * np.sin(angles)
+    inside = hit & (x > 0.0) & (np.abs(y) <= half_width)
+    return float(x[inside].min()) if inside.any() else max_range
+
+
 class LocalExplorer:
     """The reactive explorer; ``command(obs)`` implements the simulator's controller
     protocol (``collabslam.sim.Controller``)."""

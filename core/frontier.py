@@ -61,11 +61,11 @@ class FrontierConfig:
     max_snap_m : how far the robot's own pose may be snapped to a cell where it fits.
     """
 
-    min_size_m: float = 0.3
+    min_size_m: float = 0.5
     approach_m: float = 0.35
     size_weight: float = 1.0
     distance_weight: float = 1.0
-    min_travel_m: float = 0.5
+    min_travel_m: float = 1.0
     blacklist_radius_m: float = 0.5
     max_snap_m: float = 1.0
 
@@ -86,12 +86,25 @@ class FrontierConfig:
 
 @dataclass(slots=True)
 class Blacklist:
-    """Goals (map-frame metres) that proved unreachable or made no progress."""
+    """Goals (map-frame metres) that proved unreachable or made no progress.
+
+    Entries may carry the time they were added; :meth:`expire` drops old ones, so a goal
+    that failed once (a door blocked by a passing robot, a bad SLAM moment) is retried
+    later rather than never.
+    """
 
     points: list[tuple[float, float]] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
 
-    def add(self, point: tuple[float, float]) -> None:
+    def add(self, point: tuple[float, float], t: float = 0.0) -> None:
         self.points.append((float(point[0]), float(point[1])))
+        self.times.append(float(t))
+
+    def expire(self, t: float, ttl: float) -> None:
+        """Forget entries added more than ``ttl`` seconds before ``t``."""
+        keep = [i for i, t0 in enumerate(self.times) if t - t0 <= ttl]
+        self.points = [self.points[i] for i in keep]
+        self.times = [self.times[i] for i in keep]
 
     def __len__(self) -> int:
         return len(self.points)
@@ -108,6 +121,37 @@ class Blacklist:
             cv2.circle(img, (int(c), int(r)), rad, 1, thickness=-1)
         out[:] = img > 0
         return out
+
+
+def still_useful(
+    grid: OccupancyGrid,
+    costmap: Costmap,
+    goal: tuple[float, float],
+    *,
+    config: FrontierConfig | None = None,
+) -> bool:
+    """Is ``goal`` still a valid approach point: a cell where the robot fits, within
+    ``robot_radius + approach_m`` of a frontier cell? (Lets a planner keep its goal while the
+    map grows instead of re-choosing the cheapest approach cell every cycle.)"""
+    cfg = config or FrontierConfig()
+    cell = grid.world_to_cell(np.array([goal]))[0]
+    r, c = int(cell[0]), int(cell[1])
+    if not (0 <= r < grid.height and 0 <= c < grid.width) or not costmap.traversable[r, c]:
+        return False
+    reach = (costmap.config.robot_radius_m + cfg.approach_m) / grid.resolution
+    k = int(math.ceil(reach))
+    r0, r1 = max(0, r - k), min(grid.height, r + k + 1)
+    c0, c1 = max(0, c - k), min(grid.width, c + k + 1)
+    window = grid.with_data(grid.data[r0:r1, c0:c1])
+    front = frontier_cells(window)
+    # cells on the window's own edge are not frontier just for touching the window edge
+    inner = np.zeros_like(front)
+    inner[
+        (r0 > 0) : front.shape[0] - (r1 < grid.height),
+        (c0 > 0) : front.shape[1] - (c1 < grid.width),
+    ] = True
+    rr, cc = np.nonzero(front & inner)
+    return bool(rr.size) and bool((np.hypot(rr + r0 - r, cc + c0 - c) <= reach).any())
 
 
 @dataclass(frozen=True, slots=True)

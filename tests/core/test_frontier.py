@@ -1,11 +1,19 @@
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from collabslam.costmap import CostmapConfig, build
 from collabslam.errors import CollabslamError
-from collabslam.frontier import Blacklist, FrontierConfig, find_unexplored, frontier_cells
+from collabslam.frontier import (
+    Blacklist,
+    FrontierConfig,
+    find_unexplored,
+    frontier_cells,
+    still_useful,
+)
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 
@@ -35,7 +43,8 @@ def test_frontier_cells_are_free_with_unknown_neighbour() -> None:
 def test_near_small_frontier_loses_to_large_when_close_and_wins_when_far() -> None:
     g = corridor_world()
     cm = build(g, CostmapConfig(inflation_radius_m=0.0))
-    near_left = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm)
+    near = FrontierConfig(min_travel_m=0.0)
+    near_left = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, config=near)
     assert len(near_left) == 2
     best = near_left[0]
     assert best.centroid[0] == pytest.approx(0.475, abs=0.03)  # small one, next to the robot
@@ -52,17 +61,42 @@ def test_near_small_frontier_loses_to_large_when_close_and_wins_when_far() -> No
         assert abs(f.goal[0] - f.centroid[0]) < 0.225 + 0.35 + 0.1
 
 
+def test_min_travel_skips_goals_next_to_the_robot() -> None:
+    g = corridor_world()
+    cm = build(g, CostmapConfig(inflation_radius_m=0.0))
+    found = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm)  # default min_travel_m 1.0
+    assert [f.size_m for f in found] == [pytest.approx(1.5)]
+    assert all(f.travel_m >= 1.0 for f in found)
+
+
 def test_min_size_drops_small_regions_and_blacklist_skips_goals() -> None:
     g = corridor_world()
     cm = build(g, CostmapConfig(inflation_radius_m=0.0))
+    near = FrontierConfig(min_travel_m=0.0)
     big_only = find_unexplored(
-        g, Pose2D(1.0, 1.5), costmap=cm, config=FrontierConfig(min_size_m=1.0)
+        g, Pose2D(1.0, 1.5), costmap=cm, config=FrontierConfig(min_size_m=1.0, min_travel_m=0.0)
     )
     assert [f.size_m for f in big_only] == [pytest.approx(1.5)]
     bl = Blacklist()
-    bl.add(find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm)[0].goal)
-    after = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, blacklist=bl)
-    assert after[0].size_m == pytest.approx(1.5) or after[0].travel_m > 0.5
+    first = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, config=near)[0]
+    bl.add(first.goal, t=10.0)
+    after = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, blacklist=bl, config=near)
+    assert all(math.dist(f.goal, first.goal) > 0.5 for f in after)
+    bl.expire(t=100.0, ttl=60.0)
+    assert len(bl) == 0
+    again = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, blacklist=bl, config=near)
+    assert again[0].goal == first.goal
+
+
+def test_still_useful_while_a_frontier_is_in_reach() -> None:
+    g = corridor_world()
+    cm = build(g, CostmapConfig(inflation_radius_m=0.0))
+    goal = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm)[0].goal
+    assert still_useful(g, cm, goal)
+    data = g.data.copy()
+    data[data == -1] = 100  # everything beyond is now known (walls): nothing left to see
+    assert not still_useful(g.with_data(data), cm, goal)
+    assert not still_useful(g, cm, (3.0, 1.5))  # the middle of the room sees no frontier
 
 
 def test_unreachable_and_explored_maps_have_no_frontier() -> None:
