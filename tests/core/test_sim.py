@@ -169,3 +169,15 @@ def test_offline_detection_reproduces_the_online_one(tmp_path: Path) -> None:
         detect.detect_log(
             tmp_path / "run" / "log.jsonl", max_range=9.0, rng=np.random.default_rng(0)
         )
+
+
+def test_wander_moves_and_turns_away_from_walls(tmp_path: Path) -> None:
+    # Facing the corridor's end wall 1.5 m away: the robot must turn instead of pushing it.
+    s = make(duration=20.0, robots=[{"name": "a", "start": [1.5, 7.1, 3.14159]}])
+    seen: list[float] = []
+    result = sim.run(s, tmp_path / "run", progress=seen.append)
+    assert result.robots["a"].distance_m > 3.0
+    ticks = [r for r in log.read_records(tmp_path / "run" / "log.jsonl") if r["type"] == "tick"]
+    xs = [r["robots"]["a"]["true"][0] for r in ticks]
+    assert min(xs) > 0.15 + 0.225 + 0.05  # the end wall's face is at x = 0.15
+    assert seen[0] == 0.0 and seen[-1] == pytest.approx(20.0)
