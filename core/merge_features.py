@@ -4,9 +4,9 @@ Hörner, "Map-merging for multi-robot system", Bachelor's thesis, Charles Univer
 Prague (2016), the ``multirobot_map_merge`` ROS package (m-explore): each occupancy grid is
 read as an 8-bit image of its raw values (unknown -1 becomes 255, free 0, occupied 100),
 features are detected (ORB, map_merge's original detector; SIFT optional, see
-:class:`FeatureType`), matched with the best-of-2-nearest
-ratio test in both directions (OpenCV's ``AffineBestOf2NearestMatcher``: ratio
-``1 - match_conf`` with ``match_conf = 0.3``), and a partial affine transform (rotation,
+:class:`FeatureType`), matched with the best-of-2-nearest ratio test in both directions
+(OpenCV's ``AffineBestOf2NearestMatcher``: ratio ``1 - match_conf`` with
+``match_conf = 0.3``), and a partial affine transform (rotation,
 uniform scale, translation) is fitted with RANSAC (``cv2.estimateAffinePartial2D``, 3 px
 reprojection threshold). Its confidence is the Brown & Lowe (2007) inlier rule that OpenCV's
 stitching matcher uses::
@@ -152,8 +152,8 @@ def estimate_features(
     ----------
     a, b : the maps; B is resampled to A's resolution first if they differ.
     feature : detector.
-    rng : seeds OpenCV's RANSAC (``cv2.setRNGSeed``) so results are reproducible; default
-        seed 0.
+    rng : seeds OpenCV's RANSAC (``cv2.setRNGSeed``, OpenCV's global generator) so
+        results are reproducible; default seed 0.
 
     Returns
     -------
@@ -182,6 +182,8 @@ def estimate_features(
         return FeatureEstimate(Pose2D(), False, n_a, n_b, n_match, 0, 0.0, 1.0)
     inl = mask.ravel().astype(bool)
     n_in = int(inl.sum())
+    if n_in < 2:
+        return FeatureEstimate(Pose2D(), False, n_a, n_b, n_match, n_in, 0.0, 1.0)
     theta = math.atan2(model[1, 0], model[0, 0])
     scale = math.hypot(model[0, 0], model[1, 0])
     # Project the similarity to the nearest rigid motion on the inliers.
