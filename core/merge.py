@@ -53,6 +53,8 @@ from collabslam.hints import Anchor, Detection, pair_hints, robots_named
 
 FloatArray = NDArray[np.float64]
 U8 = NDArray[np.uint8]
+#: Refinement lookup tables: int8 in units of 1 / LUT_SCALE.
+Lut = NDArray[np.int8]
 
 # Class codes of the internal uint8 class images (uint8 because OpenCV warps need it).
 C_UNKNOWN = 0
@@ -76,8 +78,10 @@ MATCH_DIST = 1.5
 CLEAR_DIST = 2.5
 #: Distance (cells) over which the refinement score falls from 1 to 0.
 SCORE_DIST = 3.0
+#: Scale of the int8 refinement tables (1.0 is stored as LUT_SCALE).
+LUT_SCALE = 50
 #: Penalty, per wall cell, for a wall landing in the other map's clear free space.
-CONTRA_PENALTY = 10.0
+CONTRA_PENALTY = 20.0
 #: The same penalty inside the refinement's lookup table (milder, so the search is not
 #: pushed away from a right answer by a few noisy walls before it has converged).
 REFINE_PENALTY = 2.0
@@ -89,14 +93,30 @@ OMEGA_POWER = 4.0
 DISTINCT_CELLS = 8.0
 #: Coarse correlation grids have about this many cells along the longer map side.
 COARSE_CELLS = 100
-#: Translation peaks every rotation keeps from the coarse correlation.
+#: Translation peaks every rotation keeps from the coarse wall correlation (and half as
+#: many from the walls + free space correlation).
 MIN_PEAKS_PER_ROTATION = 2
-#: Candidates refined in total (more when there are many rotations, 2 per rotation).
-REFINE_CANDIDATES = 64
+#: Translation peaks of the rotations from the TOP_ROTATIONS strongest spectrum peaks.
+PEAKS_TOP_ROTATION = 12
+TOP_ROTATIONS = 3
+#: Coarse peaks below this fraction of the best coarse peak (any rotation) are dropped.
+PRUNE_FRACTION = 0.3
 #: Wall cells used by the refinement score (a stride subsample beyond this).
 REFINE_POINTS = 2500
 #: Wall cells used for the first, one-cell-accurate refinement of every candidate.
-COARSE_REFINE_POINTS = 400
+COARSE_REFINE_POINTS = 250
+#: Weight of free-on-free agreement (per coarse block) in the coarse correlation, relative
+#: to a wall block on a wall block; B's free space on A's walls counts the same, negative.
+#: Open overlaps with few walls (a warehouse floor) are found through this channel.
+FREE_WEIGHT = 0.25
+#: Weight of the agreeing known cells (fraction of the smaller map's known cells) in the
+#: ranking score, so that an alignment with a large, consistent overlap beats a few walls
+#: paired back to back.
+FREE_SCORE = 0.1
+#: Per free cell of B on A's free space, in the refinement score (walls count up to 1).
+FREE_LUT = 0.5
+#: Refine on both maps' walls (B's in A's table and A's in B's), not only B's.
+SYMMETRIC_REFINE = True
 #: Moves of the pattern search at one step size before the step is halved anyway.
 PATTERN_MOVES = 6
 #: Candidates refined to half a cell with REFINE_POINTS wall cells.
@@ -244,6 +264,8 @@ class Prepared:
     wcls: U8 = field(default_factory=lambda: np.zeros(0, np.uint8))
     #: walls per sampled wall
     wweight: float = 1.0
+    #: number of known cells
+    n_known: int = 0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -338,6 +360,7 @@ def prepare(grid: OccupancyGrid, res: float, *, label: str = "map") -> Prepared:
         np.ascontiguousarray(sample[:, 1]),
         np.full(sample.shape[0], C_OCC, np.uint8),
         walls.shape[0] / sample.shape[0],
+        int(np.count_nonzero(cls)),
     )
 
 
@@ -363,7 +386,7 @@ def working_resolution(
 # ------------------------------------------------------------------------------------------
 @numba.njit(cache=True)
 def _score_poses(
-    lut: NDArray[np.float32],
+    lut: Lut,
     xs: FloatArray,
     ys: FloatArray,
     cx: float,
@@ -390,7 +413,7 @@ def _score_poses(
 
 
 def score_poses_reference(
-    lut: NDArray[np.float32], pts: FloatArray, centre: FloatArray, poses: FloatArray
+    lut: Lut, pts: FloatArray, centre: FloatArray, poses: FloatArray
 ) -> FloatArray:
     """Slow version of the refinement score: sum of ``lut`` at ``R(theta)(p - centre) + t``.
 
@@ -408,7 +431,7 @@ def score_poses_reference(
 
 @numba.njit(cache=True)
 def _score_inverse(
-    lut_b: NDArray[np.float32],
+    lut_b: Lut,
     xs: FloatArray,
     ys: FloatArray,
     cx: float,
@@ -436,7 +459,7 @@ def _score_inverse(
 
 
 def score_inverse_reference(
-    lut_b: NDArray[np.float32], pts_a: FloatArray, centre: FloatArray, poses: FloatArray
+    lut_b: Lut, pts_a: FloatArray, centre: FloatArray, poses: FloatArray
 ) -> FloatArray:
     """Slow version of the reverse half of the refinement score: sum of B's table at A's
     points mapped by the inverse of ``p_a = R(theta)(p_b - centre) + t``."""
@@ -579,48 +602,79 @@ class _Lut:
     pose counts B's walls in A's table and A's walls in B's table (one map's walls in the
     other's clear free space are penalised in either direction)."""
 
-    lut: NDArray[np.float32]  # A's table
+    lut: Lut  # A's table
     xs: FloatArray  # B's wall points
     ys: FloatArray
     cx: float
     cy: float
-    lut_b: NDArray[np.float32]
+    lut_b: Lut
     xa: FloatArray  # A's wall points
     ya: FloatArray
+    lut_f: Lut  # A's table for B's free cells
+    xf: FloatArray  # B's free points
+    yf: FloatArray
 
     @staticmethod
     def of(
-        lut: NDArray[np.float32],
+        lut: Lut,
         pts: FloatArray,
         centre: FloatArray,
-        lut_b: NDArray[np.float32] | None = None,
+        lut_b: Lut | None = None,
         pts_a: FloatArray | None = None,
+        lut_f: Lut | None = None,
+        pts_f: FloatArray | None = None,
     ) -> _Lut:
         if lut_b is None or pts_a is None:
-            lut_b, pts_a = np.zeros((1, 1), np.float32), np.zeros((0, 2))
+            lut_b, pts_a = np.zeros((1, 1), np.int8), np.zeros((0, 2))
+        if lut_f is None or pts_f is None:
+            lut_f, pts_f = np.zeros((1, 1), np.int8), np.zeros((0, 2))
+        col = np.ascontiguousarray
         return _Lut(
             lut,
-            np.ascontiguousarray(pts[:, 0]),
-            np.ascontiguousarray(pts[:, 1]),
+            col(pts[:, 0]),
+            col(pts[:, 1]),
             float(centre[0]),
             float(centre[1]),
             lut_b,
-            np.ascontiguousarray(pts_a[:, 0]),
-            np.ascontiguousarray(pts_a[:, 1]),
+            col(pts_a[:, 0]),
+            col(pts_a[:, 1]),
+            lut_f,
+            col(pts_f[:, 0]),
+            col(pts_f[:, 1]),
         )
 
     def score(self, thetas: FloatArray, txs: FloatArray, tys: FloatArray) -> FloatArray:
         fwd = _score_poses(self.lut, self.xs, self.ys, self.cx, self.cy, thetas, txs, tys)
-        return fwd + _score_inverse(
-            self.lut_b, self.xa, self.ya, self.cx, self.cy, thetas, txs, tys
-        )
+        inv = _score_inverse(self.lut_b, self.xa, self.ya, self.cx, self.cy, thetas, txs, tys)
+        free = _score_poses(self.lut_f, self.xf, self.yf, self.cx, self.cy, thetas, txs, tys)
+        return fwd + inv + free
 
 
-def _refine_lut(pa: Prepared) -> NDArray[np.float32]:
-    near = np.clip(1.0 - pa.dt / np.float32(SCORE_DIST + 1.0), 0.0, 1.0).astype(np.float32)
-    clear = (pa.cls == C_FREE) & (pa.dt > CLEAR_DIST)
-    near[clear] = -REFINE_PENALTY
-    return near
+def _free_lut(pa: Prepared) -> Lut:
+    """A's table for B's free cells (1/LUT_SCALE units): +FREE_LUT on A's free cells,
+    -2 FREE_LUT on A's walls (B sees through A's wall), 0 on unknown."""
+    out = np.zeros(pa.shape, np.int8)
+    out[pa.cls == C_FREE] = round(FREE_LUT * LUT_SCALE)
+    out[pa.cls == C_OCC] = -round(2.0 * FREE_LUT * LUT_SCALE)
+    return out
+
+
+def _free_points(pb: Prepared, limit: int) -> FloatArray:
+    """Centres (x, y) of B's free cells on a stride grid, at most about ``limit``."""
+    free = pb.cls == C_FREE
+    stride = max(1, math.ceil(math.sqrt(np.count_nonzero(free) / max(1, limit))))
+    rows, cols = np.nonzero(free[::stride, ::stride])
+    return np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(np.float64)
+
+
+def _refine_lut(pa: Prepared) -> Lut:
+    """A's table for B's walls, in 1/LUT_SCALE units: 1 on A's walls falling to 0 at
+    SCORE_DIST + 1 cells, -REFINE_PENALTY on A's clear free space, 0 elsewhere. int8 so that
+    a 1000 x 1000 table (1 MB) stays in cache: the lookups are the search's hot loop."""
+    near = np.clip(1.0 - pa.dt / np.float32(SCORE_DIST + 1.0), 0.0, 1.0)
+    out = np.rint(near * LUT_SCALE).astype(np.int8)
+    out[(pa.cls == C_FREE) & (pa.dt > CLEAR_DIST)] = -round(REFINE_PENALTY * LUT_SCALE)
+    return out
 
 
 def _subsample(pts: FloatArray, limit: int) -> FloatArray:
@@ -630,26 +684,45 @@ def _subsample(pts: FloatArray, limit: int) -> FloatArray:
     return pts[::step]
 
 
-def _coarse_a(pa: Prepared, f: int) -> NDArray[np.float32]:
-    """Coarse correlation target of A: walls (blurred by one coarse cell) positive, clear
-    free space negative, unknown zero."""
-    import cv2
-
-    h, w = pa.shape
+def _blocks(cls: U8, f: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """(wall, free fraction) per f x f block: wall 1 where any cell is occupied."""
+    h, w = cls.shape
     hc, wc = math.ceil(h / f), math.ceil(w / f)
     padded = np.zeros((hc * f, wc * f), np.uint8)
-    padded[:h, :w] = pa.cls
+    padded[:h, :w] = cls
     blocks = padded.reshape(hc, f, wc, f)
     wall = (blocks == C_OCC).any(axis=(1, 3)).astype(np.float32)
-    free_frac = (blocks == C_FREE).mean(axis=(1, 3))
+    free = (blocks == C_FREE).mean(axis=(1, 3), dtype=np.float32)
+    return wall, free
+
+
+def _coarse_a(pa: Prepared, f: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Coarse correlation targets of A: for B's walls, A's walls (blurred by one coarse
+    cell) positive and A's clear free space negative; for B's free space, A's free space
+    positive (weighted by FREE_WEIGHT) and A's walls negative. Unknown is zero in both."""
+    import cv2
+
+    wall, free_frac = _blocks(pa.cls, f)
     grown = cv2.dilate(wall, np.ones((3, 3), np.uint8))
     clear = (free_frac >= 0.5) & (grown == 0)
-    out: NDArray[np.float32] = (0.5 * wall + 0.5 * grown - 0.5 * clear).astype(np.float32)
-    return out
+    for_walls: NDArray[np.float32] = (0.5 * wall + 0.5 * grown - 0.5 * clear).astype(np.float32)
+    for_free: NDArray[np.float32] = (FREE_WEIGHT * (free_frac - wall)).astype(np.float32)
+    return for_walls, for_free
+
+
+def _free_blocks(pb: Prepared, f: int) -> tuple[FloatArray, NDArray[np.float32]]:
+    """Centres (cells, (x, y)) and free fractions of B's blocks that have free cells."""
+    _, free = _blocks(pb.cls, f)
+    rows, cols = np.nonzero(free > 0)
+    pts = np.stack([(cols + 0.5) * f, (rows + 0.5) * f], axis=1).astype(np.float64)
+    return pts, np.ascontiguousarray(free[rows, cols])
 
 
 def _translation_peaks(
     ca_fft: NDArray[np.float32],
+    cf_fft: NDArray[np.float32],
+    free_pts: FloatArray,
+    free_w: NDArray[np.float32],
     shape: tuple[int, int],
     hc_a: int,
     wc_a: int,
@@ -660,9 +733,10 @@ def _translation_peaks(
     umin: int,
     size_b: int,
     count: int,
-) -> list[tuple[float, FloatArray]]:
+) -> list[tuple[int, float, FloatArray]]:
     """Top ``count`` local maxima of the coarse correlation for rotation ``theta``: a list
-    of (value, t) with t the fine translation (cells) of ``R(theta)(p - centre) + t``."""
+    of (channel, value, t) with t the fine translation (cells) of ``R(theta)(p - centre) + t``
+    and channel 0 for the wall correlation, 1 for walls + free space."""
     import cv2
 
     c, s = math.cos(theta), math.sin(theta)
@@ -672,9 +746,18 @@ def _translation_peaks(
     raster = np.zeros(shape, np.float32)
     raster[qy, qx] = 1.0
     fb = cv2.dft(raster, flags=cv2.DFT_COMPLEX_OUTPUT)
-    corr = cv2.idft(
-        cv2.mulSpectrums(ca_fft, fb, 0, conjB=True), flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE
-    )
+    spec = cv2.mulSpectrums(ca_fft, fb, 0, conjB=True)
+    if free_pts.shape[0]:
+        d = free_pts - centre
+        fx = np.floor((c * d[:, 0] - s * d[:, 1]) / f).astype(np.int64) - umin
+        fy = np.floor((s * d[:, 0] + c * d[:, 1]) / f).astype(np.int64) - umin
+        ok = (fx >= 0) & (fx < shape[1]) & (fy >= 0) & (fy < shape[0])
+        free_raster = np.zeros(shape, np.float32)
+        np.add.at(free_raster, (fy[ok], fx[ok]), free_w[ok])
+        ff = cv2.dft(free_raster, flags=cv2.DFT_COMPLEX_OUTPUT)
+        spec_free = spec + cv2.mulSpectrums(cf_fft, ff, 0, conjB=True)
+    else:
+        spec_free = None
     # Only shifts that make B's raster touch A's coarse grid are meaningful.
     n_r, n_c = shape
     valid = np.zeros(shape, bool)
@@ -682,19 +765,22 @@ def _translation_peaks(
     valid[n_r - size_b + 1 :, :wc_a] = True
     valid[:hc_a, n_c - size_b + 1 :] = True
     valid[n_r - size_b + 1 :, n_c - size_b + 1 :] = True
-    peak = (corr >= cv2.dilate(corr, np.ones((3, 3), np.uint8))) & valid & (corr > 0)
-    idx = np.flatnonzero(peak)
-    if idx.size == 0:
-        return []
-    vals = corr.ravel()[idx]
-    keep = idx[np.argsort(-vals)[:count]]
+    # Peaks of the wall correlation, and (half as many) of walls + free space: a wall-poor
+    # overlap shows up only in the second, a free-space-rich wrong one only in the second too.
     out = []
-    for k in keep:
-        sr, sc = divmod(int(k), n_c)
-        sr = sr if sr < hc_a else sr - n_r
-        sc = sc if sc < wc_a else sc - n_c
-        t = np.array([(sc - umin) * f, (sr - umin) * f], dtype=np.float64)
-        out.append((float(corr.flat[k]), t))
+    for channel, (sp, n) in enumerate(((spec, count), (spec_free, (count + 1) // 2))):
+        if sp is None:
+            continue
+        corr = cv2.idft(sp, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
+        peak = (corr >= cv2.dilate(corr, np.ones((3, 3), np.uint8))) & valid & (corr > 0)
+        idx = np.flatnonzero(peak)
+        vals = corr.ravel()[idx]
+        for k in idx[np.argsort(-vals)[:n]]:
+            sr, sc = divmod(int(k), n_c)
+            sr = sr if sr < hc_a else sr - n_r
+            sc = sc if sc < wc_a else sc - n_c
+            t = np.array([(sc - umin) * f, (sr - umin) * f], dtype=np.float64)
+            out.append((channel, float(corr.flat[k]), t))
     return out
 
 
@@ -723,14 +809,17 @@ def refine_reference(
 
 @numba.njit(cache=True)
 def _pattern_kernel(
-    lut: NDArray[np.float32],
+    lut: Lut,
     xs: FloatArray,
     ys: FloatArray,
     cx: float,
     cy: float,
-    lut_b: NDArray[np.float32],
+    lut_b: Lut,
     xa: FloatArray,
     ya: FloatArray,
+    lut_f: Lut,
+    xf: FloatArray,
+    yf: FloatArray,
     theta: float,
     tx: float,
     ty: float,
@@ -759,12 +848,15 @@ def _pattern_kernel(
     best = (
         _score_poses(lut, xs, ys, cx, cy, one, onex, oney)[0]
         + _score_inverse(lut_b, xa, ya, cx, cy, one, onex, oney)[0]
+        + _score_poses(lut_f, xf, yf, cx, cy, one, onex, oney)[0]
     )
     while step >= min_step:
         for _ in range(moves):
             pt, px, py = theta + gt * dtheta, tx + gx * step, ty + gy * step
-            scores = _score_poses(lut, xs, ys, cx, cy, pt, px, py) + _score_inverse(
-                lut_b, xa, ya, cx, cy, pt, px, py
+            scores = (
+                _score_poses(lut, xs, ys, cx, cy, pt, px, py)
+                + _score_inverse(lut_b, xa, ya, cx, cy, pt, px, py)
+                + _score_poses(lut_f, xf, yf, cx, cy, pt, px, py)
             )
             k = int(np.argmax(scores))
             if scores[k] <= best + 1e-9:
@@ -789,6 +881,9 @@ def _refine(
         lut.lut_b,
         lut.xa,
         lut.ya,
+        lut.lut_f,
+        lut.xf,
+        lut.yf,
         float(theta),
         float(t[0]),
         float(t[1]),
@@ -806,6 +901,7 @@ class _Candidate:
     theta: float
     t: FloatArray
     source: HypothesisSource
+    coarse: float = math.inf
 
 
 def evaluate(
@@ -847,7 +943,13 @@ def evaluate(
     return Hypothesis(
         transform=cells_to_world(m, pa, pb),
         acceptance=float(omega),
-        score=float(omega**OMEGA_POWER * (matched - CONTRA_PENALTY * contra) / smaller),
+        score=float(
+            omega**OMEGA_POWER
+            * (
+                (matched - CONTRA_PENALTY * contra) / smaller
+                + FREE_SCORE * agr * weight / max(1, min(pa.n_known, pb.n_known))
+            )
+        ),
         overlap=int(om[0]) * weight,
         wall_agreement=matched / walls_overlap if walls_overlap else 0.0,
         contradiction=contra / walls_overlap if walls_overlap else 0.0,
@@ -986,61 +1088,91 @@ def merge_pair(
     psis = hough.rotation_peaks(cc, angles, hypotheses)
     eps = math.radians(epsilon_deg)
     rots: list[float] = []
-    for psi in psis:
+    rot_rank: list[int] = []  # rank of the spectrum peak each rotation comes from
+    for rank, psi in enumerate(psis):
         for base in (psi, psi + math.pi):
-            rots.extend([base] if eps == 0 else [base - eps, base, base + eps])
+            new = [base] if eps == 0 else [base - eps, base, base + eps]
+            rots.extend(new)
+            rot_rank.extend([rank] * len(new))
 
     # 2. coarse translation peaks per rotation
     import cv2
 
     longest = max(*pa.shape, *pb.shape)
     f = max(1, math.ceil(longest / COARSE_CELLS))
-    ca = _coarse_a(pa, f)
+    ca, cf = _coarse_a(pa, f)
     hc_a, wc_a = ca.shape
     pts_b = _subsample(pb.walls, REFINE_POINTS)
     centre = pb.centre
-    rb = float(np.sqrt(((pb.walls - centre) ** 2).sum(axis=1)).max())
+    free_pts, free_w = (
+        _free_blocks(pb, f) if FREE_WEIGHT > 0 else (np.zeros((0, 2)), np.zeros(0, np.float32))
+    )
+    reach = np.concatenate([pb.walls, free_pts]) - centre
+    rb = float(np.sqrt((reach**2).sum(axis=1)).max())
     umin = -math.ceil(rb / f) - 1
     size_b = 2 * (-umin) + 1
     shape = (cv2.getOptimalDFTSize(hc_a + size_b), cv2.getOptimalDFTSize(wc_a + size_b))
     ca_big = np.zeros(shape, np.float32)
     ca_big[:hc_a, :wc_a] = ca
     ca_fft = np.asarray(cv2.dft(ca_big, flags=cv2.DFT_COMPLEX_OUTPUT), dtype=np.float32)
+    ca_big[:hc_a, :wc_a] = cf
+    cf_fft = np.asarray(cv2.dft(ca_big, flags=cv2.DFT_COMPLEX_OUTPUT), dtype=np.float32)
     # The refinement budget is shared by the rotations: few rotations (a rectilinear
     # building) get many translation peaks each, because that is where such maps are hard.
-    per_rot = max(MIN_PEAKS_PER_ROTATION, math.ceil(REFINE_CANDIDATES / len(rots)))
+    # Translation peaks per rotation: the strongest spectrum peaks get many (the rotation is
+    # rarely the weak part; the translation is), the rest a few.
     coarse: list[tuple[float, int, float, FloatArray]] = []
-    for theta in rots:
-        for rank, (value, t) in enumerate(
-            _translation_peaks(
-                ca_fft, shape, hc_a, wc_a, pts_b, centre, theta, f, umin, size_b, per_rot
-            )
-        ):
-            coarse.append((value, rank, theta, t))
-    # every rotation's best MIN_PEAKS_PER_ROTATION peaks, then the best others up to the budget
-    coarse.sort(key=lambda c: (c[1] >= MIN_PEAKS_PER_ROTATION, -c[0]))
-    chosen = coarse[: max(REFINE_CANDIDATES, MIN_PEAKS_PER_ROTATION * len(rots))]
+    for theta, rank in zip(rots, rot_rank, strict=True):
+        count = PEAKS_TOP_ROTATION if rank < TOP_ROTATIONS else MIN_PEAKS_PER_ROTATION
+        peaks = _translation_peaks(
+            ca_fft,
+            cf_fft,
+            free_pts,
+            free_w,
+            shape,
+            hc_a,
+            wc_a,
+            pts_b,
+            centre,
+            theta,
+            f,
+            umin,
+            size_b,
+            count,
+        )
+        coarse.extend((value, channel, theta, t) for channel, value, t in peaks)
+    # Peaks far below the best one of their channel (any rotation) are not worth refining.
+    top = [max((c[0] for c in coarse if c[1] == ch), default=0.0) for ch in (0, 1)]
+    chosen = [c for c in coarse if c[0] >= PRUNE_FRACTION * top[c[1]]]
 
     # 3. refinement, coarse to fine: every candidate with few wall points down to one-cell
     # steps, then the distinct best with more points down to half a cell.
     table = _refine_lut(pa)
-    table_b = _refine_lut(pb)
+    table_b = _refine_lut(pb) if SYMMETRIC_REFINE else None
+    few_a = _subsample(pa.walls, COARSE_REFINE_POINTS) if SYMMETRIC_REFINE else None
+    many_a = _subsample(pa.walls, REFINE_POINTS) if SYMMETRIC_REFINE else None
+    table_f = _free_lut(pa) if FREE_LUT > 0 else None
     lut_few = _Lut.of(
         table,
         _subsample(pb.walls, COARSE_REFINE_POINTS),
         centre,
         table_b,
-        _subsample(pa.walls, COARSE_REFINE_POINTS),
+        few_a,
+        table_f,
+        _free_points(pb, COARSE_REFINE_POINTS),
     )
-    lut_many = _Lut.of(table, pts_b, centre, table_b, _subsample(pa.walls, REFINE_POINTS))
+    lut_many = _Lut.of(
+        table, pts_b, centre, table_b, many_a, table_f, _free_points(pb, REFINE_POINTS)
+    )
     r2 = float(((pb.walls - centre) ** 2).sum(axis=1).mean())
     dtheta = math.radians(theta_res_deg) / 2.0
-    starts: list[tuple[float, FloatArray, HypothesisSource, float, float]] = [
-        (theta, t, HypothesisSource.HOUGH, max(1.0, f / 2.0), dtheta) for _, _, theta, t in chosen
+    starts: list[tuple[float, FloatArray, HypothesisSource, float, float, float]] = [
+        (theta, t, HypothesisSource.HOUGH, max(1.0, f / 2.0), dtheta, value)
+        for value, _, theta, t in chosen
     ]
     for hint in hints:
         th, tt = _centre_form(world_to_cells(hint, pa, pb), centre)
-        starts.append((th, tt, HypothesisSource.HINT, 4.0, math.radians(2.0)))
+        starts.append((th, tt, HypothesisSource.HINT, 4.0, math.radians(2.0), math.inf))
     for anchor in anchors:
         qa = _point_to_cells(anchor.p_a, pa)
         qb = _point_to_cells(anchor.p_b, pb)
@@ -1048,12 +1180,17 @@ def merge_pair(
             co, si = math.cos(theta), math.sin(theta)
             dx, dy = qb[0] - centre[0], qb[1] - centre[1]
             t = np.array([qa[0] - (co * dx - si * dy), qa[1] - (si * dx + co * dy)])
-            starts.append((theta, t, HypothesisSource.ANCHOR, 4.0, dtheta))
+            starts.append((theta, t, HypothesisSource.ANCHOR, 4.0, dtheta, math.inf))
     cands: list[_Candidate] = []
-    for theta, t, source, step, dth in starts:
+    for theta, t, source, step, dth, value in starts:
         fine, th, tt = _refine(lut_few, theta, t, step=step, dtheta=dth, min_step=1.0)
-        cands.append(_Candidate(fine, th, tt, source))
-    cands.sort(key=lambda c: -c.fine)
+        cands.append(_Candidate(fine, th, tt, source, value))
+    # Evidence is computed for the best by refined wall score and, alternately, the best by
+    # coarse correlation (which sees free space too): the wall score alone misses overlaps
+    # that are mostly open floor.
+    by_fine = sorted(cands, key=lambda c: -c.fine)
+    by_coarse = sorted(cands, key=lambda c: -c.coarse)
+    cands = [c for pair_ in zip(by_fine, by_coarse, strict=True) for c in pair_]
     distinct: list[_Candidate] = []
     limit = hypotheses + len(hints) + 4
     kept_t = np.zeros((len(cands), 2))
@@ -1073,7 +1210,7 @@ def merge_pair(
     for k in range(min(FINE_REFINE, len(distinct))):
         d = distinct[k]
         fine, th, tt = _refine(lut_many, d.theta, d.t, step=1.0, dtheta=dtheta / 2.0)
-        distinct[k] = _Candidate(fine, th, tt, d.source)
+        distinct[k] = _Candidate(fine, th, tt, d.source, d.coarse)
 
     # 4. evidence for the distinct candidates
     omega_pts = _omega_points(pb)
@@ -1326,7 +1463,7 @@ def fuse(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) ->
     return OccupancyGrid(data, frame.res, frame.origin)
 
 
-#: Wall colours (RGB) of the overlay, in map order; where walls of two maps meet: black.
+#: Wall colours (RGB) of the overlay, in map order.
 OVERLAY_COLOURS = (
     (31, 119, 180),
     (230, 85, 13),
@@ -1338,14 +1475,15 @@ OVERLAY_COLOURS = (
 
 
 def overlay_png(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) -> bytes:
-    """PNG bytes: every placed map in the first map's frame, walls coloured per map
-    (blue, orange, green, ...; black where walls of several maps coincide), free space
-    white, unknown grey; image row 0 = highest y, like a map image."""
+    """PNG bytes: every placed map in the first map's frame; free space white, unknown grey.
+    The first map's walls are drawn one cell wide in blue on top; the other maps' walls are
+    drawn three cells wide underneath (orange, green, ...), so a right merge shows blue
+    lines with orange edges and a wrong one shows lines of separate colours. Image row 0 =
+    highest y, like a map image."""
     import cv2
 
     frame = _fused_frame(grids, transforms)
     img = np.full((*frame.shape, 3), 205, np.uint8)
-    walls = np.zeros(frame.shape, np.uint8)
     warped = [
         (k, _warped_classes(g, t, frame))
         for k, (g, t) in enumerate(zip(grids, transforms, strict=True))
@@ -1353,11 +1491,12 @@ def overlay_png(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | No
     ]
     for _, w in warped:
         img[w == C_FREE] = 255
-    for k, w in warped:
-        wall = w == C_OCC
-        img[wall] = OVERLAY_COLOURS[k % len(OVERLAY_COLOURS)]
-        walls += wall
-    img[walls >= 2] = 0
+    grow = np.ones((3, 3), np.uint8)
+    for k, w in reversed(warped):
+        wall = (w == C_OCC).astype(np.uint8)
+        if k > 0:
+            wall = cv2.dilate(wall, grow)
+        img[wall > 0] = OVERLAY_COLOURS[k % len(OVERLAY_COLOURS)]
     ok, buf = cv2.imencode(".png", cv2.cvtColor(img[::-1], cv2.COLOR_RGB2BGR))
     if not ok:
         raise MergeError("could not encode the overlay image")
