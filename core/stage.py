@@ -12,6 +12,8 @@ inheritance, ``include``) and uses:
 - every ``position`` model (directly or through defines): ``pose [x y z yaw_deg]`` (or
   Stage 3's ``[x y yaw_deg]``),
   ``name`` (default ``robot_<i>``), ``size [x y z]`` (the disc diameter is the larger side);
+- ``odom_error [x y z yaw]`` (the largest fraction becomes the odometry ``scale_error``)
+  and ``localization "gps"`` (perfect odometry) of the first position model that has them;
 - the first ``ranger`` (or old-style ``laser``) inside a position model: ``sensor( range
   [min max] fov DEG samples N )`` (Stage 4) or ``range_max``/``fov``/``samples`` (Stage 3),
   and its ``pose [x ...]`` as the LIDAR mount offset ahead of the robot centre.
@@ -29,7 +31,7 @@ from pathlib import Path
 
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
-from collabslam.scenario import Floorplan, LidarConfig, RobotSpec, Scenario
+from collabslam.scenario import Floorplan, LidarConfig, OdometryNoise, RobotSpec, Scenario
 
 DEFAULT_DURATION_S = 120.0
 #: Stage's own default simulation step, milliseconds.
@@ -237,6 +239,20 @@ def _lidar(block: Block, path: Path) -> LidarConfig | None:
     return None
 
 
+def _odometry(block: Block, path: Path) -> OdometryNoise | None:
+    """``localization "gps"``: perfect odometry; ``odom_error [x y z yaw]`` (fractions): the
+    largest of x, y and yaw becomes the per-robot scale error (Stage draws one per axis)."""
+    if block.props.get("localization") == "gps":
+        return OdometryNoise(0.0, 0.0, 0.0, 0.0)
+    if "odom_error" not in block.props:
+        return None
+    x, y, _, yaw = _numbers(block.props["odom_error"], 4, "odom_error", block.line, path)
+    worst = max(abs(x), abs(y), abs(yaw))
+    if worst > 0.5:
+        raise ScenarioError(f"line {block.line}: odom_error above 0.5 is not supported", path=path)
+    return replace(OdometryNoise(), scale_error=worst)
+
+
 def load(path: str | Path, *, seed: int = 0) -> Scenario:
     """Read a Stage world file as a :class:`Scenario` (defaults for what Stage lacks)."""
     path = Path(path)
@@ -260,9 +276,11 @@ def load(path: str | Path, *, seed: int = 0) -> Scenario:
         raise ScenarioError(f"line {plan.line}: floorplan size must be positive", path=path)
     robots: list[RobotSpec] = []
     lidar: LidarConfig | None = None
+    odometry: OdometryNoise | None = None
     for m in models:
         if m.type != "position":
             continue
+        odometry = odometry or _odometry(m, path)
         name = m.props.get("name", f"robot_{len(robots)}")
         size = _numbers(m.props.get("size", [0.45, 0.45, 0.25]), 2, "size", m.line, path)
         robots.append(
@@ -287,4 +305,6 @@ def load(path: str | Path, *, seed: int = 0) -> Scenario:
     )
     if lidar is not None:
         scenario = replace(scenario, lidar=lidar)
+    if odometry is not None:
+        scenario = replace(scenario, odometry=odometry)
     return scenario

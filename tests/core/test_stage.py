@@ -11,6 +11,7 @@ import pytest
 from collabslam import sim, stage, world
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
+from collabslam.scenario import OdometryNoise
 
 SHARED_BITMAP = Path("../shared/maps/seed_meeting.pgm")
 
@@ -92,6 +93,7 @@ def meeting(tmp_path: Path) -> Path:
 def test_meeting_world_reads_as_the_paper_set_it_up(meeting: Path) -> None:
     s = stage.load(meeting)
     assert [r.name for r in s.robots] == ["robot0", "robot1"]
+    assert s.odometry == OdometryNoise()  # the world sets no odom_error: our defaults
     assert [(r.start.x, r.start.y, r.start.theta) for r in s.robots if r.start] == [
         (0.0, 0.0, 0.0),
         (3.0, 0.0, 0.0),
@@ -116,7 +118,8 @@ def test_meeting_world_runs(meeting: Path, tmp_path: Path) -> None:
 
 def test_defines_inherit_and_instances_override(tmp_path: Path) -> None:
     text = """
-    define base position ( size [0.3 0.3 0.2] laser ( range_max 4 fov 90 samples 91 ) )
+    define base position ( size [0.3 0.3 0.2] laser ( range_max 4 fov 90 samples 91 )
+                           odom_error [0.03 0.02 0 0.05] )
     define bot base ( name "x" )
     bot ( pose [1 2 0 90] name "y" )
     bot ( pose [3 2 45] )
@@ -133,6 +136,14 @@ def test_defines_inherit_and_instances_override(tmp_path: Path) -> None:
     assert s.robots[0].start is not None and s.robots[0].start.theta == pytest.approx(math.pi / 2)
     assert s.robots[1].start == Pose2D(3.0, 2.0, math.pi / 4)  # Stage 3's [x y yaw]
     assert (s.lidar.beams, s.lidar.fov_deg, s.lidar.max_range) == (91, 90.0, 4.0)
+    assert s.odometry.scale_error == 0.05
+
+
+def test_gps_localization_means_perfect_odometry(tmp_path: Path) -> None:
+    (tmp_path / "w.world").write_text(
+        'position ( localization "gps" )\nmodel ( bitmap "b.png" size [2 2 1] )\n'
+    )
+    assert stage.load(tmp_path / "w.world").odometry == OdometryNoise(0.0, 0.0, 0.0, 0.0)
 
 
 def test_include_is_inlined(tmp_path: Path) -> None:
