@@ -167,3 +167,22 @@ def test_floorplan_is_centred_on_its_pose(tmp_path: Path) -> None:
     assert grid.data[1, 0] == 100 and grid.data[0, 3] == -1  # image top row = high y
     with pytest.raises(Exception, match="unevenly"):
         world.floorplan_grid(image, Floorplan(2.0, 3.0))
+
+
+SHARED_MAPS = sorted(Path("../shared/maps").glob("*.yaml"))
+
+
+@pytest.mark.skipif(not SHARED_MAPS, reason="../shared/maps is not available")
+@pytest.mark.parametrize("path", SHARED_MAPS, ids=lambda p: p.stem)
+def test_every_shared_map_becomes_a_world_robots_stay_in(path: Path) -> None:
+    from collabslam import mapio
+
+    info = world.map_info(mapio.read(path))
+    spec = RobotSpec("r", max_speed=1.0, max_accel=10.0)
+    (start,) = world.resolve_starts(info, (spec,), np.random.default_rng(1))
+    w = world.World(info, [(spec, start)])
+    assert 0 < w.wall_count < info.blocked.sum() / 4  # merged boxes, not one per cell
+    for k in range(40):  # straight at full speed, turning now and then: walls stop it
+        w.step([(1.0, 1.5 if k % 10 == 0 else 0.0)], 0.1)
+        p = w.robots[0].pose
+        assert world.clearance_at(info, p.x, p.y) >= spec.radius - 0.05
