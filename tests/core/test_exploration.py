@@ -97,3 +97,19 @@ def test_stops_when_nothing_is_left() -> None:
     assert ctrl.command(Obs(t, r, ANGLES, t, MAX_RANGE, Pose2D(), Pose2D(), Closed())) == (0, 0)
     assert [e.what for e in ctrl.events].count("no_frontier") == 2
     assert math.isclose(t, 0.6, abs_tol=0.25)
+
+
+def test_factory_takes_scenario_params_and_the_robot_radius() -> None:
+    from types import SimpleNamespace
+
+    spec = SimpleNamespace(radius=0.3)
+    ctx = SimpleNamespace(
+        spec=spec, params={"local_s": 2.0}, rng=np.random.default_rng(0), source=None
+    )
+    ctrl = Algorithm3.from_context(ctx)  # type: ignore[arg-type]
+    assert ctrl.config.local_s == 2.0 and ctrl.config.explorer.radius == 0.3
+    bad = SimpleNamespace(
+        spec=spec, params={"locals": 2.0}, rng=np.random.default_rng(0), source=None
+    )
+    with pytest.raises(ScenarioError, match="did you mean 'local_s'"):
+        Algorithm3.from_context(bad)  # type: ignore[arg-type]
