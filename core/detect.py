@@ -377,4 +377,9 @@ def detect_log(
         found += detect_step(
             step.t, names, sensors, scans, angles, true[:, :2], radii, mask, own, config, rng
         )
+    if steps == 0:
+        raise LogFormatError(
+            "no tick has the detectors' scans logged (run simulate with --scans-every K)",
+            path=path,
+        )
     return LogDetectionResult(tuple(found), config, tuple(chosen), steps)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from collabslam import detect, log, scenario, sim
-from collabslam.errors import OutputExistsError, ScenarioError
+from collabslam.errors import LogFormatError, OutputExistsError, ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 
@@ -53,6 +53,22 @@ def test_scan_decimation(tmp_path: Path) -> None:
     sim.run(make(scans_every=5), tmp_path / "run")
     kinds = [r["type"] for r in log.read_records(tmp_path / "run" / "log.jsonl")]
     assert kinds.count("scan") == 2 * 5  # scans 0, 5, 10, 15, 20
+    offline = detect.detect_log(tmp_path / "run" / "log.jsonl", rng=np.random.default_rng(0))
+    assert offline.scan_steps == 5
+
+
+def test_offline_detection_needs_logged_scans(tmp_path: Path) -> None:
+    sim.run(make(scans_every=1000), tmp_path / "run")  # only the scan at t = 0 is logged
+    assert (
+        detect.detect_log(tmp_path / "run" / "log.jsonl", rng=np.random.default_rng(0)).scan_steps
+        == 1
+    )
+    sim.run(make(scans_every=1000, duration=0.1), tmp_path / "short")
+    path = tmp_path / "short" / "log.jsonl"
+    lines = [ln for ln in path.read_text().splitlines(keepends=True) if '"type":"scan"' not in ln]
+    path.write_text("".join(lines))
+    with pytest.raises(LogFormatError, match="--scans-every"):
+        detect.detect_log(path, rng=np.random.default_rng(0))
 
 
 class Interrupting:
