@@ -8,9 +8,10 @@ map's edge (Stage's ``boundary 1``). Inner blocked cells never touch a robot and
 out. The same blocked mask feeds the LIDAR (:mod:`collabslam.sensors`), so what robots see
 is what they bump into.
 
-Robots are dynamic pymunk discs whose velocity is set from the commanded ``(v, omega)``
-every physics sub-step; collisions then stop or slide them. Commands pass through speed and
-acceleration limits first (:meth:`Robot.limit`).
+Robots are dynamic pymunk discs servoed to the commanded ``(v, omega)`` along their heading
+every physics sub-step (:class:`Robot`); contacts win over the servo, so walls stop or slide
+them and robots push each other. Commands pass through speed and acceleration limits first
+(:meth:`Robot.limit`).
 """
 
 from __future__ import annotations
