@@ -376,6 +376,26 @@ def bench_bag(max_scans: int | None) -> None:
     _figure_bag(truth, maps, FIGURES / "slam_lgfloor.png")
 
 
+def bench_bag_sensitivity() -> None:
+    """The bag's figures for other fusing thresholds and with sweep de-skew."""
+    truth = mapio.read(LGFLOOR)
+    print("bag sensitivity: min_travel m / min_turn rad, de-skew -> walls within one cell, omega")
+    for deskew in (False, True):
+        bag = read_scans(BAG, deskew=deskew)
+        for travel, turn in ((0.0, 0.0), (0.1, 0.05), (0.2, 0.1), (0.3, 0.15), (0.4, 0.2)):
+            cfg = SlamConfig(laser_pose=bag.laser_pose, min_travel=travel, min_turn=turn)
+            slam = Slam(cfg)
+            for scan in bag.scans:
+                slam.update(scan.odom, scan.ranges, scan.angles, max_range=bag.range_max)
+            grid = slam.grid()
+            fit = fit_rigid(grid, truth)
+            omega = acceptance(grid.data, resample_into(truth, relative(fit, Pose2D()), grid))
+            print(
+                f"  {travel:.1f} / {turn:.2f}, de-skew {'on ' if deskew else 'off'}: "
+                f"{wall_fraction(grid, fit, truth) * 100:.1f}%, {omega:.3f}"
+            )
+
+
 def _figure_bag(
     truth: OccupancyGrid, maps: dict[bool, tuple[OccupancyGrid, Pose2D]], out: Path
 ) -> None:
@@ -384,11 +404,16 @@ def _figure_bag(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 5.2))
+    fig, axes = plt.subplots(2, 2, figsize=(11, 10.5))
     extent = truth.extent()[::2] + truth.extent()[1::2]
-    axes[0].imshow(_shade(truth.data), origin="lower", cmap="gray", vmin=0, vmax=255, extent=extent)
-    axes[0].set_title("seed_lgfloor (ground truth)")
-    for ax, matching in ((axes[1], True), (axes[2], False)):
+    axes[0, 0].imshow(_shade(truth.data), origin="lower", cmap="gray", vmin=0, vmax=255,
+                      extent=extent)  # fmt: skip
+    axes[0, 0].set_title("seed_lgfloor (ground truth)")
+    grid, fit = maps[True]
+    axes[0, 1].imshow(_shade(resample_into(grid, fit, truth)), origin="lower", cmap="gray",
+                      vmin=0, vmax=255, extent=extent)  # fmt: skip
+    axes[0, 1].set_title("SLAM map of seed_lgfloor2.bag (fitted rigidly)")
+    for ax, matching in ((axes[1, 0], True), (axes[1, 1], False)):
         grid, fit = maps[matching]
         placed = resample_into(grid, fit, truth)
         rgb = np.stack([_shade(truth.data)] * 3, axis=-1) // 2 + 100
@@ -403,6 +428,11 @@ def main() -> int:
     parser.add_argument("--smoke", action="store_true", help="tiny sizes (CI smoke run)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--only", choices=("sim", "bag"), default=None)
+    parser.add_argument(
+        "--sensitivity",
+        action="store_true",
+        help="also map the bag with other fusing thresholds and de-skew",
+    )
     args = parser.parse_args()
     if not SHARED.is_dir():
         print(f"{SHARED} not found: run from the repository root", file=sys.stderr)
@@ -411,6 +441,8 @@ def main() -> int:
         bench_sim(20.0 if args.smoke else 300.0, args.seed)
     if args.only in (None, "bag"):
         bench_bag(200 if args.smoke else None)
+    if args.sensitivity:
+        bench_bag_sensitivity()
     return 0
 
 

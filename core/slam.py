@@ -100,8 +100,8 @@ class SlamConfig:
     max_clear_range: float = 4.0
     laser_pose: Pose2D = field(default_factory=Pose2D)
     matching: bool = True
-    search_xy: float = 0.3
-    search_theta: float = 0.2
+    search_xy: float = 0.25
+    search_theta: float = 0.15
     theta_step: float | None = None
     coarse_factor: int = 4
     sigma_hit: float = 0.05
