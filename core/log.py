@@ -41,9 +41,13 @@ POSE_DECIMALS = 6
 RANGE_SCALE = 1000.0
 
 
+#: One encoder for every line (``json.dumps`` with options builds a new one per call).
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 def dumps(record: dict[str, Any]) -> str:
     """One compact JSON line (no NaN/inf: JSON has none)."""
-    return json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n"
+    return _ENCODER.encode(record) + "\n"
 
 
 def pose_list(x: float, y: float, theta: float) -> list[float]:

@@ -533,12 +533,13 @@ class _Run:
         self, t: float, step: int, poses: FloatArray, scanned: bool, found: list[Detection]
     ) -> list[dict[str, Any]]:
         robots: dict[str, Any] = {}
+        true = np.round(poses, runlog.POSE_DECIMALS).tolist()
         for i, name in enumerate(self.names):
             o = self.odoms[i].pose
             s = self.slam_poses[i]
             r = self.world.robots[i]
             robots[name] = {
-                "true": runlog.pose_list(poses[i, 0], poses[i, 1], poses[i, 2]),
+                "true": true[i],
                 "odom": runlog.pose_list(o.x, o.y, o.theta),
                 "slam": None if s is None else runlog.pose_list(s.x, s.y, s.theta),
                 "cmd": [round(r.v, 6), round(r.omega, 6)],
