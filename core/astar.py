@@ -331,6 +331,12 @@ def snap(
                 point, rc, (float(centres[best, 0]), float(centres[best, 1])), True, float(d[best])
             )
     if not ok.any():
+        if not (costmap.clearance_m > 0).any():
+            blocks = "" if costmap.config.unknown.value == "allow" else ", and unknown cells block"
+            raise CollabslamError(
+                f"the map has no free cells (every cell is occupied or unknown{blocks}): "
+                "nothing to plan on"
+            )
         raise CollabslamError(
             f"the map has no cell where the robot fits (radius "
             f"{costmap.config.robot_radius_m:g} m): nothing to plan on"

@@ -109,7 +109,7 @@ def test_plan_bad_input_one_line(tmp_path: Path) -> None:
     unknown = tmp_path / "unknown.yaml"
     mapio.write(unknown, OccupancyGrid(np.full((20, 20), -1, np.int8), 0.05))
     r = runner.invoke(app, ["plan", str(unknown), "--start", "0.5,0.5", "--goal", "0.2,0.2"])
-    assert r.exit_code == 1 and "no cell where the robot fits" in r.stderr
+    assert r.exit_code == 1 and "no free cells" in r.stderr
     assert runner.invoke(app, ["plan", str(m), "--start", "0,0"]).exit_code == 2
     assert runner.invoke(app, ["plan", str(m), "--start", "0;0", "--goal", "1,1"]).exit_code == 2
     missing = runner.invoke(

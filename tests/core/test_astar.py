@@ -171,11 +171,15 @@ def test_plan_refuses_outside_and_unreachable() -> None:
     with pytest.raises(NoPathError, match="no path"):  # door 0.2 m wide, robot 0.3 m
         astar.plan(wide, (-0.5, 0.0), (1.0, 0.0))
     solid = OccupancyGrid(np.full((10, 10), 100, np.int8), 0.1)
-    with pytest.raises(CollabslamError, match="no cell where the robot fits"):
+    with pytest.raises(CollabslamError, match="no free cells"):
         astar.plan(build(solid), (0.5, 0.5), (0.2, 0.2))
     unknown = OccupancyGrid(np.full((10, 10), -1, np.int8), 0.1)
-    with pytest.raises(CollabslamError, match="no cell where the robot fits"):
+    with pytest.raises(CollabslamError, match="no free cells .*unknown cells block"):
         astar.plan(build(unknown), (0.5, 0.5), (0.2, 0.2))
+    tiny = np.full((10, 10), 100, np.int8)
+    tiny[4:6, 4:6] = 0  # free, but too small for the robot
+    with pytest.raises(CollabslamError, match="no cell where the robot fits"):
+        astar.plan(build(OccupancyGrid(tiny, 0.1)), (0.5, 0.5), (0.2, 0.2))
 
 
 @pytest.mark.skipif(not SHARED.exists(), reason="../shared/maps is not present")
