@@ -165,11 +165,18 @@ def resolve_starts(
             continue
         room = clearance_at(info, pose.x, pose.y)
         if room < spec.radius:
-            raise ScenarioError(
-                f"robots[{i}].start: robot {spec.name!r} at ({pose.x:g}, {pose.y:g}) is inside "
-                f"or touching a wall (free space {room:.2f} m < radius {spec.radius:g} m)",
-                path=path,
-            )
+            where = f"robots[{i}].start: robot {spec.name!r} at ({pose.x:g}, {pose.y:g})"
+            rc = info.grid.world_to_cell(np.array([[pose.x, pose.y]]))
+            if not bool(info.grid.in_bounds(rc)[0]):
+                problem = "is outside the map"
+            elif info.blocked[rc[0, 0], rc[0, 1]] and info.grid.unknown[rc[0, 0], rc[0, 1]]:
+                problem = "is in unknown space (solid unless unknown_is_free / --unknown-free)"
+            else:
+                problem = (
+                    f"is inside or touching a wall (free space {room:.2f} m < radius "
+                    f"{spec.radius:g} m)"
+                )
+            raise ScenarioError(f"{where} {problem}", path=path)
     fixed = [(i, p) for i, p in enumerate(poses) if p is not None]
     for a, (i, p) in enumerate(fixed):
         for j, q in fixed[a + 1 :]:
