@@ -784,14 +784,22 @@ def _translation_peaks(
     return out
 
 
+#: Pattern-search moves (dtheta, dx, dy) in step units: 8 translations, 2 rotations.
+_STENCIL = (
+    np.array([0.0] * 8 + [-1.0, 1.0]),
+    np.array([-1.0, -1.0, -1.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0]),
+    np.array([-1.0, 0.0, 1.0, -1.0, 1.0, -1.0, 0.0, 1.0, 0.0, 0.0]),
+)
+
+
 def refine_reference(
     lut: _Lut, theta: float, t: FloatArray, *, step: float, dtheta: float, min_step: float = 0.5
 ) -> tuple[float, float, FloatArray]:
-    """Pattern search on (theta, tx, ty): 3 x 3 x 3 neighbourhoods, halving the steps when
-    no neighbour improves (at most PATTERN_MOVES moves per step). Returns (score, theta, t).
+    """Pattern search on (theta, tx, ty) over :data:`_STENCIL` (the 8 translation neighbours
+    and the 2 rotation neighbours), halving the steps when no neighbour improves (at most
+    PATTERN_MOVES moves per step). Returns (score, theta, t).
     Slow version of :func:`_refine`."""
-    offs = np.array([-1.0, 0.0, 1.0])
-    gt, gx, gy = (a.ravel() for a in np.meshgrid(offs, offs, offs, indexing="ij"))
+    gt, gx, gy = _STENCIL
     best = float(lut.score(np.array([theta]), np.array([t[0]]), np.array([t[1]]))[0])
     tx, ty = float(t[0]), float(t[1])
     while step >= min_step:
@@ -827,18 +835,10 @@ def _pattern_kernel(
     dtheta: float,
     min_step: float,
     moves: int,
+    gt: FloatArray,
+    gx: FloatArray,
+    gy: FloatArray,
 ) -> tuple[float, float, float, float]:
-    gt = np.empty(27)
-    gx = np.empty(27)
-    gy = np.empty(27)
-    k = 0
-    for i in range(3):
-        for j in range(3):
-            for m in range(3):
-                gt[k] = i - 1.0
-                gx[k] = j - 1.0
-                gy[k] = m - 1.0
-                k += 1
     one = np.empty(1)
     one[0] = theta
     onex = np.empty(1)
@@ -891,6 +891,7 @@ def _refine(
         float(dtheta),
         float(min_step),
         PATTERN_MOVES,
+        *_STENCIL,
     )
     return float(best), float(th), np.array([tx, ty])
 
@@ -918,7 +919,17 @@ def evaluate(
     pts, cls_pts, weight = omega_pts
     c, s = math.cos(m.theta), math.sin(m.theta)
     om = _cross_counts(
-        pa.cls, pa.dt, pts[:, 0], pts[:, 1], cls_pts, c, s, m.x, m.y, MATCH_DIST, CLEAR_DIST
+        pa.cls,
+        pa.dt,
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        cls_pts,
+        c,
+        s,
+        m.x,
+        m.y,
+        MATCH_DIST,
+        CLEAR_DIST,
     )
     wb = (
         _cross_counts(
@@ -1014,6 +1025,28 @@ def _rank(
     return ranked, ranked_cells, margin
 
 
+_KERNELS_LOADED = False
+
+
+def _load_kernels() -> None:
+    """Run every compiled kernel once on a tiny input, so that loading them from numba's
+    disk cache (about a second per process; compiling them, the first time after an
+    install, takes longer) is start-up, not part of ``time_s``."""
+    global _KERNELS_LOADED
+    if _KERNELS_LOADED:
+        return
+    walls = np.array([[0.5, 0.5]])
+    grid = OccupancyGrid(np.array([[OCCUPIED, FREE], [FREE, UNKNOWN]], np.int8), 1.0)
+    prep = prepare(grid, 1.0)
+    lut = _Lut.of(
+        _refine_lut(prep), walls, prep.centre, _refine_lut(prep), walls, _free_lut(prep), walls
+    )
+    _refine(lut, 0.0, np.zeros(2), step=1.0, dtheta=0.1)
+    evaluate(prep, prep, Pose2D())
+    hough.hough_spectrum(walls, hough.spectrum_angles(0.5))
+    _KERNELS_LOADED = True
+
+
 def merge_pair(
     a: OccupancyGrid,
     b: OccupancyGrid,
@@ -1073,6 +1106,7 @@ def merge_pair(
         raise MergeError(f"epsilon must be in [0, 90) degrees, got {epsilon_deg}")
     if not (0.05 <= theta_res_deg <= 10.0):
         raise MergeError(f"theta resolution must be in [0.05, 10] degrees, got {theta_res_deg}")
+    _load_kernels()
     start = time.perf_counter()
     res = working_resolution(a, b)
     pa = prepare(a, res, label=labels[0])
@@ -1552,6 +1586,7 @@ def merge_maps(
                 f"hints: skipped detections of robots not among the maps: {', '.join(stray)}"
             )
         hints = usable
+    _load_kernels()
     start = time.perf_counter()
     edges = []
     for i in range(n):
