@@ -28,6 +28,10 @@ def slam(
     max_scans: Annotated[
         int | None, typer.Option(min=1, help="Use only the first N scans.")
     ] = None,
+    probabilities: Annotated[
+        Path | None,
+        typer.Option("--probabilities", help="Also write probabilities (scale-mode YAML + PNG)."),
+    ] = None,
     deskew: Annotated[
         bool, typer.Option("--deskew", help="Undo the motion during each sweep (time_increment).")
     ] = False,
@@ -43,12 +47,17 @@ def slam(
     from collabslam import mapio
     from collabslam.bag import read_scans
     from collabslam.cli.options import console
-    from collabslam.slam import Slam, SlamConfig
+    from collabslam.slam import Slam, SlamConfig, write_probabilities
 
-    if out.suffix.lower() not in (".yaml", ".yml"):
-        fail(f"{out}: map output must end in .yaml or .yml")
-    if not overwrite and out.exists():
-        fail(f"{out}: exists (pass --overwrite to replace it)")
+    outputs = [out, out.with_suffix(".pgm")]
+    if probabilities is not None:
+        outputs += [probabilities, probabilities.with_suffix(".png")]
+    for path in outputs[::2]:
+        if path.suffix.lower() not in (".yaml", ".yml"):
+            fail(f"{path}: map output must end in .yaml or .yml")
+    for path in outputs if not overwrite else []:
+        if path.exists():
+            fail(f"{path}: exists (pass --overwrite to replace it)")
     data = read_scans(
         bag, scan_topic=scan_topic, odom_frame=odom_frame, base_frame=base_frame,
         max_scans=max_scans, deskew=deskew,
@@ -65,6 +74,8 @@ def slam(
     elapsed = time.perf_counter() - start
     grid = mapper.grid()
     mapio.write(out, grid, overwrite=overwrite)
+    if probabilities is not None:
+        write_probabilities(probabilities, mapper.probabilities(), overwrite=overwrite)
     stats = mapper.stats
     summary = {
         "bag": str(bag), "map": str(out), "topic": data.topic, "scans": len(data.scans),

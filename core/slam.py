@@ -38,14 +38,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from collabslam.errors import MapFormatError, OutputExistsError
 from collabslam.geometry import Pose2D, apply, compose, relative, wrap_angle
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from collabslam.mapio import write_bytes_atomic
 
 FloatArray = NDArray[np.float64]
 Float32Grid = NDArray[np.float32]
@@ -154,6 +157,41 @@ class ProbabilityGrid:
     data: FloatArray
     resolution: float
     origin: Pose2D
+
+
+def write_probabilities(
+    yaml_path: str | Path, probs: ProbabilityGrid, *, overwrite: bool = True
+) -> Path:
+    """Write occupancy probabilities as a map_server ``mode: scale`` map; returns the image.
+
+    The image is ``<stem>.png`` beside the YAML: grey ``round(255 * (1 - p))`` (dark is
+    occupied, as map_server reads it), alpha 0 on never-observed cells (p exactly 0.5), so
+    map_server's scale mode reads them as unknown and every other cell as 0..100. Both files
+    are written atomically.
+    """
+    ypath = Path(yaml_path)
+    if ypath.suffix.lower() not in (".yaml", ".yml"):
+        raise MapFormatError("map output must end in .yaml or .yml", path=ypath)
+    image = ypath.with_suffix(".png")
+    if not overwrite:
+        for target in (ypath, image):
+            if target.exists():
+                raise OutputExistsError("exists (pass --overwrite to replace it)", path=target)
+    grey = np.rint(255.0 * (1.0 - probs.data)).astype(np.uint8)
+    alpha = np.where(probs.data == 0.5, 0, 255).astype(np.uint8)
+    bgra = np.flipud(np.stack((grey, grey, grey, alpha), axis=-1))  # image row 0 is the top
+    ok, png = cv2.imencode(".png", np.ascontiguousarray(bgra))
+    if not ok:
+        raise MapFormatError("could not encode the probability image", path=image)
+    o = probs.origin
+    text = (
+        f"image: {image.name}\nmode: scale\nresolution: {probs.resolution:.6f}\n"
+        f"origin: [{o.x:.6f}, {o.y:.6f}, {o.theta:.6f}]\nnegate: 0\n"
+        f"occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    write_bytes_atomic(image, png.tobytes())
+    write_bytes_atomic(ypath, text.encode("utf-8"))
+    return image
 
 
 @dataclass(frozen=True, slots=True)

@@ -47,6 +47,21 @@ def test_no_matching_and_resolution_options(tmp_path: Path) -> None:
     assert mapio.read(out).resolution == pytest.approx(0.1)
 
 
+def test_probabilities_are_written_next_to_the_map(tmp_path: Path) -> None:
+    out, probs = tmp_path / "m.yaml", tmp_path / "m_prob.yaml"
+    args = ["slam", str(real_bag()), "-o", str(out), "--max-scans", "80", "-q"]
+    res = runner.invoke(app, [*args, "--probabilities", str(probs)])
+    assert res.exit_code == 0, res.output
+    grid, scaled = mapio.read(out), mapio.read(probs)
+    assert scaled.shape == grid.shape
+    assert grid.unknown[scaled.data == -1].all()  # never observed: unknown in both
+    # free: log odds < -0.5, p < 0.378, which scale mode reads as at most 40
+    assert (scaled.data[grid.free] <= 40).all() and (scaled.data[grid.free] >= 0).all()
+    assert (scaled.data[grid.occupied] == 100).all()
+    res = runner.invoke(app, [*args, "--probabilities", str(probs)])
+    assert res.exit_code == 1 and "exists" in res.stderr
+
+
 def test_existing_output_is_refused_without_overwrite(tmp_path: Path) -> None:
     bag = write_bag(tmp_path, BagSpec(), ros1=True)
     out = tmp_path / "m.yaml"

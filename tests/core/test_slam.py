@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from collabslam import mapio
+from collabslam.errors import OutputExistsError
 from collabslam.geometry import Pose2D, compose, relative
 from collabslam.grid import OccupancyGrid
 from collabslam.raycast import cast_rays
@@ -17,6 +20,7 @@ from collabslam.slam import (
     _match_kernel,
     integrate_scan_reference,
     lookup_tables,
+    write_probabilities,
 )
 
 RES = 0.05
@@ -189,6 +193,25 @@ def test_first_update_is_the_origin_and_grid_grows() -> None:
     probs = slam.probabilities()
     assert probs.data.shape == grown.shape and probs.origin == grown.origin
     assert (probs.data[grown.occupied] > 0.6).all() and (probs.data[grown.free] < 0.4).all()
+
+
+def test_probabilities_round_trip_through_a_scale_mode_map(tmp_path: Path) -> None:
+    slam, _ = drive_in_room(matching=True, steps=12)
+    probs = slam.probabilities()
+    write_probabilities(tmp_path / "p.yaml", probs)
+    back = mapio.read(tmp_path / "p.yaml")
+    assert back.shape == probs.data.shape
+    assert (back.origin.x, back.origin.y) == pytest.approx(
+        (probs.origin.x, probs.origin.y), abs=1e-6
+    )
+    p = probs.data
+    assert (back.data[p == 0.5] == -1).all()
+    assert (back.data[p > 0.66] == 100).all() and (back.data[(p < 0.19) & (p != 0.5)] == 0).all()
+    mid = (p > 0.21) & (p < 0.64) & (p != 0.5)
+    expected = np.rint((p[mid] - 0.196) / (0.65 - 0.196) * 100)
+    assert np.abs(back.data[mid] - expected).max() <= 1  # 8-bit grey quantisation
+    with pytest.raises(OutputExistsError):
+        write_probabilities(tmp_path / "p.yaml", probs, overwrite=False)
 
 
 def test_bad_arguments() -> None:
