@@ -308,10 +308,11 @@ def resolve_factory(
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True, slots=True)
 class RobotMetrics:
-    """Per-robot summary: metres driven, final odometry/SLAM position and heading errors
-    (own frame vs truth relative to the start pose)."""
+    """Per-robot summary: metres driven, seconds spent touching walls or robots, final
+    odometry/SLAM position and heading errors (own frame vs truth relative to the start)."""
 
     distance_m: float
+    contact_s: float
     odom_error_m: float
     odom_heading_error_rad: float
     slam_error_m: float | None
@@ -320,6 +321,7 @@ class RobotMetrics:
     def to_json(self) -> dict[str, Any]:
         return {
             "distance_m": round(self.distance_m, 4),
+            "contact_s": round(self.contact_s, 3),
             "odom_error_m": round(self.odom_error_m, 4),
             "odom_heading_error_rad": round(self.odom_heading_error_rad, 4),
             "slam_error_m": None if self.slam_error_m is None else round(self.slam_error_m, 4),
@@ -476,6 +478,15 @@ class _Run:
         self.scans_taken = 0
         self.detections: list[Detection] = []
         self.maps_written: list[Path] = []
+        self.contacts = [False] * n
+        self.contact_s = [0.0] * n
+
+    def note_contacts(self, dt: float) -> None:
+        """Which robots touch a wall or another robot now; seconds spent touching."""
+        for i, robot in enumerate(self.world.robots):
+            self.contacts[i] = robot.in_contact()
+            if self.contacts[i]:
+                self.contact_s[i] += dt
 
     def observation(self, i: int, t: float) -> Observation:
         robot = self.world.robots[i]
@@ -543,6 +554,7 @@ class _Run:
                 "odom": runlog.pose_list(o.x, o.y, o.theta),
                 "slam": None if s is None else runlog.pose_list(s.x, s.y, s.theta),
                 "cmd": [round(r.v, 6), round(r.omega, 6)],
+                "contact": self.contacts[i],
             }
         out: list[dict[str, Any]] = [
             {"type": "tick", "t": round(t, 6), "step": step, "robots": robots}
@@ -576,6 +588,7 @@ class _Run:
             slam = self.slam_poses[i]
             out[name] = RobotMetrics(
                 distance_m=self.odoms[i].distance,
+                contact_s=self.contact_s[i],
                 odom_error_m=math.hypot(odom.x - truth.x, odom.y - truth.y),
                 odom_heading_error_rad=abs(float(relative(truth, odom).theta)),
                 slam_error_m=None
@@ -676,6 +689,7 @@ def run(
                     poses = state.world.poses()
                     for i, odom in enumerate(state.odoms):
                         odom.update(Pose2D(*before[i]), Pose2D(*poses[i]))
+                    state.note_contacts(dt)
                 scanned = state.scan_due(t)
                 found = state.sense(t, poses) if scanned else []
                 writer.write_block(state.records(t, step, poses, scanned, found))

@@ -279,6 +279,12 @@ class Robot:
         self.v, self.omega = v, omega
         return v, omega
 
+    def in_contact(self) -> bool:
+        """Whether the robot touches a wall or another robot after the last physics step."""
+        touching: list[bool] = []
+        self.body.each_arbiter(lambda arbiter: touching.append(True))
+        return bool(touching)
+
     def drive(self) -> None:
         """Point the control body's velocity along the current heading."""
         a = self.body.angle

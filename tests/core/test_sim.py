@@ -33,6 +33,7 @@ def test_run_writes_a_valid_log_and_summaries(tmp_path: Path) -> None:
     assert records[0]["robots"][0]["start"] == [2.5, 7.1, 0.0]
     first_tick = records[1]
     assert first_tick["robots"]["a"]["odom"] == [0.0, 0.0, 0.0]
+    assert first_tick["robots"]["a"]["contact"] is False
     # The two robots face each other 2.5 m apart: both detect the other.
     assert {d.detector for d in result.detections} == {"a", "b"}
     hints = json.loads((tmp_path / "run" / "detections.json").read_text())

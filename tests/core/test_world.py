@@ -70,6 +70,17 @@ def drive_into_wall(speed: float, substeps: int) -> float:
     return w.robots[0].pose.x
 
 
+def test_contact_is_reported_at_a_wall_and_not_in_the_open() -> None:
+    info = world.map_info(room(wall_x=3.0))
+    spec = RobotSpec("r", start=Pose2D(2.0, 2.0, 0.0), max_accel=100.0)
+    w = world.World(info, [(spec, spec.start)])  # type: ignore[list-item]
+    w.step([(0.5, 0.0)], 0.1)
+    assert not w.robots[0].in_contact()
+    for _ in range(30):
+        w.step([(0.5, 0.0)], 0.1)
+    assert w.robots[0].in_contact()
+
+
 @pytest.mark.parametrize("speed, substeps", [(0.5, 2), (2.0, 1), (2.0, 2), (5.0, 2)])
 def test_robot_cannot_pass_a_one_cell_wall_at_top_speed(speed: float, substeps: int) -> None:
     x = drive_into_wall(speed, substeps)
