@@ -7,8 +7,10 @@ a resampled plan are several cells thick, so these maps have more occupied cells
 SLAM map of the same size would: a conservative load.
 
 Times are ``PairResult.time_s`` (everything but file I/O: preparation, spectra, coarse
-correlations, refinement, evidence), median of ``--repeats`` runs after one warm-up run
-(numba compilation is cached on disk and excluded). Every run's answer is checked against
+correlations, refinement, evidence), median and minimum of ``--repeats`` runs after one
+warm-up run (numba compilation is cached on disk and excluded), and the median CPU time of
+the process over the same call (``time.process_time``), which a loaded machine inflates
+less than wall time. Every run's answer is checked against
 the true transform.
 
 Usage (from the repo root; on a shared machine run with nice and expect noise)::
@@ -24,6 +26,7 @@ import math
 import os
 import statistics
 import sys
+import time
 from pathlib import Path
 
 for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -88,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"merge speed, one core, median of {args.repeats} (machine shared with other jobs)")
     print(
         f"{'size':>9} {'walls':>7} {'N':>3} {'eps':>4} {'median s':>9} {'min s':>7} "
-        f"{'hyps':>5} {'err cells':>9} {'confident':>9}"
+        f"{'cpu s':>6} {'hyps':>5} {'err cells':>9} {'confident':>9}"
     )
     for size in (int(s) for s in args.sizes.split(",")):
         a, b, true = make_pair(world, size)
@@ -96,16 +99,19 @@ def main(argv: list[str] | None = None) -> int:
         merge.merge_pair(a, b)  # warm-up (numba cache, page faults)
         for eps in (float(e) for e in args.epsilons.split(",")):
             for n in (int(k) for k in args.hypotheses.split(",")):
-                times, r = [], None
+                times, cpu, r = [], [], None
                 for _ in range(args.repeats):
+                    c0 = time.process_time()
                     r = merge.merge_pair(a, b, hypotheses=n, epsilon_deg=eps)
+                    cpu.append(time.process_time() - c0)
                     times.append(r.time_s)
                 assert r is not None
                 err = merge.rms_displacement(b, r.transform, true) / a.resolution
                 print(
                     f"{size:>4}x{size:<4} {walls:>7} {n:>3} {eps:>4g} "
                     f"{statistics.median(times):>9.3f} {min(times):>7.3f} "
-                    f"{len(r.hypotheses):>5} {err:>9.2f} {str(r.confident):>9}"
+                    f"{statistics.median(cpu):>6.3f} {len(r.hypotheses):>5} {err:>9.2f} "
+                    f"{str(r.confident):>9}"
                 )
                 sys.stdout.flush()
     return 0

@@ -104,7 +104,7 @@ PRUNE_FRACTION = 0.3
 #: Wall cells used by the refinement score (a stride subsample beyond this).
 REFINE_POINTS = 2500
 #: Wall cells used for the first, one-cell-accurate refinement of every candidate.
-COARSE_REFINE_POINTS = 250
+COARSE_REFINE_POINTS = 200
 #: Weight of free-on-free agreement (per coarse block) in the coarse correlation, relative
 #: to a wall block on a wall block; B's free space on A's walls counts the same, negative.
 #: Open overlaps with few walls (a warehouse floor) are found through this channel.
@@ -122,11 +122,11 @@ PATTERN_MOVES = 6
 #: Candidates refined to half a cell with REFINE_POINTS wall cells.
 FINE_REFINE = 6
 #: Known cells used for omega (a stride subsample beyond this; counts are rescaled).
-OMEGA_CELLS = 150_000
+OMEGA_CELLS = 80_000
 #: Wall cells of each map used for the evidence counts (stride subsample; rescaled).
-EVIDENCE_WALLS = 8000
+EVIDENCE_WALLS = 5000
 #: Wall cells used for a Hough spectrum (stride subsample: the spectrum is normalised).
-SPECTRUM_POINTS = 6000
+SPECTRUM_POINTS = 4000
 #: Maps larger than this (cells, after cropping to the known area) are searched at a coarser
 #: working resolution, so memory and time stay bounded (a 10000 x 10000 map costs ~1 GB
 #: otherwise); the transform is still in metres.
@@ -671,9 +671,37 @@ def _refine_lut(pa: Prepared) -> Lut:
     """A's table for B's walls, in 1/LUT_SCALE units: 1 on A's walls falling to 0 at
     SCORE_DIST + 1 cells, -REFINE_PENALTY on A's clear free space, 0 elsewhere. int8 so that
     a 1000 x 1000 table (1 MB) stays in cache: the lookups are the search's hot loop."""
-    near = np.clip(1.0 - pa.dt / np.float32(SCORE_DIST + 1.0), 0.0, 1.0)
-    out = np.rint(near * LUT_SCALE).astype(np.int8)
+    return _lut_kernel(
+        pa.dt,
+        pa.cls,
+        SCORE_DIST + 1.0,
+        CLEAR_DIST,
+        float(LUT_SCALE),
+        -round(REFINE_PENALTY * LUT_SCALE),
+    )
+
+
+def refine_lut_reference(pa: Prepared) -> Lut:
+    """Slow version of :func:`_refine_lut`."""
+    near = np.clip(1.0 - pa.dt.astype(np.float64) / (SCORE_DIST + 1.0), 0.0, 1.0)
+    out = np.floor(near * LUT_SCALE + 0.5).astype(np.int8)
     out[(pa.cls == C_FREE) & (pa.dt > CLEAR_DIST)] = -round(REFINE_PENALTY * LUT_SCALE)
+    return out
+
+
+@numba.njit(cache=True)
+def _lut_kernel(
+    dt: NDArray[np.float32], cls: U8, reach: float, clear: float, scale: float, penalty: int
+) -> Lut:
+    h, w = dt.shape
+    out = np.zeros((h, w), np.int8)
+    for r in range(h):
+        for c in range(w):
+            d = np.float64(dt[r, c])
+            if cls[r, c] == 1 and d > clear:
+                out[r, c] = penalty
+            elif d < reach:
+                out[r, c] = int(math.floor((1.0 - d / reach) * scale + 0.5))
     return out
 
 
@@ -690,10 +718,14 @@ def _blocks(cls: U8, f: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     hc, wc = math.ceil(h / f), math.ceil(w / f)
     padded = np.zeros((hc * f, wc * f), np.uint8)
     padded[:h, :w] = cls
-    blocks = padded.reshape(hc, f, wc, f)
-    wall = (blocks == C_OCC).any(axis=(1, 3)).astype(np.float32)
-    free = (blocks == C_FREE).mean(axis=(1, 3), dtype=np.float32)
-    return wall, free
+    import cv2
+
+    # INTER_AREA with an integer factor is the block mean (and much faster than numpy's)
+    size = (wc, hc)
+    occ = cv2.resize((padded == C_OCC).astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    free = cv2.resize((padded == C_FREE).astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    wall = (occ > 0).astype(np.float32)
+    return wall, np.asarray(free, dtype=np.float32)
 
 
 def _coarse_a(pa: Prepared, f: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -1157,11 +1189,13 @@ def merge_pair(
     # rarely the weak part; the translation is), the rest a few.
     coarse: list[tuple[float, int, float, FloatArray]] = []
     for theta, rank in zip(rots, rot_rank, strict=True):
-        count = PEAKS_TOP_ROTATION if rank < TOP_ROTATIONS else MIN_PEAKS_PER_ROTATION
+        top_rot = rank < TOP_ROTATIONS
+        count = PEAKS_TOP_ROTATION if top_rot else MIN_PEAKS_PER_ROTATION
+        # the free-space channel only for the strongest rotations (it costs two FFTs)
         peaks = _translation_peaks(
             ca_fft,
             cf_fft,
-            free_pts,
+            free_pts if top_rot else free_pts[:0],
             free_w,
             shape,
             hc_a,

@@ -305,3 +305,8 @@ def test_inverse_score_and_pattern_search_match_references(world: OccupancyGrid)
     want = merge.refine_reference(lut, 0.4, start, step=4.0, dtheta=0.01)
     assert got[0] == pytest.approx(want[0]) and got[1] == pytest.approx(want[1])
     np.testing.assert_allclose(got[2], want[2])
+
+
+def test_refinement_table_matches_reference(world: OccupancyGrid) -> None:
+    prep = merge.prepare(world, world.resolution)
+    np.testing.assert_array_equal(merge._refine_lut(prep), merge.refine_lut_reference(prep))
