@@ -154,6 +154,18 @@ def test_written_files_are_what_map_server_expects(tmp_path: Path) -> None:
     assert not list(tmp_path.glob("*.tmp"))
 
 
+def test_written_files_get_the_umask_mode(tmp_path: Path) -> None:
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        mapio.write(tmp_path / "m.yaml", OccupancyGrid(np.zeros((2, 2), np.int8), 0.1))
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "m.yaml").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "m.pgm").stat().st_mode & 0o777 == 0o644
+
+
 def test_write_refuses_to_clobber_without_overwrite(tmp_path: Path) -> None:
     g = OccupancyGrid(np.zeros((2, 2), np.int8), 0.1)
     mapio.write(tmp_path / "a.yaml", g)
