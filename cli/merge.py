@@ -69,7 +69,7 @@ def merge(
     except ValueError:
         choices = ", ".join(m.value for m in merging.MergeMethod)
         raise typer.BadParameter(f"choose one of {choices}", param_hint="--method") from None
-    robot_names = names.split(",") if names else [p.stem for p in maps]
+    robot_names = names.split(",") if names else _stems(maps)
     if len(robot_names) != len(maps):
         raise typer.BadParameter(
             f"{len(robot_names)} names for {len(maps)} maps", param_hint="--names"
@@ -100,6 +100,17 @@ def merge(
         console().print(merging.summary_table(result))
     if not result.confident:
         raise typer.Exit(EXIT_NOT_FOUND)
+
+
+def _stems(maps: list[Path]) -> list[str]:
+    """File stems as robot names; a repeated stem gets _2, _3, ... (the same map twice)."""
+    out: list[str] = []
+    for p in maps:
+        name, k = p.stem, 2
+        while name in out:
+            name, k = f"{p.stem}_{k}", k + 1
+        out.append(name)
+    return out
 
 
 def register(app: typer.Typer) -> None:

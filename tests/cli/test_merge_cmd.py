@@ -130,3 +130,13 @@ def test_bad_map_is_one_line(maps: tuple[Path, Path, Path], tmp_path: Path) -> N
     assert res.stderr.count("\n") == 1 and "missing.yaml" in res.stderr
     res = runner.invoke(app, ["merge", str(a)])
     assert res.exit_code == 2
+
+
+def test_the_same_map_twice_is_the_identity(maps: tuple[Path, Path, Path]) -> None:
+    a, _, _ = maps
+    res = runner.invoke(app, ["merge", str(a), str(a), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["names"] == ["robot_0", "robot_0_2"]
+    t = Pose2D.from_json(doc["transform"])
+    assert abs(t.x) < 0.05 and abs(t.y) < 0.05 and abs(t.theta) < 0.01
