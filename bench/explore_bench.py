@@ -130,7 +130,9 @@ def run_one(
 
     wall = time.perf_counter()
     run_dir = Path("/tmp/collabslam_explore_bench") / f"{name}_{mode}"
-    sim.run(scenario, run_dir, overwrite=True, hooks=sim.SimHooks(controller=make, on_tick=on_tick))
+    result = sim.run(
+        scenario, run_dir, overwrite=True, hooks=sim.SimHooks(controller=make, on_tick=on_tick)
+    )
     wall = time.perf_counter() - wall
     ctrl = controllers[0]
     end = len(times)
@@ -146,6 +148,8 @@ def run_one(
         "wall_s": round(wall, 1),
         "longest_stuck_s": round(stuck, 1),
         "reachable_free_m2": round(len(world_xy) * grid.resolution**2, 1),
+        # seconds the robot body touched a wall (the simulator's contact metric, if present)
+        "contact_s": getattr(result.robots["r0"], "contact_s", None),
     }
     ctrl = controllers[0]
     if mode == "explore":
