@@ -16,7 +16,7 @@ docs/figures/slam_lgfloor.png.
 Run (figures in docs/slam.md were taken this way, on a shared, loaded machine)::
 
     nice python bench/slam_bench.py            # both parts
-    nice python bench/slam_bench.py --smoke    # 20 s of driving and 200 bag scans
+    nice python bench/slam_bench.py --smoke    # 20 s of driving and 200 bag scans, no figures
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from collabslam import mapio
 from collabslam.bag import read_scans
 from collabslam.geometry import Pose2D, compose, relative
 from collabslam.grid import OccupancyGrid
+from collabslam.merge import merge_pair
 from collabslam.raycast import cast_rays
 from collabslam.slam import Slam, SlamConfig
 
@@ -234,7 +235,7 @@ def rmse(est: FloatArray, truth: FloatArray) -> float:
     return float(np.sqrt(np.mean(np.sum((est[:, :2] - truth[:, :2]) ** 2, axis=1))))
 
 
-def bench_sim(duration: float, seed: int) -> None:
+def bench_sim(duration: float, seed: int, figures: Path | None) -> None:
     world = mapio.read(MEETING)
     rng = np.random.default_rng(seed)
     dt = 0.1
@@ -295,7 +296,8 @@ def bench_sim(duration: float, seed: int) -> None:
         f"mapping only median {np.median(o_times[1:, 0]) * 1e3:.2f} ms"
     )
     print(f"  matcher: {slam.stats.to_json()}")
-    _figure_sim(world, start, slam, true, FIGURES / "slam_meeting.png")
+    if figures is not None:
+        _figure_sim(world, start, slam, true, figures / "slam_meeting.png")
 
 
 def _figure_sim(
@@ -345,7 +347,7 @@ def _save(fig: object, out: Path) -> None:
 # --------------------------------------------------------------------------------------
 # Real bag
 # --------------------------------------------------------------------------------------
-def bench_bag(max_scans: int | None) -> None:
+def bench_bag(max_scans: int | None, figures: Path | None) -> None:
     truth = mapio.read(LGFLOOR)
     t0 = time.perf_counter()
     bag = read_scans(BAG, max_scans=max_scans)
@@ -372,8 +374,18 @@ def bench_bag(max_scans: int | None) -> None:
             f"omega {omega:.3f} (target >= 0.95), fit {fit.to_json()}, "
             f"{per_scan * 1e3:.2f} ms/scan of {len(bag.scans[0].ranges)} beams"
         )
+        merged = merge_pair(truth, grid)
+        m_walls = wall_fraction(grid, merged.transform, truth)
+        m_omega = acceptance(
+            grid.data, resample_into(truth, relative(merged.transform, Pose2D()), grid)
+        )
+        print(
+            f"    cross-check, fit by collabslam.merge.merge_pair (confident {merged.confident}):"
+            f" walls {m_walls * 100:.1f}%, omega {m_omega:.3f}, fit {merged.transform.to_json()}"
+        )
         maps[matching] = (grid, fit)
-    _figure_bag(truth, maps, FIGURES / "slam_lgfloor.png")
+    if figures is not None:
+        _figure_bag(truth, maps, figures / "slam_lgfloor.png")
 
 
 def bench_bag_sensitivity() -> None:
@@ -429,6 +441,10 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--only", choices=("sim", "bag"), default=None)
     parser.add_argument(
+        "--figures", type=Path, default=FIGURES,
+        help="folder for the figures (default docs/figures; none with --smoke)",
+    )  # fmt: skip
+    parser.add_argument(
         "--sensitivity",
         action="store_true",
         help="also map the bag with other fusing thresholds and de-skew",
@@ -438,9 +454,9 @@ def main() -> int:
         print(f"{SHARED} not found: run from the repository root", file=sys.stderr)
         return 1
     if args.only in (None, "sim"):
-        bench_sim(20.0 if args.smoke else 300.0, args.seed)
+        bench_sim(20.0 if args.smoke else 300.0, args.seed, None if args.smoke else args.figures)
     if args.only in (None, "bag"):
-        bench_bag(200 if args.smoke else None)
+        bench_bag(200 if args.smoke else None, None if args.smoke else args.figures)
     if args.sensitivity:
         bench_bag_sensitivity()
     return 0
