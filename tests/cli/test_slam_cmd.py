@@ -97,6 +97,18 @@ def test_bad_bags_give_one_line_and_no_output(
     assert not out.exists() and not out.with_suffix(".pgm").exists()
 
 
+def test_scans_of_nan_and_inf_give_a_map_without_walls(tmp_path: Path) -> None:
+    nan, inf = float("nan"), float("inf")
+    spec = BagSpec(ranges=[nan, inf, -inf, 0.0, nan, inf, 9.0, nan, inf])
+    bag = write_bag(tmp_path, spec, ros1=False)
+    out = tmp_path / "m.yaml"
+    res = runner.invoke(app, ["slam", str(bag), "-o", str(out), "--json", "-q"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["invalid_beams"] == 3 * 5
+    grid = mapio.read(out)
+    assert not grid.occupied.any() and grid.free.any()  # no-return beams still clear space
+
+
 def test_output_must_be_yaml(tmp_path: Path) -> None:
     bag = write_bag(tmp_path, BagSpec(), ros1=True)
     res = runner.invoke(app, ["slam", str(bag), "-o", str(tmp_path / "m.pgm")])
