@@ -529,6 +529,8 @@ def main(argv: list[str] | None = None) -> int:
             "version": 1,
             "seed": args.seed,
             "noise": {"xy_m": xy, "theta_deg": th},
+            "merge_sha1": digest,
+            "hough_options": hough_options,
             "success_cells": evaluation.SUCCESS_CELLS,
             "cases": [
                 {
