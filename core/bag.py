@@ -184,7 +184,8 @@ def read_scans(
             for c in reader.connections
             if c.topic == topic or (c.topic in TF_TOPICS and c.msgtype in TF_TYPES)
         ]
-        odom: list[tuple[float, float, float, float]] = []
+        #: Samples (t, x, y, yaw) of every transform from the odometry frame, by child.
+        from_odom: dict[str, list[tuple[float, float, float, float]]] = {}
         links: dict[str, tuple[str, Pose2D]] = {}
         raw_scans: list[tuple[float, float, FloatArray, FloatArray, str, float]] = []
         invalid_total = 0
@@ -202,16 +203,19 @@ def read_scans(
                 continue
             for tf in msg.transforms:
                 parent, child = _frame(tf.header.frame_id), _frame(tf.child_frame_id)
-                if parent == odom_frame and child == base_frame:
+                if parent == odom_frame:
                     p = _pose_of(tf)
-                    odom.append((_stamp(tf.header.stamp), p.x, p.y, p.theta))
-                elif child not in links:
+                    from_odom.setdefault(child, []).append(
+                        (_stamp(tf.header.stamp), p.x, p.y, p.theta)
+                    )
+                if child not in links and not (parent == odom_frame and child == base_frame):
                     links[child] = (parent, _pose_of(tf))
     finally:
         reader.close()
 
     if not raw_scans:
         raise BagError(f"topic '{topic}' has no messages", path=bag)
+    odom = _odometry_samples(from_odom, links, odom_frame, base_frame)
     if not odom:
         seen = ", ".join(f"{p} -> {c}" for c, (p, _) in sorted(links.items())) or "none"
         raise BagError(
@@ -301,6 +305,30 @@ def _deskew(
     new_ranges = np.where(finite, np.hypot(qx, qy), ranges)
     new_angles = np.where(finite, np.arctan2(qy, qx), angles + bt)
     return new_ranges, new_angles
+
+
+def _odometry_samples(
+    from_odom: dict[str, list[tuple[float, float, float, float]]],
+    links: dict[str, tuple[str, Pose2D]],
+    odom_frame: str,
+    base_frame: str,
+) -> list[tuple[float, float, float, float]]:
+    """Base poses (t, x, y, yaw) in the odometry frame: the direct transform if there is
+    one, else a moving ``odom -> X`` composed with a fixed chain ``X -> ... -> base``
+    (e.g. ``odom -> base_footprint -> base_link``); empty if neither exists."""
+    if base_frame in from_odom:
+        return from_odom[base_frame]
+    for child, samples in sorted(from_odom.items()):
+        try:
+            fixed = _chain(links, child, base_frame, Path())
+        except BagError:
+            continue
+        out = []
+        for t, x, y, yaw in samples:
+            p = compose(Pose2D(x, y, yaw), fixed)
+            out.append((t, p.x, p.y, p.theta))
+        return out
+    return []
 
 
 def _chain(links: dict[str, tuple[str, Pose2D]], base: str, laser: str, path: Path) -> Pose2D:

@@ -26,6 +26,8 @@ class BagSpec:
     scan_times: Sequence[float] = (0.05, 0.15, 0.25)
     odom_times: Sequence[float] = (0.0, 0.1, 0.2, 0.3)
     odom_frame: str = "/odom"
+    #: Child of the moving odometry transform; "base_footprint" adds a fixed link to base_link.
+    odom_child: str = "/base_link"
     with_laser_tf: bool = True
     angle_increment: float = math.pi / 8
     time_increment: float = 0.0
@@ -86,7 +88,10 @@ def write_bag(path: Path, spec: BagSpec, *, ros1: bool) -> Path:
     messages: list[tuple[float, str, str, Any]] = []
     for t in spec.odom_times:
         messages.append((t, "/tf", "tf2_msgs/msg/TFMessage",
-                         _tf(ts, t, spec.odom_frame, "/base_link", t, t)))  # fmt: skip
+                         _tf(ts, t, spec.odom_frame, spec.odom_child, t, t)))  # fmt: skip
+    if spec.odom_child.strip("/") != "base_link":
+        messages.append((0.0, "/tf_static", "tf2_msgs/msg/TFMessage",
+                         _tf(ts, 0.0, spec.odom_child, "base_link", 0.1, 0.0)))  # fmt: skip
     if spec.with_laser_tf:
         messages.append((0.0, "/tf_static", "tf2_msgs/msg/TFMessage",
                          _tf(ts, 0.0, "base_link", "mount", 0.15, 0.0)))  # fmt: skip
@@ -171,6 +176,16 @@ def test_deskew_moves_every_return_into_the_middle_beams_frame(tmp_path: Path) -
         got = fixed.ranges[i] * np.array([math.cos(fixed.angles[i]), math.sin(fixed.angles[i])])
         np.testing.assert_allclose(got, want, atol=1e-5)
     assert fixed.odom.theta == pytest.approx(0.14)
+
+
+def test_odometry_through_a_fixed_footprint_link(tmp_path: Path) -> None:
+    bag = write_bag(tmp_path, BagSpec(odom_child="base_footprint"), ros1=False)
+    scan = read_scans(bag).scans[1]
+    # odom -> base_footprint at (0.15, 0, 0.15 rad), then base_link 0.1 m ahead of it
+    # (base_link poses are interpolated between the composed samples: 1e-4 m off the arc)
+    assert scan.odom.x == pytest.approx(0.15 + 0.1 * math.cos(0.15), abs=1e-3)
+    assert scan.odom.y == pytest.approx(0.1 * math.sin(0.15), abs=1e-3)
+    assert scan.odom.theta == pytest.approx(0.15, abs=1e-6)
 
 
 def test_scans_outside_the_odometry_are_dropped(tmp_path: Path) -> None:
