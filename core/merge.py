@@ -117,12 +117,14 @@ FREE_SCORE = 0.1
 FREE_LUT = 0.5
 #: Refine on both maps' walls (B's in A's table and A's in B's), not only B's.
 SYMMETRIC_REFINE = True
+#: Hypotheses (best by evidence) polished to a quarter cell at the end.
+POLISH = 1
 #: Moves of the pattern search at one step size before the step is halved anyway.
 PATTERN_MOVES = 6
 #: Candidates refined to half a cell with REFINE_POINTS wall cells.
 FINE_REFINE = 6
 #: Known cells used for omega (a stride subsample beyond this; counts are rescaled).
-OMEGA_CELLS = 80_000
+OMEGA_CELLS = 50_000
 #: Wall cells of each map used for the evidence counts (stride subsample; rescaled).
 EVIDENCE_WALLS = 5000
 #: Wall cells used for a Hough spectrum (stride subsample: the spectrum is normalised).
@@ -1289,6 +1291,15 @@ def merge_pair(
         h = evaluate(pa, pb, m, omega_pts=omega_pts, source=cand.source)
         hyps.append(replace(h, overlap=int(round(h.overlap * weight))))
         cells.append(m)
+    # 5. polish the best by evidence to a quarter cell (the fine refinement above went by
+    # the coarser scores, which need not pick the same candidates)
+    for i in sorted(range(len(hyps)), key=lambda i: -hyps[i].score)[:POLISH]:
+        d = distinct[i]
+        _, th, tt = _refine(lut_many, d.theta, d.t, step=1.0, dtheta=dtheta / 2.0, min_step=0.25)
+        m = _cell_transform(th, tt, centre)
+        h = evaluate(pa, pb, m, omega_pts=omega_pts, source=d.source)
+        if h.score >= hyps[i].score:
+            hyps[i], cells[i] = replace(h, overlap=int(round(h.overlap * weight))), m
     ranked, _, margin = _rank(hyps, _subsample(pb.walls, 200), cells)
     best = ranked[0]
     reasons = thr.reasons(best, margin)
