@@ -17,7 +17,7 @@ Usage (from the repo root; figures were taken with ``nice`` on a loaded 2-core m
 
     nice python bench/explore_bench.py --mode explore \
         --maps seed_meeting stage_hospital_section stage_cave
-    nice python bench/explore_bench.py --mode local --duration 600 --random-starts 3
+    nice python bench/explore_bench.py --mode local --duration 600 --random-starts 2
 """
 
 from __future__ import annotations
@@ -100,7 +100,9 @@ def run_one(
         "duration": duration,
         "dt": 0.1,
         "seed": seed,
-        "robots": [{"name": "r0", "start": start.to_json()}],
+        # random: the simulator draws a free start from the seed (anywhere free, so also in
+        # rooms the most open start never reaches)
+        "robots": [{"name": "r0"} if random_start else {"name": "r0", "start": start.to_json()}],
         "detection": {"enabled": False},
         "scans_every": 1000,
         "slam": {"enabled": mode == "explore"},
@@ -145,6 +147,8 @@ def run_one(
         "map": name,
         "mode": mode,
         "sim_s": duration,
+        "seed": seed,
+        "start": "random" if random_start else "most open",
         "wall_s": round(wall, 1),
         "longest_stuck_s": round(stuck, 1),
         "reachable_free_m2": round(len(world_xy) * grid.resolution**2, 1),
