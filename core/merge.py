@@ -105,6 +105,8 @@ PRUNE_FRACTION = 0.3
 REFINE_POINTS = 2500
 #: Wall cells used for the first, one-cell-accurate refinement of every candidate.
 COARSE_REFINE_POINTS = 200
+#: Weight of A's clear free space (negative) under B's walls in the coarse correlation.
+COARSE_CLEAR_PENALTY = 2.0
 #: Weight of free-on-free agreement (per coarse block) in the coarse correlation, relative
 #: to a wall block on a wall block; B's free space on A's walls counts the same, negative.
 #: Open overlaps with few walls (a warehouse floor) are found through this channel.
@@ -739,7 +741,9 @@ def _coarse_a(pa: Prepared, f: int) -> tuple[NDArray[np.float32], NDArray[np.flo
     wall, free_frac = _blocks(pa.cls, f)
     grown = cv2.dilate(wall, np.ones((3, 3), np.uint8))
     clear = (free_frac >= 0.5) & (grown == 0)
-    for_walls: NDArray[np.float32] = (0.5 * wall + 0.5 * grown - 0.5 * clear).astype(np.float32)
+    for_walls: NDArray[np.float32] = (
+        0.5 * wall + 0.5 * grown - COARSE_CLEAR_PENALTY * clear
+    ).astype(np.float32)
     for_free: NDArray[np.float32] = (FREE_WEIGHT * (free_frac - wall)).astype(np.float32)
     return for_walls, for_free
 
