@@ -49,6 +49,7 @@ OVERLAPS = (0.3, 0.5, 0.7)
 METHODS = ("hough", "features")
 TARGETS = {0.3: 0.80, 0.5: 0.95, 0.7: 0.95}
 MAX_CONFIDENT_WRONG = 0.01
+FIGURE = Path("docs/figures/merge_eval_confidence.png")
 
 
 @dataclass
@@ -416,7 +417,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--quick", action="store_true", help="smoke size: 1 case, 2 worlds")
     ap.add_argument("--dump", type=Path, help="write per-case evidence JSON here")
-    ap.add_argument("--figure", type=Path, default=Path("docs/figures/merge_eval_confidence.png"))
+    ap.add_argument(
+        "--figure",
+        type=Path,
+        default=None,
+        help=f"evidence figure PNG (default {FIGURE}; none with --quick)",
+    )
     ap.add_argument("--no-figure", action="store_true")
     ap.add_argument(
         "--resolution-b",
@@ -457,6 +463,10 @@ def main(argv: list[str] | None = None) -> int:
         help="mapper pose noise per scan (std), e.g. 0.03,0.5; default none",
     )
     args = ap.parse_args(argv)
+    if args.figure is None:
+        # The smoke size must not overwrite the documented figure.
+        args.no_figure |= args.quick
+        args.figure = FIGURE
     xy, th = (float(v) for v in args.noise.split(","))
     hough_options: dict[str, float] = {}
     for item in args.hough_option:
