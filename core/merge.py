@@ -66,11 +66,13 @@ DEFAULT_MIN_ACCEPTANCE = 0.90
 #: Default minimum overlap, in cells (of A's resolution) known in both maps.
 DEFAULT_MIN_OVERLAP = 4000
 #: Minimum fraction of overlapping wall cells within MATCH_DIST of the other map's walls.
-DEFAULT_MIN_WALL_AGREEMENT = 0.5
+DEFAULT_MIN_WALL_AGREEMENT = 0.9
 #: Largest fraction of overlapping wall cells lying in the other map's clear free space.
 DEFAULT_MAX_CONTRADICTION = 0.02
 #: Minimum relative score margin over the best clearly different hypothesis.
 DEFAULT_MIN_MARGIN = 0.10
+#: Minimum ranking score (about: a tenth of the smaller map's walls matched both ways).
+DEFAULT_MIN_SCORE = 0.10
 
 #: A wall cell "agrees" when the other map has a wall within this many cells.
 MATCH_DIST = 1.5
@@ -194,6 +196,7 @@ class Thresholds:
     min_wall_agreement: float = DEFAULT_MIN_WALL_AGREEMENT
     max_contradiction: float = DEFAULT_MAX_CONTRADICTION
     min_margin: float = DEFAULT_MIN_MARGIN
+    min_score: float = DEFAULT_MIN_SCORE
 
     def reasons(self, best: Hypothesis, margin: float) -> tuple[str, ...]:
         """Why ``best`` is not confident (empty when it is)."""
@@ -206,6 +209,8 @@ class Thresholds:
             out.append(f"wall agreement {best.wall_agreement:.2f} < {self.min_wall_agreement:.2f}")
         if best.contradiction > self.max_contradiction:
             out.append(f"contradiction {best.contradiction:.2f} > {self.max_contradiction:.2f}")
+        if best.score < self.min_score:
+            out.append(f"score {best.score:.3f} < {self.min_score:.3f}")
         if margin < self.min_margin:
             out.append(f"margin {margin:.2f} < {self.min_margin:.2f} over a different alignment")
         return tuple(out)
