@@ -78,7 +78,7 @@ class ExplorationConfig:
     costmap, frontier, controller, explorer : component settings.
     """
 
-    local_s: float = 4.0
+    local_s: float = 2.0
     first_local_s: float = 3.0
     replan_s: float = 4.0
     nav_timeout_s: float = 90.0

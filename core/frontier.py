@@ -61,7 +61,7 @@ class FrontierConfig:
     max_snap_m : how far the robot's own pose may be snapped to a cell where it fits.
     """
 
-    min_size_m: float = 0.5
+    min_size_m: float = 0.8
     approach_m: float = 0.35
     size_weight: float = 1.0
     distance_weight: float = 1.0

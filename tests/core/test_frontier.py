@@ -43,7 +43,7 @@ def test_frontier_cells_are_free_with_unknown_neighbour() -> None:
 def test_near_small_frontier_loses_to_large_when_close_and_wins_when_far() -> None:
     g = corridor_world()
     cm = build(g, CostmapConfig(inflation_radius_m=0.0))
-    near = FrontierConfig(min_travel_m=0.0)
+    near = FrontierConfig(min_size_m=0.3, min_travel_m=0.0)
     near_left = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, config=near)
     assert len(near_left) == 2
     best = near_left[0]
@@ -52,7 +52,10 @@ def test_near_small_frontier_loses_to_large_when_close_and_wins_when_far() -> No
     assert best.utility > near_left[1].utility
     # size matters: weighting size heavily picks the long opening from the same place
     heavy = find_unexplored(
-        g, Pose2D(1.0, 1.5), costmap=cm, config=FrontierConfig(size_weight=10.0)
+        g,
+        Pose2D(1.0, 1.5),
+        costmap=cm,
+        config=FrontierConfig(size_weight=10.0, min_size_m=0.3, min_travel_m=0.0),
     )
     assert heavy[0].size_m == pytest.approx(1.5)
     # goals are where the robot fits and lie near their frontier
@@ -72,7 +75,7 @@ def test_min_travel_skips_goals_next_to_the_robot() -> None:
 def test_min_size_drops_small_regions_and_blacklist_skips_goals() -> None:
     g = corridor_world()
     cm = build(g, CostmapConfig(inflation_radius_m=0.0))
-    near = FrontierConfig(min_travel_m=0.0)
+    near = FrontierConfig(min_size_m=0.3, min_travel_m=0.0)
     big_only = find_unexplored(
         g, Pose2D(1.0, 1.5), costmap=cm, config=FrontierConfig(min_size_m=1.0, min_travel_m=0.0)
     )
