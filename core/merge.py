@@ -104,7 +104,7 @@ TOP_ROTATIONS = 3
 #: Coarse peaks below this fraction of the best coarse peak (any rotation) are dropped.
 PRUNE_FRACTION = 0.3
 #: Wall cells used by the refinement score (a stride subsample beyond this).
-REFINE_POINTS = 2500
+REFINE_POINTS = 1500
 #: Wall cells used for the first, one-cell-accurate refinement of every candidate.
 COARSE_REFINE_POINTS = 200
 #: Weight of A's clear free space (negative) under B's walls in the coarse correlation.
@@ -126,7 +126,7 @@ POLISH = 1
 #: Moves of the pattern search at one step size before the step is halved anyway.
 PATTERN_MOVES = 6
 #: Candidates refined to half a cell with REFINE_POINTS wall cells.
-FINE_REFINE = 6
+FINE_REFINE = 4
 #: Known cells used for omega (a stride subsample beyond this; counts are rescaled).
 OMEGA_CELLS = 50_000
 #: Wall cells of each map used for the evidence counts (stride subsample; rescaled).
