@@ -193,9 +193,31 @@ def _pgm_tokens(buf: bytes, path: Path) -> tuple[str, int, int, int, int]:
     return buf[:2].decode(), width, height, maxval, pos + 1
 
 
-def _read_pgm(buf: bytes, path: Path) -> tuple[NDArray[np.float64], None]:
+@dataclass(frozen=True, slots=True, eq=False)
+class RawImage:
+    """An image's integer pixel levels, as map_server averages them.
+
+    ``colour`` is the sum of the colour channels (the grey value itself for grey images),
+    ``channels`` how many were summed (1 or 3), ``alpha`` the alpha channel or None, all
+    on ``0..maxval``; image row 0 at the top. Keeping integers (instead of float shades)
+    lets :func:`interpret` classify through a lookup table: a 10000 x 10000 8-bit map costs
+    about 200 MB to read instead of several GB.
+    """
+
+    colour: NDArray[np.integer[Any]]
+    channels: int
+    alpha: NDArray[np.integer[Any]] | None
+    maxval: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.colour.shape[0]), int(self.colour.shape[1]))
+
+
+def _read_pgm(buf: bytes, path: Path) -> RawImage:
     magic, width, height, maxval, offset = _pgm_tokens(buf, path)
     count = width * height
+    pix: NDArray[np.integer[Any]]
     if magic == "P5":
         itemsize = 1 if maxval < 256 else 2
         need = count * itemsize
@@ -213,7 +235,9 @@ def _read_pgm(buf: bytes, path: Path) -> tuple[NDArray[np.float64], None]:
                 path=path,
             )
         dtype = np.uint8 if itemsize == 1 else np.dtype(">u2")
-        pix = np.frombuffer(buf, dtype=dtype, count=count, offset=offset).astype(np.float64)
+        pix = np.frombuffer(buf, dtype=dtype, count=count, offset=offset)
+        if itemsize == 2:
+            pix = pix.astype(np.uint16)
     else:
         try:
             values = [int(t) for t in buf[offset:].split()]
@@ -224,37 +248,41 @@ def _read_pgm(buf: bytes, path: Path) -> tuple[NDArray[np.float64], None]:
                 f"P2 PGM header says {width}x{height} ({count} pixels), file has {len(values)}",
                 path=path,
             )
-        pix = np.asarray(values, dtype=np.float64)
-    if pix.max(initial=0) > maxval:
+        pix = np.asarray(values, dtype=np.int64)
+        if pix.min(initial=0) < 0:
+            raise MapFormatError("P2 PGM has negative pixel values", path=path)
+    if int(pix.max(initial=0)) > maxval:
         raise MapFormatError(f"PGM pixel value exceeds maxval {maxval}", path=path)
-    return (pix / maxval).reshape(height, width), None
+    return RawImage(pix.reshape(height, width), 1, None, maxval)
 
 
-def _read_other(buf: bytes, path: Path) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+def _read_other(buf: bytes, path: Path) -> RawImage:
     import cv2
 
-    img = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED)
-    if img is None:
+    decoded = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED)
+    if decoded is None:
         raise MapFormatError("not a readable image (PGM, PNG or another OpenCV format)", path=path)
-    # OpenCV decodes 8- and 16-bit integer images, and float32 for EXR/TIFF float data.
-    scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}.get(img.dtype, 1.0)
-    arr = img.astype(np.float64) / scale
-    if arr.ndim == 2:
-        return arr, None
-    channels = arr.shape[2]
-    if channels == 1:
-        return arr[:, :, 0], None
-    if channels == 2:  # grey + alpha
-        return arr[:, :, 0], arr[:, :, 1]
-    shade = arr[:, :, :3].mean(axis=2)
-    return shade, (arr[:, :, 3] if channels >= 4 else None)
+    img: NDArray[Any] = decoded
+    if img.dtype == np.uint8:
+        maxval = 255
+    elif img.dtype == np.uint16:
+        maxval = 65535
+    else:  # float data (EXR/TIFF): 0..1 as map_server's ImageMagick quantum scale does
+        maxval = 65535
+        img = np.rint(np.clip(img, 0.0, 1.0) * maxval).astype(np.uint16)
+    if img.ndim == 2:
+        return RawImage(img, 1, None, maxval)
+    n = img.shape[2]
+    if n == 1:
+        return RawImage(img[:, :, 0], 1, None, maxval)
+    if n == 2:  # grey + alpha
+        return RawImage(img[:, :, 0], 1, img[:, :, 1], maxval)
+    colour = img[:, :, :3].sum(axis=2, dtype=np.int32)
+    return RawImage(colour, 3, img[:, :, 3] if n >= 4 else None, maxval)
 
 
-def read_image(image_path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """Read an image as (shade, alpha): (H, W) float64 in [0, 1], image row 0 at the top.
-
-    ``shade`` is the mean of the colour channels; ``alpha`` is None without an alpha channel.
-    """
+def read_image(image_path: str | Path) -> RawImage:
+    """Read an image's pixel levels (see :class:`RawImage`); image row 0 at the top."""
     path = Path(image_path)
     try:
         buf = path.read_bytes()
@@ -273,33 +301,43 @@ def read_image(image_path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.
     return _read_other(buf, path)
 
 
-def interpret(
-    shade: NDArray[np.float64], alpha: NDArray[np.float64] | None, meta: MapMetadata
-) -> NDArray[np.int8]:
-    """Apply map_server's rules to an image: (H, W) shade/alpha -> (H, W) int8, image rows."""
-    if meta.mode is MapMode.TRINARY and alpha is not None:
-        shade = (3.0 * shade + alpha) / 4.0
-    occ = shade if meta.negate else 1.0 - shade
+def classify_shades(shade: NDArray[np.float64], meta: MapMetadata) -> NDArray[np.int8]:
+    """map_server's rule for shades on 0..1 (mean channel value): (N,) -> (N,) int8."""
     out = np.full(shade.shape, -1, dtype=np.int8)
     if meta.mode is MapMode.RAW:
         value = np.round(shade * 255.0)
         ok = (value >= 0) & (value <= 100)
         out[ok] = value[ok].astype(np.int8)
         return out
+    occ = shade if meta.negate else 1.0 - shade
     occupied = occ > meta.occupied_thresh
     free = occ < meta.free_thresh
-    if meta.mode is MapMode.SCALE:
-        span = meta.occupied_thresh - meta.free_thresh
+    span = meta.occupied_thresh - meta.free_thresh
+    if meta.mode is MapMode.SCALE and span > 0:
         mid = ~occupied & ~free
-        if span > 0:
-            out[mid] = np.rint((occ[mid] - meta.free_thresh) / span * 100.0).astype(np.int8)
-        if alpha is not None:
-            opaque = alpha >= 1.0
-            occupied &= opaque
-            free &= opaque
-            out[~opaque] = -1
+        out[mid] = np.rint((occ[mid] - meta.free_thresh) / span * 100.0).astype(np.int8)
     out[occupied] = 100
     out[free] = 0
+    return out
+
+
+def interpret(image: RawImage, meta: MapMetadata) -> NDArray[np.int8]:
+    """Apply map_server's rules to an image: (H, W) int8 cells, image rows (row 0 = top).
+
+    Every possible pixel level is classified once into a lookup table, then indexed.
+    """
+    levels: NDArray[np.integer[Any]]
+    if meta.mode is MapMode.TRINARY and image.alpha is not None:
+        # nav2 averages alpha in as a fourth channel (grey counts as R = G = B).
+        levels = image.colour.astype(np.int32) * (3 // image.channels) + image.alpha
+        denom = 4 * image.maxval
+    else:
+        levels = image.colour
+        denom = image.channels * image.maxval
+    table = classify_shades(np.arange(denom + 1, dtype=np.float64) / denom, meta)
+    out = table[levels]
+    if meta.mode is MapMode.SCALE and image.alpha is not None:
+        out[image.alpha < image.maxval] = -1
     return out
 
 
@@ -312,8 +350,7 @@ def read(yaml_path: str | Path) -> OccupancyGrid:
         Naming the file and the problem, for any YAML or image that map_server would reject.
     """
     meta = read_metadata(yaml_path)
-    shade, alpha = read_image(meta.image)
-    cells = interpret(shade, alpha, meta)
+    cells = interpret(read_image(meta.image), meta)
     return OccupancyGrid(np.ascontiguousarray(cells[::-1]), meta.resolution, meta.origin)
 
 

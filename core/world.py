@@ -112,8 +112,8 @@ def load_map(scenario: Scenario) -> MapInfo:
 def floorplan_grid(bitmap: Path, plan: Floorplan) -> OccupancyGrid:
     """A Stage floorplan: the bitmap read with map_server's default trinary rules
     (thresholds 0.65 / 0.196), stretched over ``plan.size`` and centred at ``plan.pose``."""
-    shade, alpha = mapio.read_image(bitmap)
-    height, width = shade.shape
+    image = mapio.read_image(bitmap)
+    height, width = image.shape
     res_x, res_y = plan.size_x / width, plan.size_y / height
     if abs(res_x - res_y) > 0.01 * max(res_x, res_y):
         raise MapFormatError(
@@ -123,7 +123,7 @@ def floorplan_grid(bitmap: Path, plan: Floorplan) -> OccupancyGrid:
             path=bitmap,
         )
     meta = mapio.MapMetadata(image=bitmap, resolution=res_x, origin=Pose2D())
-    cells = mapio.interpret(shade, alpha, meta)[::-1]
+    cells = mapio.interpret(image, meta)[::-1]
     p = plan.pose
     c, s = math.cos(p.theta), math.sin(p.theta)
     hx, hy = plan.size_x / 2.0, plan.size_y / 2.0
