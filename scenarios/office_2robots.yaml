@@ -1,9 +1,11 @@
 # Two Pioneers in the bundled office (maps/office.yaml, 20 x 15 m at 0.05 m/cell).
 # They start at opposite ends of the east-west corridor, facing each other, with the
-# paper's LIDAR (180 degrees, 5.6 m, 500 beams at 10 Hz); each builds its own SLAM map, which
-# `collabslam merge` then merges. Schema: docs/simulate.md.
+# paper's LIDAR (180 degrees, 5.6 m, 500 beams at 10 Hz); each explores on its own with
+# Algorithm 3 (local explorer + frontier/A* navigation on its own SLAM map) and builds its
+# own SLAM map, which `collabslam merge` then merges. In 300 s their maps overlap enough to
+# merge confidently. Schema: docs/simulate.md.
 map: ../maps/office.yaml        # relative to this file
-duration: 120.0                 # s
+duration: 300.0                 # s
 dt: 0.1                         # s
 seed: 7
 robots:
@@ -27,9 +29,8 @@ odometry:
 detection:
   range_std: 0.02
   bearing_std: 0.01
-controller:
-  type: wander
-  params: {speed: 0.4}
+controller:                     # Algorithm 3 (docs/navigation.md); 'wander' is the simple driver
+  type: explore
 slam:                           # core/slam.py per robot; maps in RUN_DIR/<robot>.yaml
   enabled: true
   every: 30.0                   # s between intermediate map writes (0 = only at the end)

@@ -1,6 +1,7 @@
 # Four Pioneers in the bundled office (maps/office.yaml) for a longer run: two start in
 # the corridor, two at seeded random free places (start: random; the seed decides where).
-# Only robot_0 and robot_2 run Algorithm 1. Schema: docs/simulate.md.
+# Only robot_0 and robot_2 run Algorithm 1; all four explore (Algorithm 3) and map with
+# their own SLAM. Schema: docs/simulate.md.
 map: ../maps/office.yaml
 duration: 300.0
 dt: 0.1
@@ -14,5 +15,6 @@ robots:
 lidar: {beams: 500, fov_deg: 180.0, max_range: 5.6, rate_hz: 10.0, range_std: 0.01}
 odometry: {translation_std: 0.02, rotation_std: 0.02, heading_std: 0.01, scale_error: 0.01}
 detection: {range_std: 0.02, bearing_std: 0.01}
-controller: {type: wander}
+controller: {type: explore}
 scans_every: 1
+slam: {enabled: true, every: 60.0}   # per-robot SLAM maps in RUN_DIR/<robot>.yaml

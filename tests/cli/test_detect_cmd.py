@@ -15,10 +15,17 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def run_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("det") / "run"
-    res = runner.invoke(
-        app, ["simulate", "scenarios/office_2robots.yaml", "-o", str(out), "--duration", "20", "-q"]
+    # The default scenario with the simple 'wander' driver: its robots drive down the
+    # corridor towards each other, so they detect each other within 20 s.
+    folder = tmp_path_factory.mktemp("det")
+    text = Path("scenarios/office_2robots.yaml").read_text()
+    text = text.replace("type: explore", "type: wander").replace(
+        "../maps/office.yaml", str(Path("maps/office.yaml").resolve())
     )
+    scenario = folder / "wander.yaml"
+    scenario.write_text(text)
+    out = folder / "run"
+    res = runner.invoke(app, ["simulate", str(scenario), "-o", str(out), "--duration", "20", "-q"])
     assert res.exit_code == 0, res.output
     return out / "log.jsonl"
 
