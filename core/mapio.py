@@ -31,12 +31,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from collabslam.errors import MapFormatError, OutputExistsError
 from collabslam.geometry import Pose2D
 from collabslam.grid import FREE_MAX, OCCUPIED_MIN, OccupancyGrid
+from collabslam.textio import load_yaml
 
 #: Pixel values written for each class (map_saver's trinary encoding).
 PIXEL_OCCUPIED = 0
@@ -98,20 +98,7 @@ def _number(doc: dict[str, Any], key: str, path: Path) -> float:
 def read_metadata(yaml_path: str | Path) -> MapMetadata:
     """Parse and validate a map_server YAML (does not open the image)."""
     path = Path(yaml_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MapFormatError("file not found", path=path) from None
-    except IsADirectoryError:
-        raise MapFormatError("is a directory, expected a map YAML", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapFormatError(f"cannot read map YAML ({exc})", path=path) from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise MapFormatError(f"not valid YAML{where}", path=path) from None
+    doc = load_yaml(path, error=MapFormatError, what="map YAML")
     if not isinstance(doc, dict):
         raise MapFormatError(
             f"map YAML must be a mapping with image/resolution/origin, got {type(doc).__name__}",

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
+from collabslam.textio import load_yaml
 
 #: The paper's robot: a Pioneer 3-DX, 0.45 m square (Stage model), simulated as a disc of
 #: that diameter (detection and LIDAR treat robots as discs).
@@ -510,19 +511,6 @@ def parse(data: Any, *, base: Path, source: Path | None = None) -> Scenario:
 
 def load(path: str | Path) -> Scenario:
     """Read a scenario YAML file (paths inside it are relative to its folder)."""
-    import yaml
-
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError("scenario file not found", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read scenario ({exc})", path=path) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ScenarioError(f"not valid YAML{where}", path=path) from None
+    data = load_yaml(path, error=ScenarioError, what="scenario file")
     return parse(data, base=path.parent, source=path)

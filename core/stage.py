@@ -32,6 +32,7 @@ from pathlib import Path
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.scenario import Floorplan, LidarConfig, OdometryNoise, RobotSpec, Scenario
+from collabslam.textio import read_text
 
 DEFAULT_DURATION_S = 120.0
 #: Stage's own default simulation step, milliseconds.
@@ -256,12 +257,7 @@ def _odometry(block: Block, path: Path) -> OdometryNoise | None:
 def load(path: str | Path, *, seed: int = 0) -> Scenario:
     """Read a Stage world file as a :class:`Scenario` (defaults for what Stage lacks)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError("world file not found", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read world file ({exc})", path=path) from None
+    text = read_text(path, error=ScenarioError, what="world file")
     root, defines = parse_world(text, path)
     models = [resolve(b, defines) for b in root.children]
     plans = [m for m in models if "bitmap" in m.props]

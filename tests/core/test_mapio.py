@@ -314,5 +314,5 @@ def test_bad_input_raises_map_format_error_naming_the_file(tmp_path: Path, case:
 
 
 def test_missing_yaml(tmp_path: Path) -> None:
-    with pytest.raises(MapFormatError, match="file not found"):
+    with pytest.raises(MapFormatError, match="map YAML not found"):
         mapio.read(tmp_path / "none.yaml")
