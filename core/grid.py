@@ -151,15 +151,16 @@ class OccupancyGrid:
             (rc[:, 0] >= 0) & (rc[:, 0] < self.height) & (rc[:, 1] >= 0) & (rc[:, 1] < self.width)
         )
 
-    def extent(self) -> tuple[float, float, float, float]:
-        """Axis-aligned bounds (xmin, ymin, xmax, ymax) of the whole grid, metres."""
+    def block_extent(self, r0: int, c0: int, r1: int, c1: int) -> tuple[float, float, float, float]:
+        """Axis-aligned bounds (xmin, ymin, xmax, ymax), metres, of the cells rows r0..r1,
+        cols c0..c1 (inclusive), corners included (so origin yaw is accounted for)."""
         corners = self.cell_to_world(
             np.array(
                 [
-                    [-0.5, -0.5],
-                    [-0.5, self.width - 0.5],
-                    [self.height - 0.5, -0.5],
-                    [self.height - 0.5, self.width - 0.5],
+                    [r0 - 0.5, c0 - 0.5],
+                    [r0 - 0.5, c1 + 0.5],
+                    [r1 + 0.5, c0 - 0.5],
+                    [r1 + 0.5, c1 + 0.5],
                 ]
             )
         )
@@ -169,6 +170,10 @@ class OccupancyGrid:
             float(corners[:, 0].max()),
             float(corners[:, 1].max()),
         )
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """Axis-aligned bounds (xmin, ymin, xmax, ymax) of the whole grid, metres."""
+        return self.block_extent(0, 0, self.height - 1, self.width - 1)
 
     def known_bbox(self) -> tuple[int, int, int, int] | None:
         """(row_min, col_min, row_max, col_max), inclusive, of known cells; None if none."""
@@ -219,25 +224,7 @@ class GridStats:
 def grid_stats(grid: OccupancyGrid) -> GridStats:
     """Free/occupied/unknown counts and the bounding box of known cells."""
     bbox = grid.known_bbox()
-    world = None
-    if bbox is not None:
-        r0, c0, r1, c1 = bbox
-        corners = grid.cell_to_world(
-            np.array(
-                [
-                    [r0 - 0.5, c0 - 0.5],
-                    [r0 - 0.5, c1 + 0.5],
-                    [r1 + 0.5, c0 - 0.5],
-                    [r1 + 0.5, c1 + 0.5],
-                ]
-            )
-        )
-        world = (
-            float(corners[:, 0].min()),
-            float(corners[:, 1].min()),
-            float(corners[:, 0].max()),
-            float(corners[:, 1].max()),
-        )
+    world = None if bbox is None else grid.block_extent(*bbox)
     occupied = int(np.count_nonzero(grid.occupied))
     unknown = int(np.count_nonzero(grid.unknown))
     return GridStats(
