@@ -37,7 +37,7 @@ from __future__ import annotations
 import enum
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -65,12 +65,26 @@ C_OCC = 2
 DEFAULT_MIN_ACCEPTANCE = 0.90
 #: Default minimum overlap, in cells (of A's resolution) known in both maps.
 DEFAULT_MIN_OVERLAP = 4000
+#: Minimum overlap as a fraction of the smaller map's known cells: a wrong alignment of
+#: self-similar maps can overlap a few thousand cells with near-perfect agreement.
+DEFAULT_MIN_OVERLAP_FRACTION = 0.05
 #: Minimum fraction of overlapping wall cells within MATCH_DIST of the other map's walls.
-DEFAULT_MIN_WALL_AGREEMENT = 0.9
+DEFAULT_MIN_WALL_AGREEMENT = 0.95
 #: Largest fraction of overlapping wall cells lying in the other map's clear free space.
 DEFAULT_MAX_CONTRADICTION = 0.02
 #: Minimum relative score margin over the best clearly different hypothesis.
 DEFAULT_MIN_MARGIN = 0.10
+#: The strict tier (crisp maps): omega at least this, and a lead in omega x wall agreement
+#: of at least DEFAULT_MIN_QUALITY_MARGIN over the best clearly different hypothesis (with
+#: a confident-sized overlap).
+STRICT_MIN_ACCEPTANCE = 0.985
+DEFAULT_MIN_QUALITY_MARGIN = 0.02
+#: The tolerant tier (maps with blurred walls): lower wall agreement and more contradiction
+#: are accepted when the margin over every clearly different alignment is large.
+TOLERANT_MIN_WALL_AGREEMENT = 0.85
+TOLERANT_MAX_CONTRADICTION = 0.05
+TOLERANT_MIN_MARGIN = 0.3
+TOLERANT_MIN_QUALITY_MARGIN = 0.06
 #: Minimum ranking score (about: a tenth of the smaller map's walls matched both ways).
 DEFAULT_MIN_SCORE = 0.10
 
@@ -123,6 +137,18 @@ FREE_LUT = 0.5
 SYMMETRIC_REFINE = True
 #: Hypotheses (best by evidence) polished to a quarter cell at the end.
 POLISH = 1
+#: The POLISH best are finally swept in rotation over +-SWEEP_DEG in SWEEP_STEP_DEG steps
+#: (translation re-fitted at each): at small overlaps the pattern search can stop ~1 degree
+#: off, which moves a partial map's far walls by several cells.
+SWEEP_DEG = 2.0
+SWEEP_STEP_DEG = 0.1
+SWEEP_COARSE_DEG = 0.5
+#: Wall (and free) points of each map re-fitting the sweep's translations, and known cells
+#: of B for its omega (lighter than the fine refinement's: the sweep tries 16 rotations).
+SWEEP_POINTS = 500
+SWEEP_OMEGA_CELLS = 15_000
+#: How many of the POLISH best get the rotation sweep.
+SWEEP = 1
 #: Moves of the pattern search at one step size before the step is halved anyway.
 PATTERN_MOVES = 6
 #: Candidates refined to half a cell with REFINE_POINTS wall cells.
@@ -174,6 +200,8 @@ class Hypothesis:
     #: Fraction of overlapping wall cells (both ways) on the other map's clear free space.
     contradiction: float = 0.0
     source: HypothesisSource = HypothesisSource.HOUGH
+    #: The overlap as a fraction of the smaller map's known cells.
+    overlap_fraction: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -184,6 +212,7 @@ class Hypothesis:
             "wall_agreement": self.wall_agreement,
             "contradiction": self.contradiction,
             "source": self.source.value,
+            "overlap_fraction": self.overlap_fraction,
         }
 
 
@@ -193,27 +222,93 @@ class Thresholds:
 
     min_acceptance: float = DEFAULT_MIN_ACCEPTANCE
     min_overlap: int = DEFAULT_MIN_OVERLAP
+    min_overlap_fraction: float = DEFAULT_MIN_OVERLAP_FRACTION
     min_wall_agreement: float = DEFAULT_MIN_WALL_AGREEMENT
     max_contradiction: float = DEFAULT_MAX_CONTRADICTION
     min_margin: float = DEFAULT_MIN_MARGIN
     min_score: float = DEFAULT_MIN_SCORE
+    strict_min_acceptance: float = STRICT_MIN_ACCEPTANCE
+    min_quality_margin: float = DEFAULT_MIN_QUALITY_MARGIN
+    tolerant_min_wall_agreement: float = TOLERANT_MIN_WALL_AGREEMENT
+    tolerant_max_contradiction: float = TOLERANT_MAX_CONTRADICTION
+    tolerant_min_margin: float = TOLERANT_MIN_MARGIN
+    tolerant_min_quality_margin: float = TOLERANT_MIN_QUALITY_MARGIN
 
-    def reasons(self, best: Hypothesis, margin: float) -> tuple[str, ...]:
-        """Why ``best`` is not confident (empty when it is)."""
+    def reasons(
+        self, best: Hypothesis, margin: float, quality_margin: float = 1.0
+    ) -> tuple[str, ...]:
+        """Why ``best`` is not confident (empty when it is).
+
+        Overlap (absolute and relative), omega >= ``min_acceptance`` and score are always
+        required. Then one of two tiers must pass: the strict one, for crisp maps (omega >=
+        ``strict_min_acceptance``, ``min_wall_agreement``, ``max_contradiction``,
+        ``min_margin``, ``min_quality_margin``), or the tolerant one for maps with blurred
+        walls (SLAM or noisy mappers: right answers reach 3-6 % contradiction), which asks
+        for clear leads over every other alignment instead (``tolerant_*``). Calibrated in
+        docs/merge.md."""
         out = []
         if best.overlap < self.min_overlap:
             out.append(f"overlap {best.overlap} < {self.min_overlap} cells")
+        if best.overlap_fraction < self.min_overlap_fraction:
+            out.append(
+                f"overlap {100 * best.overlap_fraction:.1f} % < "
+                f"{100 * self.min_overlap_fraction:.1f} % of the smaller map"
+            )
         if best.acceptance < self.min_acceptance:
             out.append(f"acceptance {best.acceptance:.3f} < {self.min_acceptance:.3f}")
-        if best.wall_agreement < self.min_wall_agreement:
-            out.append(f"wall agreement {best.wall_agreement:.2f} < {self.min_wall_agreement:.2f}")
-        if best.contradiction > self.max_contradiction:
-            out.append(f"contradiction {best.contradiction:.2f} > {self.max_contradiction:.2f}")
         if best.score < self.min_score:
             out.append(f"score {best.score:.3f} < {self.min_score:.3f}")
-        if margin < self.min_margin:
-            out.append(f"margin {margin:.2f} < {self.min_margin:.2f} over a different alignment")
+        strict = self._tier(
+            best,
+            margin,
+            quality_margin,
+            self.strict_min_acceptance,
+            self.min_wall_agreement,
+            self.max_contradiction,
+            self.min_margin,
+            self.min_quality_margin,
+        )
+        tolerant = self._tier(
+            best,
+            margin,
+            quality_margin,
+            self.min_acceptance,
+            self.tolerant_min_wall_agreement,
+            self.tolerant_max_contradiction,
+            self.tolerant_min_margin,
+            self.tolerant_min_quality_margin,
+        )
+        if strict and tolerant:
+            out.extend(strict)
+            out.append("tolerant tier: " + ", ".join(tolerant))
         return tuple(out)
+
+    @staticmethod
+    def _tier(
+        best: Hypothesis,
+        margin: float,
+        quality_margin: float,
+        acceptance: float,
+        wall: float,
+        contradiction: float,
+        min_margin: float,
+        min_quality_margin: float,
+    ) -> list[str]:
+        out = []
+        if best.acceptance < acceptance:
+            out.append(f"acceptance {best.acceptance:.3f} < {acceptance:.3f}")
+        if best.wall_agreement < wall:
+            out.append(f"wall agreement {best.wall_agreement:.2f} < {wall:.2f}")
+        if best.contradiction > contradiction:
+            out.append(f"contradiction {best.contradiction:.3f} > {contradiction:.3f}")
+        if margin < min_margin:
+            out.append(f"margin {margin:.2f} < {min_margin:.2f} over a different alignment")
+        if quality_margin < min_quality_margin:
+            out.append(
+                f"omega x walls lead {quality_margin:.3f} < {min_quality_margin:.3f} over a "
+                "different alignment"
+            )
+        return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -233,6 +328,9 @@ class PairResult:
     contradiction: float = 0.0
     #: (score - best clearly different score) / score; 1 when nothing else scored.
     margin: float = 1.0
+    #: omega x wall agreement of the answer minus that of the best clearly different one.
+    quality_margin: float = 1.0
+    overlap_fraction: float = 0.0
     #: Why not confident (empty when confident).
     reasons: tuple[str, ...] = ()
     method: MergeMethod = MergeMethod.HOUGH
@@ -247,6 +345,8 @@ class PairResult:
             "wall_agreement": self.wall_agreement,
             "contradiction": self.contradiction,
             "margin": self.margin,
+            "quality_margin": self.quality_margin,
+            "overlap_fraction": self.overlap_fraction,
             "reasons": list(self.reasons),
             "method": self.method.value,
             "hypotheses": [h.to_json() for h in self.hypotheses],
@@ -939,6 +1039,60 @@ def _refine(
     return float(best), float(th), np.array([tx, ty])
 
 
+#: Translation-only pattern-search moves (the rotation sweep fixes the rotation).
+_STENCIL_XY = tuple(np.ascontiguousarray(g[:8]) for g in _STENCIL)
+
+
+def _refit_translation(lut: _Lut, theta: float, t: FloatArray) -> FloatArray:
+    """The best translation at a fixed rotation: pattern search from ``t``, half a cell
+    down to a quarter."""
+    _, _, tx, ty = _pattern_kernel(
+        lut.lut,
+        lut.xs,
+        lut.ys,
+        lut.cx,
+        lut.cy,
+        lut.lut_b,
+        lut.xa,
+        lut.ya,
+        lut.lut_f,
+        lut.xf,
+        lut.yf,
+        float(theta),
+        float(t[0]),
+        float(t[1]),
+        0.5,
+        0.0,
+        0.25,
+        PATTERN_MOVES,
+        *_STENCIL_XY,
+    )
+    return np.array([tx, ty])
+
+
+def _rotation_sweep(
+    lut: _Lut, theta: float, t: FloatArray, quality: Callable[[float, FloatArray], float]
+) -> tuple[float, FloatArray]:
+    """The rotation within ``theta +- SWEEP_DEG`` (SWEEP_STEP_DEG resolution) that maximises
+    ``quality(theta, t)``, the translation re-fitted at every rotation tried; coarse to
+    fine: SWEEP_COARSE_DEG steps over the whole range, then SWEEP_STEP_DEG steps around the
+    best. Returns the best (theta, t), ``(theta, t)`` itself when nothing beats it."""
+    best = (quality(theta, t), theta, t)
+    centre_th, centre_t = theta, t
+    for span, step in ((SWEEP_DEG, SWEEP_COARSE_DEG), (SWEEP_COARSE_DEG, SWEEP_STEP_DEG)):
+        n = round(span / step)
+        for k in range(-n, n + 1):
+            if k == 0:
+                continue
+            th = centre_th + math.radians(k * step)
+            tt = _refit_translation(lut, th, centre_t)
+            q = quality(th, tt)
+            if q > best[0]:
+                best = (q, th, tt)
+        centre_th, centre_t = best[1], best[2]
+    return best[1], best[2]
+
+
 @dataclass(frozen=True, slots=True)
 class _Candidate:
     fine: float
@@ -1005,18 +1159,26 @@ def evaluate(
             )
         ),
         overlap=int(om[0]) * weight,
+        overlap_fraction=float(om[0]) * weight / max(1, min(pa.n_known, pb.n_known)),
         wall_agreement=matched / walls_overlap if walls_overlap else 0.0,
         contradiction=contra / walls_overlap if walls_overlap else 0.0,
         source=source,
     )
 
 
-def _omega_points(pb: Prepared) -> tuple[FloatArray, U8, int]:
-    """Known cells of B (centres, classes) on a stride grid of at most OMEGA_CELLS, and the
+def sweep_quality(h: Hypothesis) -> float:
+    """What the final rotation sweep maximises: omega times wall agreement (both near 1 at
+    the right alignment; the ranking score also grows with the overlap size, which a
+    rotation error near the truth hardly changes)."""
+    return h.acceptance * h.wall_agreement
+
+
+def _omega_points(pb: Prepared, limit: int = OMEGA_CELLS) -> tuple[FloatArray, U8, int]:
+    """Known cells of B (centres, classes) on a stride grid of at most ``limit``, and the
     number of cells each stands for."""
     known = pb.cls != C_UNKNOWN
     n = int(np.count_nonzero(known))
-    stride = max(1, math.ceil(math.sqrt(n / OMEGA_CELLS)))
+    stride = max(1, math.ceil(math.sqrt(n / limit)))
     sub = pb.cls[::stride, ::stride]
     rows, cols = np.nonzero(sub != C_UNKNOWN)
     pts = np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(np.float64)
@@ -1066,6 +1228,28 @@ def _rank(
     elif ranked:
         margin = 0.0
     return ranked, ranked_cells, margin
+
+
+def quality_margin(
+    ranked: Sequence[Hypothesis], cells: Sequence[Pose2D], pts: FloatArray, thr: Thresholds
+) -> float:
+    """``sweep_quality`` (omega x wall agreement) of the best hypothesis minus the best
+    quality of any clearly different one (RMS wall displacement > DISTINCT_CELLS) whose
+    overlap would itself be large enough to be confident; the best's own quality when there
+    is none. A self-similar building's wrong answer can win on score by a wide relative
+    margin and still be no better in agreement than the truth; a tiny overlap, on the other
+    hand, agrees perfectly anywhere and is no rival.
+    """
+    if not ranked:
+        return 0.0
+    others = [
+        sweep_quality(h)
+        for h, mc in zip(ranked[1:], cells[1:], strict=True)
+        if h.overlap >= thr.min_overlap
+        and h.overlap_fraction >= thr.min_overlap_fraction
+        and _wall_rms(pts, cells[0], mc) > DISTINCT_CELLS
+    ]
+    return sweep_quality(ranked[0]) - max(others, default=0.0)
 
 
 _KERNELS_LOADED = False
@@ -1300,18 +1484,38 @@ def merge_pair(
         h = evaluate(pa, pb, m, omega_pts=omega_pts, source=cand.source)
         hyps.append(replace(h, overlap=int(round(h.overlap * weight))))
         cells.append(m)
+    # The sweep's lighter tables and omega sample (the result is evaluated in full).
+    lut_sweep = _Lut.of(
+        table,
+        _subsample(pb.walls, SWEEP_POINTS),
+        centre,
+        table_b,
+        _subsample(pa.walls, SWEEP_POINTS) if SYMMETRIC_REFINE else None,
+        table_f,
+        _free_points(pb, SWEEP_POINTS),
+    )
+    sweep_pts = _omega_points(pb, SWEEP_OMEGA_CELLS)
+
+    def quality(theta: float, t: FloatArray) -> float:
+        m = _cell_transform(theta, t, centre)
+        return sweep_quality(evaluate(pa, pb, m, omega_pts=sweep_pts))
+
     # 5. polish the best by evidence to a quarter cell (the fine refinement above went by
     # the coarser scores, which need not pick the same candidates)
-    for i in sorted(range(len(hyps)), key=lambda i: -hyps[i].score)[:POLISH]:
+    for k, i in enumerate(sorted(range(len(hyps)), key=lambda i: -hyps[i].score)[:POLISH]):
         d = distinct[i]
         _, th, tt = _refine(lut_many, d.theta, d.t, step=1.0, dtheta=dtheta / 2.0, min_step=0.25)
+        if k < SWEEP:
+            th, tt = _rotation_sweep(lut_sweep, th, tt, quality)
         m = _cell_transform(th, tt, centre)
         h = evaluate(pa, pb, m, omega_pts=omega_pts, source=d.source)
-        if h.score >= hyps[i].score:
+        if sweep_quality(h) > sweep_quality(hyps[i]):
             hyps[i], cells[i] = replace(h, overlap=int(round(h.overlap * weight))), m
-    ranked, _, margin = _rank(hyps, _subsample(pb.walls, 200), cells)
+    rms_pts = _subsample(pb.walls, 200)
+    ranked, ranked_cells, margin = _rank(hyps, rms_pts, cells)
+    qmargin = quality_margin(ranked, ranked_cells, rms_pts, thr)
     best = ranked[0]
-    reasons = thr.reasons(best, margin)
+    reasons = thr.reasons(best, margin, qmargin)
     return PairResult(
         transform=best.transform,
         acceptance=best.acceptance,
@@ -1323,6 +1527,8 @@ def merge_pair(
         wall_agreement=best.wall_agreement,
         contradiction=best.contradiction,
         margin=margin,
+        quality_margin=qmargin,
+        overlap_fraction=best.overlap_fraction,
         reasons=reasons,
     )
 

@@ -310,3 +310,22 @@ def test_inverse_score_and_pattern_search_match_references(world: OccupancyGrid)
 def test_refinement_table_matches_reference(world: OccupancyGrid) -> None:
     prep = merge.prepare(world, world.resolution)
     np.testing.assert_array_equal(merge._refine_lut(prep), merge.refine_lut_reference(prep))
+
+
+def test_rotation_sweep_undoes_a_one_degree_error(world: OccupancyGrid) -> None:
+    a, b, true = pair(world, 40.0)
+    pa, pb = merge.prepare(a, 0.05), merge.prepare(b, 0.05)
+    lut = merge._Lut.of(merge._refine_lut(pa), pb.walls, pb.centre, merge._refine_lut(pb), pa.walls)
+    theta, t = merge._centre_form(merge.world_to_cells(true, pa, pb), pb.centre)
+    omega_pts = merge._omega_points(pb)
+
+    def quality(th: float, tt: np.ndarray) -> float:
+        m = merge._cell_transform(th, tt, pb.centre)
+        return merge.sweep_quality(merge.evaluate(pa, pb, m, omega_pts=omega_pts))
+
+    off = theta + math.radians(1.3)
+    start = merge._refit_translation(lut, off, t)
+    assert quality(off, start) < quality(theta, t)
+    th, tt = merge._rotation_sweep(lut, off, start, quality)
+    assert abs(math.degrees(th - theta)) <= 0.25
+    assert_close(b, merge.cells_to_world(merge._cell_transform(th, tt, pb.centre), pa, pb), true)
