@@ -142,13 +142,19 @@ POLISH = 1
 #: off, which moves a partial map's far walls by several cells.
 SWEEP_DEG = 2.0
 SWEEP_STEP_DEG = 0.1
-SWEEP_COARSE_DEG = 0.5
-#: Wall (and free) points of each map re-fitting the sweep's translations, and known cells
-#: of B for its omega (lighter than the fine refinement's: the sweep tries 16 rotations).
+#: (half-range, step) in degrees of each level of the sweep, coarse to fine.
+SWEEP_LEVELS = ((SWEEP_DEG, 1.0), (0.6, 0.3), (0.2, SWEEP_STEP_DEG))
+#: Wall (and free) points of each map re-fitting the sweep's translations and counting its
+#: wall evidence, and known cells of B for its omega (lighter than the fine refinement's:
+#: the sweep tries 12 rotations).
 SWEEP_POINTS = 500
-SWEEP_OMEGA_CELLS = 15_000
+SWEEP_OMEGA_CELLS = 8_000
 #: How many of the POLISH best get the rotation sweep.
 SWEEP = 1
+#: At most this many rendezvous transforms and one-way anchors (an even spread of them)
+#: start candidates.
+MAX_HINTS = 24
+MAX_ANCHORS = 16
 #: Moves of the pattern search at one step size before the step is halved anyway.
 PATTERN_MOVES = 6
 #: Candidates refined to half a cell with REFINE_POINTS wall cells.
@@ -1075,11 +1081,12 @@ def _rotation_sweep(
 ) -> tuple[float, FloatArray]:
     """The rotation within ``theta +- SWEEP_DEG`` (SWEEP_STEP_DEG resolution) that maximises
     ``quality(theta, t)``, the translation re-fitted at every rotation tried; coarse to
-    fine: SWEEP_COARSE_DEG steps over the whole range, then SWEEP_STEP_DEG steps around the
-    best. Returns the best (theta, t), ``(theta, t)`` itself when nothing beats it."""
+    fine over SWEEP_LEVELS (1-degree steps over the whole range, then 0.3 and 0.1 degrees
+    around the best so far). Returns the best (theta, t), ``(theta, t)`` itself when
+    nothing beats it."""
     best = (quality(theta, t), theta, t)
     centre_th, centre_t = theta, t
-    for span, step in ((SWEEP_DEG, SWEEP_COARSE_DEG), (SWEEP_COARSE_DEG, SWEEP_STEP_DEG)):
+    for span, step in SWEEP_LEVELS:
         n = round(span / step)
         for k in range(-n, n + 1):
             if k == 0:
@@ -1163,6 +1170,19 @@ def evaluate(
         wall_agreement=matched / walls_overlap if walls_overlap else 0.0,
         contradiction=contra / walls_overlap if walls_overlap else 0.0,
         source=source,
+    )
+
+
+def _light(prep: Prepared) -> Prepared:
+    """``prep`` with at most SWEEP_POINTS wall cells sampled for the evidence counts."""
+    n = prep.wx.shape[0]
+    step = max(1, math.ceil(n / SWEEP_POINTS))
+    return replace(
+        prep,
+        wx=np.ascontiguousarray(prep.wx[::step]),
+        wy=np.ascontiguousarray(prep.wy[::step]),
+        wcls=np.ascontiguousarray(prep.wcls[::step]),
+        wweight=prep.wweight * n / max(1, prep.wx[::step].shape[0]),
     )
 
 
@@ -1433,6 +1453,11 @@ def merge_pair(
         (theta, t, HypothesisSource.HOUGH, max(1.0, f / 2.0), dtheta, value)
         for value, _, theta, t in chosen
     ]
+    # A long rendezvous gives hundreds of detections; a spread sample of them is as good a
+    # start and keeps the refinement's cost bounded (each anchor starts one candidate per
+    # rotation).
+    hints = list(hints)[:: max(1, math.ceil(len(hints) / MAX_HINTS))]
+    anchors = list(anchors)[:: max(1, math.ceil(len(anchors) / MAX_ANCHORS))]
     for hint in hints:
         th, tt = _centre_form(world_to_cells(hint, pa, pb), centre)
         starts.append((th, tt, HypothesisSource.HINT, 4.0, math.radians(2.0), math.inf))
@@ -1495,10 +1520,11 @@ def merge_pair(
         _free_points(pb, SWEEP_POINTS),
     )
     sweep_pts = _omega_points(pb, SWEEP_OMEGA_CELLS)
+    light_a, light_b = _light(pa), _light(pb)
 
     def quality(theta: float, t: FloatArray) -> float:
         m = _cell_transform(theta, t, centre)
-        return sweep_quality(evaluate(pa, pb, m, omega_pts=sweep_pts))
+        return sweep_quality(evaluate(light_a, light_b, m, omega_pts=sweep_pts))
 
     # 5. polish the best by evidence to a quarter cell (the fine refinement above went by
     # the coarser scores, which need not pick the same candidates)
