@@ -61,9 +61,9 @@ def fail(message: str, code: int = EXIT_FAILURE) -> None:
     raise typer.Exit(code)
 
 
-def not_built(command: str, issue: int) -> None:
-    """Refuse plainly for a subcommand whose issue has not landed yet."""
-    fail(f"'{command}' is not built yet (issue #{issue}); no output was written")
+def not_built(command: str) -> None:
+    """Refuse plainly for a subcommand that is registered but not built yet."""
+    fail(f"'{command}' is not built yet (DESIGN.md, order of work step 5); no output was written")
 
 
 def emit_json(obj: Any) -> None:

@@ -9,7 +9,7 @@ from collabslam.cli.options import not_built
 
 def render() -> None:
     """Render a run log or ROS bag to frames / GIF / MP4. (not built yet)"""
-    not_built("render", 7)
+    not_built("render")
 
 
 def register(app: typer.Typer) -> None:

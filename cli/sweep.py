@@ -9,7 +9,7 @@ from collabslam.cli.options import not_built
 
 def sweep() -> None:
     """Parameter sweeps of merge acceptance index and runtime. (not built yet)"""
-    not_built("sweep", 7)
+    not_built("sweep")
 
 
 def register(app: typer.Typer) -> None:
