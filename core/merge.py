@@ -143,12 +143,12 @@ POLISH = 1
 SWEEP_DEG = 2.0
 SWEEP_STEP_DEG = 0.1
 #: (half-range, step) in degrees of each level of the sweep, coarse to fine.
-SWEEP_LEVELS = ((SWEEP_DEG, 1.0), (0.6, 0.3), (0.2, SWEEP_STEP_DEG))
+SWEEP_LEVELS = ((SWEEP_DEG, 0.5), (0.3, SWEEP_STEP_DEG))
 #: Wall (and free) points of each map re-fitting the sweep's translations and counting its
 #: wall evidence, and known cells of B for its omega (lighter than the fine refinement's:
-#: the sweep tries 12 rotations).
+#: the sweep tries 14 rotations).
 SWEEP_POINTS = 500
-SWEEP_OMEGA_CELLS = 8_000
+SWEEP_OMEGA_CELLS = 15_000
 #: How many of the POLISH best get the rotation sweep.
 SWEEP = 1
 #: At most this many rendezvous transforms and one-way anchors (an even spread of them)
@@ -1081,9 +1081,9 @@ def _rotation_sweep(
 ) -> tuple[float, FloatArray]:
     """The rotation within ``theta +- SWEEP_DEG`` (SWEEP_STEP_DEG resolution) that maximises
     ``quality(theta, t)``, the translation re-fitted at every rotation tried; coarse to
-    fine over SWEEP_LEVELS (1-degree steps over the whole range, then 0.3 and 0.1 degrees
-    around the best so far). Returns the best (theta, t), ``(theta, t)`` itself when
-    nothing beats it."""
+    fine over SWEEP_LEVELS (half-degree steps over the whole range, then 0.1-degree steps
+    within 0.3 degrees of the best so far). Returns the best (theta, t), ``(theta, t)``
+    itself when nothing beats it."""
     best = (quality(theta, t), theta, t)
     centre_th, centre_t = theta, t
     for span, step in SWEEP_LEVELS:
