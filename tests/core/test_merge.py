@@ -329,3 +329,37 @@ def test_rotation_sweep_undoes_a_one_degree_error(world: OccupancyGrid) -> None:
     th, tt = merge._rotation_sweep(lut, off, start, quality)
     assert abs(math.degrees(th - theta)) <= 0.25
     assert_close(b, merge.cells_to_world(merge._cell_transform(th, tt, pb.centre), pa, pb), true)
+
+
+def _evidence(**kw: float) -> merge.Hypothesis:
+    base: dict[str, float] = dict(
+        acceptance=0.995,
+        score=0.3,
+        overlap=20_000,
+        wall_agreement=0.98,
+        contradiction=0.005,
+        overlap_fraction=0.4,
+    )
+    base.update(kw)
+    return merge.Hypothesis(transform=Pose2D(), **base)  # type: ignore[arg-type]
+
+
+def test_confidence_tiers_trade_blur_for_leads() -> None:
+    thr = merge.Thresholds()
+    assert thr.reasons(_evidence(), 0.5, 0.1) == ()
+    # blurred walls (a SLAM map): only with clear leads over every other alignment
+    blurred = _evidence(acceptance=0.97, wall_agreement=0.87, contradiction=0.035)
+    assert thr.reasons(blurred, 1.0, 0.3) == ()
+    assert thr.reasons(blurred, 1.0, 0.03)  # a rival agrees almost as well
+    assert thr.reasons(blurred, 0.2, 0.3)  # a rival scores almost as well
+    assert thr.reasons(_evidence(contradiction=0.08), 1.0, 0.5)  # too much in either tier
+    # crisp evidence needs only a small lead, but some
+    assert thr.reasons(_evidence(), 0.5, 0.03) == ()
+    assert thr.reasons(_evidence(), 0.5, 0.0)
+
+
+def test_overlap_floor_is_relative_to_the_smaller_map_too() -> None:
+    thr = merge.Thresholds()
+    reasons = thr.reasons(_evidence(overlap=4100, overlap_fraction=0.03), 1.0, 0.5)
+    assert len(reasons) == 1 and "of the smaller map" in reasons[0]
+    assert thr.reasons(_evidence(overlap=4100, overlap_fraction=0.3), 1.0, 0.5) == ()
