@@ -151,10 +151,10 @@ class OccupancyGrid:
             (rc[:, 0] >= 0) & (rc[:, 0] < self.height) & (rc[:, 1] >= 0) & (rc[:, 1] < self.width)
         )
 
-    def block_extent(self, r0: int, c0: int, r1: int, c1: int) -> tuple[float, float, float, float]:
-        """Axis-aligned bounds (xmin, ymin, xmax, ymax), metres, of the cells rows r0..r1,
-        cols c0..c1 (inclusive), corners included (so origin yaw is accounted for)."""
-        corners = self.cell_to_world(
+    def block_corners(self, r0: int, c0: int, r1: int, c1: int) -> FloatArray:
+        """(4, 2) map-frame corners (x, y), metres, of the cells rows r0..r1, cols c0..c1
+        (inclusive): the outer corners, so origin yaw is accounted for."""
+        return self.cell_to_world(
             np.array(
                 [
                     [r0 - 0.5, c0 - 0.5],
@@ -164,6 +164,11 @@ class OccupancyGrid:
                 ]
             )
         )
+
+    def block_extent(self, r0: int, c0: int, r1: int, c1: int) -> tuple[float, float, float, float]:
+        """Axis-aligned bounds (xmin, ymin, xmax, ymax), metres, of the cells rows r0..r1,
+        cols c0..c1 (inclusive)."""
+        corners = self.block_corners(r0, c0, r1, c1)
         return (
             float(corners[:, 0].min()),
             float(corners[:, 1].min()),

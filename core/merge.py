@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 
 from collabslam import hough
 from collabslam.errors import MergeError
-from collabslam.geometry import Pose2D, compose, invert
+from collabslam.geometry import Pose2D, apply, compose, invert
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from collabslam.hints import Anchor, Detection, pair_hints, robots_named
 
@@ -1225,8 +1225,6 @@ def rms_displacement(b: OccupancyGrid, t1: Pose2D, t2: Pose2D) -> float:
     if rows.size == 0:
         return 0.0
     pts = b.cell_to_world(np.stack([rows, cols], axis=1))
-    from collabslam.geometry import apply
-
     d = apply(t1, pts) - apply(t2, pts)
     return float(np.sqrt((d**2).sum(axis=1).mean()))
 
@@ -1711,20 +1709,7 @@ def _fused_frame(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | N
         if t is None:
             continue
         bbox = g.known_bbox() or (0, 0, g.height - 1, g.width - 1)
-        r0, c0, r1, c1 = bbox
-        corners = g.cell_to_world(
-            np.array(
-                [
-                    [r0 - 0.5, c0 - 0.5],
-                    [r0 - 0.5, c1 + 0.5],
-                    [r1 + 0.5, c0 - 0.5],
-                    [r1 + 0.5, c1 + 0.5],
-                ]
-            )
-        )
-        from collabslam.geometry import apply
-
-        pts.append(apply(t, corners))
+        pts.append(apply(t, g.block_corners(*bbox)))
     world = np.concatenate(pts)
     cells = base.world_to_cell_float(world)  # (row, col) in the first grid's lattice
     rmin, cmin = np.floor(cells.min(axis=0)).astype(np.int64)
