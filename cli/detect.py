@@ -43,7 +43,9 @@ def detect(
     result = algorithm.detect_log(
         log_file, fov_deg=fov, max_range=range_m, detectors=names, rng=np.random.default_rng(seed)
     )
-    hints = algorithm.hints_json(list(result.detections))
+    from collabslam.hints import hints_json
+
+    hints = hints_json(list(result.detections))
     if out is None:
         emit_json(hints)
     else:

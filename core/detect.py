@@ -29,14 +29,12 @@ from numpy.typing import NDArray
 from collabslam import log as runlog
 from collabslam.errors import LogFormatError, ScenarioError
 from collabslam.geometry import Pose2D
+from collabslam.hints import Detection
 
 FloatArray = NDArray[np.float64]
 
 #: Slack (metres and radians) on the range and field-of-view edges, for float rounding.
 EDGE_EPS = 1e-9
-#: Hints file format written by :func:`hints_json` (read by ``merge --hints``).
-HINTS_FORMAT = "collabslam-hints"
-HINTS_VERSION = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,43 +52,6 @@ class DetectorConfig:
     tolerance: float = 0.05
     range_std: float = 0.02
     bearing_std: float = 0.01
-
-
-@dataclass(frozen=True, slots=True)
-class Detection:
-    """One robot seeing another.
-
-    ``range`` (m) from the detector's LIDAR centre to the target's centre and ``bearing``
-    (rad, CCW from the detector's heading) are noisy measurements; ``detector_pose`` is the
-    detector's own estimate of its pose (SLAM, else odometry) in its own start frame.
-    """
-
-    t: float
-    detector: str
-    target: str
-    range: float
-    bearing: float
-    detector_pose: Pose2D
-    #: The target's own pose estimate in its own start frame at ``t`` (the simulator knows
-    #: it; ``merge --hints`` needs it to use a one-way detection).
-    target_pose: Pose2D | None = None
-
-    def to_json(self) -> dict[str, object]:
-        out: dict[str, object] = {
-            "t": round(self.t, 6),
-            "detector": self.detector,
-            "target": self.target,
-            "range": round(self.range, 6),
-            "bearing": round(self.bearing, 6),
-            "detector_pose": _pose_json(self.detector_pose),
-        }
-        if self.target_pose is not None:
-            out["target_pose"] = _pose_json(self.target_pose)
-        return out
-
-
-def _pose_json(p: Pose2D) -> dict[str, float]:
-    return {"x": round(float(p.x), 6), "y": round(float(p.y), 6), "theta": round(float(p.theta), 6)}
 
 
 @numba.njit(cache=True, nogil=True)
@@ -259,15 +220,6 @@ def detect_step(
             )
         )
     return out
-
-
-def hints_json(detections: list[Detection]) -> dict[str, object]:
-    """The hints document ``merge --hints`` reads (docs/simulate.md)."""
-    return {
-        "format": HINTS_FORMAT,
-        "version": HINTS_VERSION,
-        "detections": [d.to_json() for d in detections],
-    }
 
 
 @dataclass(frozen=True, slots=True)

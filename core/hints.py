@@ -64,6 +64,30 @@ class Detection:
         a = p.theta + self.bearing
         return (p.x + self.range * math.cos(a), p.y + self.range * math.sin(a))
 
+    def to_json(self) -> dict[str, object]:
+        """This detection as one entry of a hints file's ``detections`` list (floats at full
+        precision, so a file reads back exactly)."""
+        out: dict[str, object] = {
+            "t": self.t,
+            "detector": self.detector,
+            "target": self.target,
+            "range": self.range,
+            "bearing": self.bearing,
+            "detector_pose": self.detector_pose.to_json(),
+        }
+        if self.target_pose is not None:
+            out["target_pose"] = self.target_pose.to_json()
+        return out
+
+
+def hints_json(detections: Sequence[Detection]) -> dict[str, object]:
+    """The hints document ``merge --hints`` reads (the format above)."""
+    return {
+        "format": HINTS_FORMAT,
+        "version": HINTS_VERSION,
+        "detections": [d.to_json() for d in detections],
+    }
+
 
 @dataclass(frozen=True, slots=True)
 class Anchor:
@@ -173,24 +197,6 @@ def read_hints(path: str | Path) -> tuple[Detection, ...]:
     except json.JSONDecodeError as exc:
         raise MergeError(f"not valid JSON (line {exc.lineno}: {exc.msg})", path=p) from None
     return parse_hints(doc, path=p)
-
-
-def hints_json(detections: Sequence[Detection]) -> dict[str, Any]:
-    """The hints document for ``detections`` (inverse of :func:`parse_hints`)."""
-    rows = []
-    for d in detections:
-        row: dict[str, Any] = {
-            "t": d.t,
-            "detector": d.detector,
-            "target": d.target,
-            "range": d.range,
-            "bearing": d.bearing,
-            "detector_pose": d.detector_pose.to_json(),
-        }
-        if d.target_pose is not None:
-            row["target_pose"] = d.target_pose.to_json()
-        rows.append(row)
-    return {"format": HINTS_FORMAT, "version": HINTS_VERSION, "detections": rows}
 
 
 def mutual_transform(ab: Detection, ba: Detection) -> Pose2D:

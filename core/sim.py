@@ -38,10 +38,11 @@ from numpy.typing import NDArray
 
 from collabslam import log as runlog
 from collabslam import mapio
-from collabslam.detect import Detection, DetectorConfig, detect_step, hints_json
+from collabslam.detect import DetectorConfig, detect_step
 from collabslam.errors import OutputExistsError, ScenarioError
 from collabslam.geometry import Pose2D, relative
 from collabslam.grid import OccupancyGrid
+from collabslam.hints import Detection, hints_json
 from collabslam.scenario import LidarConfig, PluginConfig, RobotSpec, Scenario
 from collabslam.sensors import Lidar, Odometry, sensor_poses
 from collabslam.world import MapInfo, World, load_map, resolve_starts

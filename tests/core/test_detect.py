@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from collabslam import detect, sensors, world
+from collabslam import detect, hints, sensors, world
 from collabslam.detect import DetectorConfig
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
@@ -166,7 +166,7 @@ def test_vectorised_test_matches_the_reference() -> None:
 
 def test_hints_document_format() -> None:
     found, _ = scene((5.0, 4.0))
-    doc = detect.hints_json(found)
+    doc = hints.hints_json(found)
     assert doc["format"] == "collabslam-hints" and doc["version"] == 1
     (item,) = doc["detections"]  # type: ignore[misc]
     assert set(item) == {
