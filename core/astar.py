@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import threading
 import time
 from dataclasses import dataclass
 
@@ -51,31 +52,40 @@ TIE_BREAK = 1e-7
 
 @numba.njit(cache=True)
 def _search(
-    padded: NDArray[np.float32], start: int, goal: int, use_heuristic: bool
-) -> tuple[FloatArray, NDArray[np.int32], int]:
+    padded: NDArray[np.float32],
+    start: int,
+    goal: int,
+    use_heuristic: bool,
+    g: FloatArray,
+    parent: NDArray[np.int32],
+    stamp: NDArray[np.uint32],
+    gen: int,
+) -> int:
     """A* (Dijkstra when ``goal < 0`` or not ``use_heuristic``) over a costmap padded with
     one ring of ``inf`` cells (so no bounds checks); indices are flat in the padded grid.
 
-    The open set is an array binary heap with lazy deletion (a cell may be pushed again
-    with a better f; stale entries are skipped when popped). Each entry is one uint64: the
-    float32 bit pattern of f (monotonic for f >= 0) above the 32-bit cell index, so a
-    comparison is one integer compare. g stays float64; only the queue order is rounded
-    to float32 (relative 6e-8).
+    ``g``, ``parent`` and ``stamp`` are reused work arrays (padded size) that are never
+    cleared: a cell's ``g`` and ``parent`` count only when ``stamp == gen`` (reached this
+    call, open) or ``gen + 1`` (closed). The open set is an array 4-ary heap with lazy
+    deletion (a cell may be pushed again with a better f; stale entries are skipped when
+    popped). Each entry is one uint64: the float32 bit pattern of f (monotonic for f >= 0)
+    above the 32-bit cell index, so a comparison is one integer compare. g stays float64;
+    only the queue order is rounded to float32 (relative 6e-8).
 
-    Returns (g, parent, expanded): g in cells (inf where not reached; with a goal, exact
-    only on the closed set), parent flat padded index (-1 none).
+    Returns the number of cells expanded.
     """
-    h, w = padded.shape
-    n = h * w
+    w = padded.shape[1]
     flat = padded.ravel()
-    g = np.full(n, np.inf)
-    parent = np.full(n, -1, np.int32)
-    closed = np.zeros(n, np.bool_)
-    # 4 orthogonal steps, then 4 diagonal ones with the two orthogonal cells they pass
+    closed_mark = np.uint32(gen + 1)
+    open_mark = np.uint32(gen)
+    # 4 orthogonal steps, then 4 diagonal ones with the two orthogonal steps beside them
     offs = np.array([-w, w, -1, 1, -w - 1, -w + 1, w - 1, w + 1], np.int64)
-    side_a = np.array([0, 0, 0, 0, -w, -w, w, w], np.int64)
-    side_b = np.array([0, 0, 0, 0, -1, 1, -1, 1], np.int64)
+    drow = np.array([-1, 1, 0, 0, -1, -1, 1, 1], np.int64)
+    dcol = np.array([0, 0, -1, 1, -1, 1, -1, 1], np.int64)
+    side_a = np.array([0, 0, 0, 0, 0, 0, 1, 1], np.int64)
+    side_b = np.array([0, 0, 0, 0, 2, 3, 2, 3], np.int64)
     length = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2])
+    ok = np.zeros(4, np.bool_)
     heur = use_heuristic and goal >= 0
     gr = goal // w if goal >= 0 else 0
     gc = goal - gr * w if goal >= 0 else 0
@@ -87,52 +97,64 @@ def _search(
     cap = 1 << 16
     heap = np.empty(cap, np.uint64)
     g[start] = 0.0
+    parent[start] = -1
+    stamp[start] = open_mark
     heap[0] = np.uint64(start)
     size = 1
     expanded = 0
     while size > 0:
         cur = np.int64(heap[0] & low)
-        # pop the root: move the last entry down from the top (hole sift-down)
+        # pop the root: move the last entry down from the top (hole sift-down, 4 children)
         size -= 1
         last = heap[size]
         i = 0
         while True:
-            child = 2 * i + 1
+            child = 4 * i + 1
             if child >= size:
                 break
-            if child + 1 < size and heap[child + 1] < heap[child]:
-                child += 1
-            if last <= heap[child]:
+            best = child
+            bkey = heap[child]
+            end = min(child + 4, size)
+            for c in range(child + 1, end):
+                if heap[c] < bkey:
+                    bkey = heap[c]
+                    best = c
+            if last <= bkey:
                 break
-            heap[i] = heap[child]
-            i = child
+            heap[i] = bkey
+            i = best
         heap[i] = last
-        if closed[cur]:
+        if stamp[cur] == closed_mark:
             continue
-        closed[cur] = True
+        stamp[cur] = closed_mark
         expanded += 1
         if cur == goal:
             break
         gcur = g[cur]
+        rcur = cur // w
+        ccur = cur - rcur * w
         for k in range(8):
             nxt = cur + offs[k]
-            if closed[nxt]:
-                continue
             cn = flat[nxt]
+            if k < 4:
+                ok[k] = cn != np.inf
+            elif not (ok[side_a[k]] and ok[side_b[k]]):
+                continue  # no corner cutting: both cells beside the diagonal must be free
             if cn == np.inf:
                 continue
-            if k >= 4 and (flat[cur + side_a[k]] == np.inf or flat[cur + side_b[k]] == np.inf):
-                continue  # no corner cutting: both cells beside the diagonal must be free
+            sn = stamp[nxt]
+            if sn == closed_mark:
+                continue
             ng = gcur + length[k] * (1.0 + cn)
-            if ng >= g[nxt]:
+            if sn == open_mark and ng >= g[nxt]:
                 continue
             g[nxt] = ng
             parent[nxt] = cur
+            stamp[nxt] = open_mark
             f = ng
             if heur:
-                r = nxt // w
-                dr = abs(r - gr)
-                dc = abs(nxt - r * w - gc)
+                dr = abs(rcur + drow[k] - gr)
+                dc = abs(ccur + dcol[k] - gc)
                 f += ((dr + dc) + (SQRT2 - 2.0) * min(dr, dc)) * scale
             f32[0] = f
             key = (np.uint64(f32_bits[0]) << shift) | np.uint64(nxt)
@@ -144,19 +166,50 @@ def _search(
             j = size  # push: sift the hole up
             size += 1
             while j > 0:
-                p = (j - 1) >> 1
+                p = (j - 1) >> 2
                 if heap[p] <= key:
                     break
                 heap[j] = heap[p]
                 j = p
             heap[j] = key
-    return g, parent, expanded
+    return expanded
 
 
-def _pad(cost: NDArray[np.float32]) -> NDArray[np.float32]:
-    padded = np.full((cost.shape[0] + 2, cost.shape[1] + 2), np.inf, np.float32)
-    padded[1:-1, 1:-1] = cost
-    return padded
+class _Workspace:
+    """Work arrays of :func:`_search` for one grid shape, kept between calls (per thread) so
+    a search neither allocates nor clears ~13 bytes per cell: the padded costmap (its inf
+    ring written once), g, parent and the generation stamps."""
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        h, w = shape[0] + 2, shape[1] + 2
+        self.shape = shape
+        self.padded = np.full((h, w), np.inf, np.float32)
+        self.g = np.empty(h * w, np.float64)
+        self.parent = np.empty(h * w, np.int32)
+        self.stamp = np.zeros(h * w, np.uint32)
+        self.gen = -1
+
+    def run(self, cost: NDArray[np.float32], start: int, goal: int, heur: bool) -> int:
+        """Copy ``cost`` into the padded grid and search; returns cells expanded."""
+        self.padded[1:-1, 1:-1] = cost
+        self.gen += 2
+        if self.gen >= 2**32 - 2:  # stamps would wrap: start over
+            self.stamp[:] = 0
+            self.gen = 1
+        return int(
+            _search(self.padded, start, goal, heur, self.g, self.parent, self.stamp, self.gen)
+        )
+
+
+_local = threading.local()
+
+
+def _workspace(shape: tuple[int, int]) -> _Workspace:
+    ws: _Workspace | None = getattr(_local, "ws", None)
+    if ws is None or ws.shape != shape:
+        ws = _Workspace(shape)
+        _local.ws = ws
+    return ws
 
 
 def search(
@@ -179,10 +232,11 @@ def search(
     w = cost.shape[1] + 2
     s = (start[0] + 1) * w + start[1] + 1
     t = (goal[0] + 1) * w + goal[1] + 1
-    g, parent, expanded = _search(_pad(cost), s, t, True)
-    if not math.isfinite(g[t]):
-        return np.zeros((0, 2), np.int64), math.inf, int(expanded)
-    return _backtrack(parent, t, w) - 1, float(g[t]), int(expanded)
+    ws = _workspace((cost.shape[0], cost.shape[1]))
+    expanded = ws.run(cost, s, t, True)
+    if ws.stamp[t] != ws.gen + 1:
+        return np.zeros((0, 2), np.int64), math.inf, expanded
+    return _backtrack(ws.parent, t, w) - 1, float(ws.g[t]), expanded
 
 
 def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatArray:
@@ -191,8 +245,10 @@ def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatAr
     Returns (H, W) float64 path cost in cell units from ``start`` (inf where unreachable).
     """
     h, w = cost.shape
-    g, _, _ = _search(_pad(cost), (start[0] + 1) * (w + 2) + start[1] + 1, -1, False)
-    return g.reshape(h + 2, w + 2)[1:-1, 1:-1].copy()
+    ws = _workspace((h, w))
+    ws.run(cost, (start[0] + 1) * (w + 2) + start[1] + 1, -1, False)
+    reached = (ws.stamp == ws.gen + 1).reshape(h + 2, w + 2)[1:-1, 1:-1]
+    return np.where(reached, ws.g.reshape(h + 2, w + 2)[1:-1, 1:-1], np.inf)
 
 
 @numba.njit(cache=True)
