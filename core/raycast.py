@@ -28,6 +28,17 @@ BoolGrid = NDArray[np.bool_]
 _PARALLEL = 1e-12
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _axis_start(pos: float, cell: int, d: float) -> tuple[int, float, float]:
+    """For one axis of the traversal: (step, distance to the first cell boundary, distance
+    between boundaries), in cells along the beam; an axis-parallel beam never crosses."""
+    if d > _PARALLEL:
+        return 1, (cell + 1 - pos) / d, 1.0 / d
+    if d < -_PARALLEL:
+        return -1, (pos - cell) / -d, -1.0 / d
+    return 0, np.inf, np.inf
+
+
 @numba.njit(cache=True, nogil=True)
 def _cast_kernel(
     blocked: NDArray[np.bool_],
@@ -55,30 +66,8 @@ def _cast_kernel(
             if blocked[row, col]:
                 out[p, b] = 0.0
                 continue
-            if dr > _PARALLEL:
-                step_r = 1
-                t_max_r = (row + 1 - r0) / dr
-                t_delta_r = 1.0 / dr
-            elif dr < -_PARALLEL:
-                step_r = -1
-                t_max_r = (r0 - row) / -dr
-                t_delta_r = -1.0 / dr
-            else:
-                step_r = 0
-                t_max_r = np.inf
-                t_delta_r = np.inf
-            if dc > _PARALLEL:
-                step_c = 1
-                t_max_c = (col + 1 - c0) / dc
-                t_delta_c = 1.0 / dc
-            elif dc < -_PARALLEL:
-                step_c = -1
-                t_max_c = (c0 - col) / -dc
-                t_delta_c = -1.0 / dc
-            else:
-                step_c = 0
-                t_max_c = np.inf
-                t_delta_c = np.inf
+            step_r, t_max_r, t_delta_r = _axis_start(r0, row, dr)
+            step_c, t_max_c, t_delta_c = _axis_start(c0, col, dc)
             result = np.inf
             while True:
                 if t_max_r < t_max_c:
