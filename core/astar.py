@@ -50,6 +50,30 @@ _STEPS = (
 TIE_BREAK = 1e-7
 
 
+@numba.njit(cache=True, inline="always")
+def _sift_down(heap: NDArray[np.uint64], size: int, key: np.uint64) -> None:
+    """Put ``key`` at the root of the 4-ary min-heap ``heap[:size]`` (replacing the root)
+    and sift it down to its place."""
+    i = 0
+    while True:
+        child = 4 * i + 1
+        if child >= size:
+            break
+        best = child
+        bkey = heap[child]
+        end = min(child + 4, size)
+        for c in range(child + 1, end):
+            if heap[c] < bkey:
+                bkey = heap[c]
+                best = c
+        if key <= bkey:
+            break
+        heap[i] = bkey
+        i = best
+    if size > 0:
+        heap[i] = key
+
+
 @numba.njit(cache=True)
 def _search(
     padded: NDArray[np.float32],
@@ -104,32 +128,18 @@ def _search(
     expanded = 0
     while size > 0:
         cur = np.int64(heap[0] & low)
-        # pop the root: move the last entry down from the top (hole sift-down, 4 children)
-        size -= 1
-        last = heap[size]
-        i = 0
-        while True:
-            child = 4 * i + 1
-            if child >= size:
-                break
-            best = child
-            bkey = heap[child]
-            end = min(child + 4, size)
-            for c in range(child + 1, end):
-                if heap[c] < bkey:
-                    bkey = heap[c]
-                    best = c
-            if last <= bkey:
-                break
-            heap[i] = bkey
-            i = best
-        heap[i] = last
-        if stamp[cur] == closed_mark:
+        if stamp[cur] == closed_mark:  # a stale entry: pop it
+            size -= 1
+            _sift_down(heap, size, heap[size])
             continue
         stamp[cur] = closed_mark
         expanded += 1
         if cur == goal:
             break
+        # The root stays in place until the first push of this expansion overwrites it
+        # (one sift-down of a key close to the minimum, which stops near the top, instead of
+        # a pop that sifts the last leaf all the way down plus a push).
+        root_free = True
         gcur = g[cur]
         rcur = cur // w
         ccur = cur - rcur * w
@@ -158,6 +168,10 @@ def _search(
                 f += ((dr + dc) + (SQRT2 - 2.0) * min(dr, dc)) * scale
             f32[0] = f
             key = (np.uint64(f32_bits[0]) << shift) | np.uint64(nxt)
+            if root_free:
+                root_free = False
+                _sift_down(heap, size, key)
+                continue
             if size >= cap:
                 cap *= 2
                 grown = np.empty(cap, np.uint64)
@@ -172,6 +186,9 @@ def _search(
                 heap[j] = heap[p]
                 j = p
             heap[j] = key
+        if root_free:  # nothing pushed: pop the expanded cell
+            size -= 1
+            _sift_down(heap, size, heap[size])
     return expanded
 
 
