@@ -29,7 +29,7 @@ _PARALLEL = 1e-12
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _axis_start(pos: float, cell: int, d: float) -> tuple[int, float, float]:
+def traversal_start(pos: float, cell: int, d: float) -> tuple[int, float, float]:
     """For one axis of the traversal: (step, distance to the first cell boundary, distance
     between boundaries), in cells along the beam; an axis-parallel beam never crosses."""
     if d > _PARALLEL:
@@ -66,8 +66,8 @@ def _cast_kernel(
             if blocked[row, col]:
                 out[p, b] = 0.0
                 continue
-            step_r, t_max_r, t_delta_r = _axis_start(r0, row, dr)
-            step_c, t_max_c, t_delta_c = _axis_start(c0, col, dc)
+            step_r, t_max_r, t_delta_r = traversal_start(r0, row, dr)
+            step_c, t_max_c, t_delta_c = traversal_start(c0, col, dc)
             result = np.inf
             while True:
                 if t_max_r < t_max_c:

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D, compose, relative
+from collabslam.raycast import traversal_start
 from collabslam.scenario import LidarConfig, OdometryNoise
 from collabslam.world import MapInfo
 
@@ -215,18 +216,10 @@ def _march_kernel(
                 # Exact traversal from the point at t until a hit or open space again.
                 pr = r0 + t * dr
                 pc = c0 + t * dc
-                if dr > 1e-12:
-                    step_r, t_max_r, t_delta_r = 1, t + (row + 1 - pr) / dr, 1.0 / dr
-                elif dr < -1e-12:
-                    step_r, t_max_r, t_delta_r = -1, t + (pr - row) / -dr, -1.0 / dr
-                else:
-                    step_r, t_max_r, t_delta_r = 0, np.inf, np.inf
-                if dc > 1e-12:
-                    step_c, t_max_c, t_delta_c = 1, t + (col + 1 - pc) / dc, 1.0 / dc
-                elif dc < -1e-12:
-                    step_c, t_max_c, t_delta_c = -1, t + (pc - col) / -dc, -1.0 / dc
-                else:
-                    step_c, t_max_c, t_delta_c = 0, np.inf, np.inf
+                step_r, t_max_r, t_delta_r = traversal_start(pr, row, dr)
+                step_c, t_max_c, t_delta_c = traversal_start(pc, col, dc)
+                t_max_r += t
+                t_max_c += t
                 reopen = False
                 while True:
                     if t_max_r < t_max_c:
