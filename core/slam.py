@@ -49,6 +49,7 @@ from collabslam.errors import MapFormatError, OutputExistsError
 from collabslam.geometry import Pose2D, apply, compose, relative, wrap_angle
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from collabslam.mapio import write_bytes_atomic
+from collabslam.raycast import traversal_start
 
 FloatArray = NDArray[np.float64]
 Float32Grid = NDArray[np.float32]
@@ -280,24 +281,8 @@ def _integrate_kernel(
         left_c = abs(col_end - col0)
         step_r = 1 if row_end > row0 else -1
         step_c = 1 if col_end > col0 else -1
-        if dr > 1e-12:
-            t_max_r = (row0 + 1 - r0) / dr
-            t_delta_r = 1.0 / dr
-        elif dr < -1e-12:
-            t_max_r = (r0 - row0) / -dr
-            t_delta_r = -1.0 / dr
-        else:
-            t_max_r = np.inf
-            t_delta_r = np.inf
-        if dc > 1e-12:
-            t_max_c = (col0 + 1 - c0) / dc
-            t_delta_c = 1.0 / dc
-        elif dc < -1e-12:
-            t_max_c = (c0 - col0) / -dc
-            t_delta_c = -1.0 / dc
-        else:
-            t_max_c = np.inf
-            t_delta_c = np.inf
+        _, t_max_r, t_delta_r = traversal_start(r0, row0, dr)
+        _, t_max_c, t_delta_c = traversal_start(c0, col0, dc)
         row = row0
         col = col0
         while True:
