@@ -100,6 +100,23 @@ def test_distance_field_matches_scipy() -> None:
     np.testing.assert_allclose(ours, theirs, rtol=1e-9)
 
 
+def test_reused_work_arrays_do_not_leak_between_searches() -> None:
+    # The kernel keeps g/parent/stamps between calls of the same shape; a search after
+    # others on different grids (and across a stamp wrap-around) must equal a fresh one.
+    a, b = random_cost(3, (30, 30)), random_cost(4, (30, 30))
+    start, goal = free_cells(a)[0], free_cells(a)[-1]
+    first = astar.search(a, start, goal)
+    astar.search(b, free_cells(b)[0], free_cells(b)[-1])
+    field_b = astar.distance_field(b, free_cells(b)[0])
+    assert np.isinf(field_b[~np.isfinite(b)]).all()
+    ws = astar._workspace((30, 30))
+    ws.gen = 2**32 - 3  # the next search wraps the stamps around
+    for again in (astar.search(a, start, goal), astar.search(a, start, goal)):
+        np.testing.assert_array_equal(again[0], first[0])
+        assert again[1:] == first[1:]
+    np.testing.assert_array_equal(astar.distance_field(b, free_cells(b)[0]), field_b)
+
+
 def test_empty_grid_cost_is_octile_distance() -> None:
     cost = np.zeros((50, 80), np.float32)
     path, c, _ = astar.search(cost, (3, 4), (40, 70))
