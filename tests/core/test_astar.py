@@ -117,6 +117,28 @@ def test_reused_work_arrays_do_not_leak_between_searches() -> None:
     np.testing.assert_array_equal(astar.distance_field(b, free_cells(b)[0]), field_b)
 
 
+def test_goal_ring_bound_is_known_and_keeps_search_optimal() -> None:
+    # Rings of Chebyshev distance 0, 1, 2 around the goal cost at least 3, 2, 1 (one ring
+    # cell of each is that cheap); ring 3 holds a free cell, so the bound stops there.
+    cost = np.zeros((30, 30), np.float32)
+    rr, cc = np.indices(cost.shape)
+    ring = np.maximum(abs(rr - 15), abs(cc - 15))
+    cost[ring <= 2] = (3.0 - ring[ring <= 2]) * 1.5
+    cost[15, 15], cost[14, 16], cost[17, 13] = 3.0, 2.0, 1.0
+    cost[ring == 3] = 0.7
+    cost[18, 15] = 0.0
+    cost[5, 5:25] = np.inf
+    padded = np.pad(cost, 1, constant_values=np.inf)
+    np.testing.assert_allclose(astar._goal_rings(padded, 16, 16), [0.0, 3.0, 5.0, 6.0])
+    rng = np.random.default_rng(0)
+    for start in rng.integers(0, 30, (20, 2)):
+        s = (int(start[0]), int(start[1]))
+        if not np.isfinite(cost[s]):
+            continue
+        _, c, _ = astar.search(cost, s, (15, 15))
+        assert c == pytest.approx(scipy_dijkstra(cost, s)[15, 15], rel=1e-6)
+
+
 def test_empty_grid_cost_is_octile_distance() -> None:
     cost = np.zeros((50, 80), np.float32)
     path, c, _ = astar.search(cost, (3, 4), (40, 70))
