@@ -134,7 +134,7 @@ def bench(name: str, size: int, repeat: int, seed: int) -> None:
     )
     print(f"costmap build (distance transform + band): {1000 * build_s:.1f} ms median")
     print(
-        f"collabslam A* (numba, indexed 4-ary heap): {1000 * ours_s:.1f} ms median, "
+        f"collabslam A* (numba, 4-ary heap): {1000 * ours_s:.1f} ms median, "
         f"{expanded} expanded, path {len(path)} cells, length {path_length(path):.1f} cells, "
         f"cost {cost:.1f}"
     )

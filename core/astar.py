@@ -12,7 +12,7 @@ cells (1 or sqrt 2), with ``cost`` the costmap's extra cost per metre (``inf`` =
 A diagonal step is allowed only when both cells it passes between are traversable, so a
 path never cuts a corner of an obstacle. :func:`plan` reports costs and lengths in metres.
 
-The search kernel is numba-compiled with an indexed 4-ary heap (decrease-key) on a grid
+The search kernel is numba-compiled with an array 4-ary heap (lazy deletion) on a grid
 padded with one ring of blocked cells;
 :func:`search_reference` is the slow obvious version (``heapq``) that the tests compare it
 with, and the tests also check optimality against an independent Dijkstra (scipy).
@@ -56,11 +56,9 @@ MAX_RINGS = 64
 
 
 @numba.njit(cache=True, inline="always")
-def _sift_down(
-    heap: NDArray[np.uint64], pos: NDArray[np.int32], size: int, key: np.uint64, low: np.uint64
-) -> None:
+def _sift_down(heap: NDArray[np.uint64], size: int, key: np.uint64) -> None:
     """Put ``key`` at the root of the 4-ary min-heap ``heap[:size]`` (replacing the root)
-    and sift it down to its place, keeping ``pos[cell]`` = heap slot of ``cell``."""
+    and sift it down to its place."""
     i = 0
     while True:
         child = 4 * i + 1
@@ -76,32 +74,9 @@ def _sift_down(
         if key <= bkey:
             break
         heap[i] = bkey
-        pos[np.int64(bkey & low)] = i
         i = best
     if size > 0:
         heap[i] = key
-        pos[np.int64(key & low)] = i
-
-
-@numba.njit(cache=True, inline="always")
-def _sift_up(
-    heap: NDArray[np.uint64],
-    pos: NDArray[np.int32],
-    j: int,
-    key: np.uint64,
-    low: np.uint64,
-    floor: int,
-) -> None:
-    """Move ``key`` from slot ``j`` up to its place, never into slots below ``floor``."""
-    while j > floor:
-        p = (j - 1) >> 2
-        if p < floor or heap[p] <= key:
-            break
-        heap[j] = heap[p]
-        pos[np.int64(heap[j] & low)] = j
-        j = p
-    heap[j] = key
-    pos[np.int64(key & low)] = j
 
 
 @numba.njit(cache=True)
@@ -148,19 +123,18 @@ def _search(
     g: FloatArray,
     parent: NDArray[np.int32],
     stamp: NDArray[np.uint32],
-    pos: NDArray[np.int32],
     gen: int,
 ) -> int:
     """A* (Dijkstra when ``goal < 0`` or not ``use_heuristic``) over a costmap padded with
     one ring of ``inf`` cells (so no bounds checks); indices are flat in the padded grid.
 
-    ``g``, ``parent``, ``stamp`` and ``pos`` are reused work arrays (padded size) that are
-    never cleared: a cell's entries count only when ``stamp == gen`` (in the open set) or
-    ``gen + 1`` (closed). The open set is an indexed 4-ary heap with decrease-key
-    (``pos[cell]`` = its slot), so the heap holds each open cell once. Each entry is one
-    uint64: the float32 bit pattern of f (monotonic for f >= 0) above the 32-bit cell
-    index, so a comparison is one integer compare. g stays float64; only the queue order is
-    rounded to float32 (relative 6e-8).
+    ``g``, ``parent`` and ``stamp`` are reused work arrays (padded size) that are never
+    cleared: a cell's ``g`` and ``parent`` count only when ``stamp == gen`` (reached this
+    call, open) or ``gen + 1`` (closed). The open set is an array 4-ary heap with lazy
+    deletion (a cell may be pushed again with a better f; stale entries are skipped when
+    popped). Each entry is one uint64: the float32 bit pattern of f (monotonic for f >= 0)
+    above the 32-bit cell index, so a comparison is one integer compare. g stays float64;
+    only the queue order is rounded to float32 (relative 6e-8).
 
     Returns the number of cells expanded.
     """
@@ -192,20 +166,22 @@ def _search(
     parent[start] = -1
     stamp[start] = open_mark
     heap[0] = np.uint64(start)
-    pos[start] = 0
     size = 1
     expanded = 0
     while size > 0:
         cur = np.int64(heap[0] & low)
+        if stamp[cur] == closed_mark:  # a stale entry: pop it
+            size -= 1
+            _sift_down(heap, size, heap[size])
+            continue
         stamp[cur] = closed_mark
         expanded += 1
         if cur == goal:
             break
-        # The root stays in place until the first new cell of this expansion overwrites it
+        # The root stays in place until the first push of this expansion overwrites it
         # (one sift-down of a key close to the minimum, which stops near the top, instead of
-        # a pop that sifts the last leaf all the way down plus a push). Until then, a
-        # decrease-key stops below the root.
-        root_free = 1
+        # a pop that sifts the last leaf all the way down plus a push).
+        root_free = True
         gcur = g[cur]
         rcur = cur // w
         ccur = cur - rcur * w
@@ -226,6 +202,7 @@ def _search(
                 continue
             g[nxt] = ng
             parent[nxt] = cur
+            stamp[nxt] = open_mark
             f = ng
             if heur:
                 dr = abs(rcur + drow[k] - gr)
@@ -234,31 +211,34 @@ def _search(
                 f += (octile + rings[min(max(dr, dc), last_ring)]) * scale
             f32[0] = f
             key = (np.uint64(f32_bits[0]) << shift) | np.uint64(nxt)
-            if sn == open_mark:  # in the heap already: decrease its key
-                _sift_up(heap, pos, int(pos[nxt]), key, low, root_free)
-                continue
-            stamp[nxt] = open_mark
             if root_free:
-                root_free = 0
-                _sift_down(heap, pos, size, key, low)
+                root_free = False
+                _sift_down(heap, size, key)
                 continue
             if size >= cap:
                 cap *= 2
                 grown = np.empty(cap, np.uint64)
                 grown[:size] = heap[:size]
                 heap = grown
+            j = size  # push: sift the hole up
             size += 1
-            _sift_up(heap, pos, size - 1, key, low, 0)
-        if root_free:  # nothing new: pop the expanded cell
+            while j > 0:
+                p = (j - 1) >> 2
+                if heap[p] <= key:
+                    break
+                heap[j] = heap[p]
+                j = p
+            heap[j] = key
+        if root_free:  # nothing pushed: pop the expanded cell
             size -= 1
-            _sift_down(heap, pos, size, heap[size], low)
+            _sift_down(heap, size, heap[size])
     return expanded
 
 
 class _Workspace:
     """Work arrays of :func:`_search` for one grid shape, kept between calls (per thread) so
-    a search neither allocates nor clears ~21 bytes per cell: the padded costmap (its inf
-    ring written once), g, parent, heap slots and the generation stamps."""
+    a search neither allocates nor clears ~13 bytes per cell: the padded costmap (its inf
+    ring written once), g, parent and the generation stamps."""
 
     def __init__(self, shape: tuple[int, int]) -> None:
         h, w = shape[0] + 2, shape[1] + 2
@@ -267,7 +247,6 @@ class _Workspace:
         self.g = np.empty(h * w, np.float64)
         self.parent = np.empty(h * w, np.int32)
         self.stamp = np.zeros(h * w, np.uint32)
-        self.pos = np.empty(h * w, np.int32)
         self.gen = -1
 
     def run(self, cost: NDArray[np.float32], start: int, goal: int, heur: bool) -> int:
@@ -278,17 +257,7 @@ class _Workspace:
             self.stamp[:] = 0
             self.gen = 1
         return int(
-            _search(
-                self.padded,
-                start,
-                goal,
-                heur,
-                self.g,
-                self.parent,
-                self.stamp,
-                self.pos,
-                self.gen,
-            )
+            _search(self.padded, start, goal, heur, self.g, self.parent, self.stamp, self.gen)
         )
 
 
