@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
 from typer.testing import CliRunner
 
 from collabslam.cli.app import app
@@ -80,14 +79,13 @@ def test_missing_map_and_missing_out(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) -> None:
-    import shutil
     import signal
     import subprocess
+    import sys
     import time
 
-    exe = shutil.which("collabslam")
-    if exe is None:
-        pytest.skip("the collabslam console script is not installed")
+    # the console script's entry point, run by this interpreter (no PATH lookup, no skip)
+    exe = [sys.executable, "-c", "from collabslam.cli.app import main; main()"]
     scenario = tmp_path / "s.yaml"
     scenario.write_text(
         Path(SCENARIO)
@@ -97,7 +95,7 @@ def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) ->
     )
     out = tmp_path / "run"
     proc = subprocess.Popen(  # SIGINT must not be ignored in the child (it is for background jobs)
-        [exe, "simulate", str(scenario), "-o", str(out), "--duration", "3600", "-q"],
+        [*exe, "simulate", str(scenario), "-o", str(out), "--duration", "3600", "-q"],
         stderr=subprocess.PIPE,
         text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
