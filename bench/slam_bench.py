@@ -206,28 +206,22 @@ def odometry(
     heading_std: float = 0.01,
     scale_error: float = 0.03,
 ) -> FloatArray:
-    """Odometry poses (N, 3) in the start frame: per-step Gaussian errors with variance
-    linear in the metres and radians moved, and constant scale errors drawn uniformly in
-    ``[-scale_error, scale_error]`` (Stage's odom_error)."""
-    sd_scale = 1.0 + rng.uniform(-scale_error, scale_error)
-    sa_scale = 1.0 + rng.uniform(-scale_error, scale_error)
-    pose = Pose2D()
-    out = [pose.as_array()]
+    """Odometry poses (N, 3) in the start frame, from the simulator's own odometry model
+    (:class:`collabslam.sensors.Odometry`: per-step Gaussian errors with variance linear in
+    the metres and radians moved, constant scale errors as Stage's odom_error)."""
+    from collabslam.scenario import OdometryNoise
+    from collabslam.sensors import Odometry
+
+    noise = OdometryNoise(
+        translation_std=translation_std,
+        rotation_std=rotation_std,
+        heading_std=heading_std,
+        scale_error=scale_error,
+    )
+    model = Odometry(noise, rng)
+    out = [model.pose.as_array()]
     for a, b in zip(true[:-1], true[1:], strict=True):
-        step = relative(Pose2D(*a), Pose2D(*b))
-        d, turn = math.hypot(step.x, step.y), abs(step.theta)
-        sd = translation_std * math.sqrt(d)
-        sa = math.sqrt(rotation_std**2 * turn + heading_std**2 * d)
-        e = rng.normal(0.0, 1.0, 3)
-        pose = compose(
-            pose,
-            Pose2D(
-                step.x * sd_scale + sd * e[0],
-                step.y * sd_scale + sd * e[1],
-                step.theta * sa_scale + sa * e[2],
-            ),
-        )
-        out.append(pose.as_array())
+        out.append(model.update(Pose2D(*a), Pose2D(*b)).as_array())
     return np.array(out)
 
 
