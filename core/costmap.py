@@ -37,6 +37,9 @@ BoolGrid = NDArray[np.bool_]
 
 #: Pioneer 3-DX body, the paper's robot: a 0.45 m square, inscribed radius 0.225 m.
 PIONEER_RADIUS_M = 0.225
+# A cell whose centre lies within this many cells beyond the robot radius still counts as
+# covered, so a radius of exactly k cells keeps cells at distance k lethal despite rounding.
+FOOTPRINT_TOL_CELLS = 1e-3
 
 
 class UnknownPolicy(str, enum.Enum):
@@ -171,8 +174,7 @@ def build(grid: OccupancyGrid, config: CostmapConfig | None = None) -> Costmap:
     cfg = config or CostmapConfig()
     blocked = blocking_cells(grid, cfg.unknown)
     dist = clearance(blocked, grid.resolution)
-    # A small tolerance so a radius of exactly k cells keeps cells at distance k lethal.
-    radius = np.float32(cfg.robot_radius_m + 1e-6)
+    radius = np.float32(footprint_reach_m(cfg.robot_radius_m, grid.resolution))
     cost = np.zeros(dist.shape, np.float32)
     if cfg.inflation_radius_m > 0.0 and cfg.band_cost > 0.0:
         band = (dist > radius) & (dist <= radius + cfg.inflation_radius_m)
@@ -182,6 +184,11 @@ def build(grid: OccupancyGrid, config: CostmapConfig | None = None) -> Costmap:
         cost[grid.unknown] += np.float32(cfg.unknown_cost)
     cost[(dist <= radius) | blocked] = np.inf
     return Costmap(cost, dist, grid.resolution, grid.origin, cfg)
+
+
+def footprint_reach_m(radius_m: float, resolution: float) -> float:
+    """Distance up to which a cell centre counts as under a disc of ``radius_m`` (metres)."""
+    return radius_m + FOOTPRINT_TOL_CELLS * resolution
 
 
 def body_fits(
@@ -194,10 +201,11 @@ def body_fits(
     on ``cell``'s centre cover only free cells (and not leave the grid)?"""
     r0, c0 = cell
     blocked = blocking_cells(grid, unknown)
-    reach = int(math.floor(radius_m / grid.resolution + 1e-6))
+    reach_m = footprint_reach_m(radius_m, grid.resolution)
+    reach = int(math.floor(reach_m / grid.resolution))
     for dr in range(-reach, reach + 1):
         for dc in range(-reach, reach + 1):
-            if math.hypot(dr, dc) * grid.resolution > radius_m + 1e-6:
+            if math.hypot(dr, dc) * grid.resolution > reach_m:
                 continue
             r, c = r0 + dr, c0 + dc
             if not (0 <= r < grid.height and 0 <= c < grid.width) or blocked[r, c]:

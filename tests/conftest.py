@@ -5,6 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# CI and the README's test command run the same examples every time (derandomised), so a
+# result is reproducible; `pytest --hypothesis-profile=explore` searches with fresh randomness.
+settings.register_profile("default", derandomize=True)
+settings.register_profile("explore", derandomize=False, max_examples=500)
+settings.load_profile("default")
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path("../shared")

@@ -4,10 +4,17 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
-from collabslam.costmap import CostmapConfig, UnknownPolicy, body_fits, build, clearance
+from collabslam.costmap import (
+    FOOTPRINT_TOL_CELLS,
+    CostmapConfig,
+    UnknownPolicy,
+    body_fits,
+    build,
+    clearance,
+)
 from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
@@ -69,7 +76,14 @@ def test_unknown_forbidden_or_allowed_at_cost() -> None:
 
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10_000), radius_cells=st.floats(0.0, 4.0))
+@example(seed=0, radius_cells=0.99999)  # once disagreed: the two sides had different tolerances
+@example(seed=0, radius_cells=1.0)
+@example(seed=3, radius_cells=math.sqrt(2))
 def test_lethal_cells_match_the_disc_footprint_reference(seed: int, radius_cells: float) -> None:
+    # A float tie between the reach and a lattice distance sqrt(k) is decided by rounding
+    # (float32 distance transform vs float64 reference); the rule is tested away from ties.
+    reach = radius_cells + FOOTPRINT_TOL_CELLS
+    assume(all(abs(math.sqrt(k) - reach) > 1e-6 for k in range(0, 33)))
     rng = np.random.default_rng(seed)
     data = np.where(rng.random((18, 22)) < 0.06, 100, 0).astype(np.int8)
     data[rng.random(data.shape) < 0.04] = -1
