@@ -45,7 +45,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from collabslam import hough
+from collabslam import hough, merge_fit
 from collabslam.errors import MergeError
 from collabslam.geometry import Pose2D, apply, compose, invert
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
@@ -151,6 +151,9 @@ SWEEP_POINTS = 500
 SWEEP_OMEGA_CELLS = 15_000
 #: How many of the POLISH best get the rotation sweep.
 SWEEP = 1
+#: Finish the polished best with the least-squares fit of :mod:`collabslam.merge_fit`.
+FIT = True
+FIT_ALWAYS = False
 #: At most this many rendezvous transforms and one-way anchors (an even spread of them)
 #: start candidates.
 MAX_HINTS = 24
@@ -460,8 +463,9 @@ def prepare(grid: OccupancyGrid, res: float, *, label: str = "map") -> Prepared:
     if abs(scale - 1.0) > 1e-9:
         cls = resample_classes(cls, scale)
     cls = np.ascontiguousarray(cls)
-    rows, cols = np.nonzero(cls == C_OCC)
-    walls = np.stack([cols + 0.5, rows + 0.5], axis=1).astype(np.float64)
+    # cv2.findNonZero: the same row-major (x, y) list as np.nonzero, 10x faster on 1000^2
+    found = cv2.findNonZero((cls == C_OCC).view(np.uint8))
+    walls = found.reshape(-1, 2).astype(np.float64) + 0.5
     dt = cv2.distanceTransform((cls != C_OCC).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_3)
     sample = _subsample(walls, EVIDENCE_WALLS)
     return Prepared(
@@ -1229,23 +1233,26 @@ def rms_displacement(b: OccupancyGrid, t1: Pose2D, t2: Pose2D) -> float:
     return float(np.sqrt((d**2).sum(axis=1).mean()))
 
 
-def _rank(
-    hyps: list[Hypothesis], pts: FloatArray, cells: list[Pose2D]
-) -> tuple[list[Hypothesis], list[Pose2D], float]:
-    """Sort distinct hypotheses by score and compute the margin of the best over the best
-    clearly different one (RMS wall displacement > DISTINCT_CELLS), in [0, 1]."""
+def _rank(hyps: list[Hypothesis], cells: list[Pose2D]) -> tuple[list[Hypothesis], list[Pose2D]]:
+    """Distinct hypotheses (and their cell transforms) sorted by score, best first."""
     order = sorted(range(len(hyps)), key=lambda i: -hyps[i].score)
-    ranked = [hyps[i] for i in order]
-    ranked_cells = [cells[i] for i in order]
-    margin = 1.0
-    if ranked and ranked[0].score > 0:
-        for h, mc in zip(ranked[1:], ranked_cells[1:], strict=True):
-            if _wall_rms(pts, ranked_cells[0], mc) > DISTINCT_CELLS:
-                margin = min(1.0, max(0.0, (ranked[0].score - h.score) / ranked[0].score))
-                break
-    elif ranked:
-        margin = 0.0
-    return ranked, ranked_cells, margin
+    return [hyps[i] for i in order], [cells[i] for i in order]
+
+
+def score_margin(ranked: Sequence[Hypothesis], cells: Sequence[Pose2D], pts: FloatArray) -> float:
+    """Relative score lead of the first hypothesis over the best-scoring clearly different
+    one (RMS wall displacement > DISTINCT_CELLS), in [0, 1]; 1 when there is none."""
+    if not ranked:
+        return 0.0
+    best = ranked[0].score
+    if best <= 0:
+        return 0.0
+    rivals = [
+        h.score
+        for h, mc in zip(ranked[1:], cells[1:], strict=True)
+        if _wall_rms(pts, cells[0], mc) > DISTINCT_CELLS
+    ]
+    return min(1.0, max(0.0, (best - max(rivals)) / best)) if rivals else 1.0
 
 
 def quality_margin(
@@ -1288,6 +1295,8 @@ def _load_kernels() -> None:
     )
     _refine(lut, 0.0, np.zeros(2), step=1.0, dtheta=0.1)
     evaluate(prep, prep, Pose2D())
+    side = merge_fit.FitSide.of(prep.dt, prep.cls, prep.walls)
+    merge_fit.fit(side, side, prep.centre, 0.0, prep.centre)
     hough.hough_spectrum(walls, hough.spectrum_angles(0.5))
     _KERNELS_LOADED = True
 
@@ -1525,7 +1534,7 @@ def merge_pair(
         return sweep_quality(evaluate(light_a, light_b, m, omega_pts=sweep_pts))
 
     # 5. polish the best by evidence to a quarter cell (the fine refinement above went by
-    # the coarser scores, which need not pick the same candidates)
+    # the coarser scores, which need not pick the same candidates),
     for k, i in enumerate(sorted(range(len(hyps)), key=lambda i: -hyps[i].score)[:POLISH]):
         d = distinct[i]
         _, th, tt = _refine(lut_many, d.theta, d.t, step=1.0, dtheta=dtheta / 2.0, min_step=0.25)
@@ -1536,8 +1545,25 @@ def merge_pair(
         if sweep_quality(h) > sweep_quality(hyps[i]):
             hyps[i], cells[i] = replace(h, overlap=int(round(h.overlap * weight))), m
     rms_pts = _subsample(pb.walls, 200)
-    ranked, ranked_cells, margin = _rank(hyps, rms_pts, cells)
+    ranked, ranked_cells = _rank(hyps, cells)
+    margin = score_margin(ranked, ranked_cells, rms_pts)
     qmargin = quality_margin(ranked, ranked_cells, rms_pts, thr)
+    # 6. the winner's transform, fitted to sub-cell and sub-degree precision. Its evidence
+    # (and so the confidence) stays the search pose's: the thresholds are calibrated there,
+    # and contradiction counts on whole cells jump when walls move by half a cell, while the
+    # fit moves the answer by at most MAX_MOVE_CELLS / MAX_TURN_DEG.
+    if FIT and ranked:
+        th, tt = _centre_form(ranked_cells[0], centre)
+        fr = merge_fit.fit(
+            merge_fit.FitSide.of(pa.dt, pa.cls, pa.walls),
+            merge_fit.FitSide.of(pb.dt, pb.cls, pb.walls),
+            centre,
+            th,
+            tt,
+        )
+        if fr.kept:
+            fitted = cells_to_world(_cell_transform(fr.theta, fr.t, centre), pa, pb)
+            ranked[0] = replace(ranked[0], transform=fitted)
     best = ranked[0]
     reasons = thr.reasons(best, margin, qmargin)
     return PairResult(
