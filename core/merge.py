@@ -513,18 +513,26 @@ def _score_poses(
     thetas: FloatArray,
     txs: FloatArray,
     tys: FloatArray,
+    inverse: bool,
 ) -> FloatArray:
+    """Sum of ``lut`` at the points (xs, ys) moved by each pose of ``p_a = R(theta)(p_b - c)
+    + t``: forward, B's points into A's table; ``inverse``, A's points into B's table by
+    ``p_b = R(theta)^T (p_a - t) + c``. Both are ``q = R(phi)(p - u) + v``."""
     h, w = lut.shape
     out = np.zeros(thetas.shape[0])
     for p in range(thetas.shape[0]):
         c = math.cos(thetas[p])
         s = math.sin(thetas[p])
+        if inverse:
+            s, ux, uy, vx, vy = -s, txs[p], tys[p], cx, cy
+        else:
+            ux, uy, vx, vy = cx, cy, txs[p], tys[p]
         acc = 0.0
         for i in range(xs.shape[0]):
-            dx = xs[i] - cx
-            dy = ys[i] - cy
-            col = int(math.floor(c * dx - s * dy + txs[p]))
-            row = int(math.floor(s * dx + c * dy + tys[p]))
+            dx = xs[i] - ux
+            dy = ys[i] - uy
+            col = int(math.floor(c * dx - s * dy + vx))
+            row = int(math.floor(s * dx + c * dy + vy))
             if 0 <= row < h and 0 <= col < w:
                 acc += lut[row, col]
         out[p] = acc
@@ -532,64 +540,25 @@ def _score_poses(
 
 
 def score_poses_reference(
-    lut: Lut, pts: FloatArray, centre: FloatArray, poses: FloatArray
+    lut: Lut, pts: FloatArray, centre: FloatArray, poses: FloatArray, *, inverse: bool = False
 ) -> FloatArray:
-    """Slow version of the refinement score: sum of ``lut`` at ``R(theta)(p - centre) + t``.
+    """Slow version of the refinement score: sum of ``lut`` at ``R(theta)(p - centre) + t``
+    (``inverse``: at ``R(theta)^T (p - t) + centre``).
 
     pts (K, 2) cells (x, y); poses (P, 3) rows (theta, tx, ty) in cells. Returns (P,)."""
     out = np.zeros(poses.shape[0])
     for n, (theta, tx, ty) in enumerate(poses):
         c, s = math.cos(theta), math.sin(theta)
-        d = pts - centre
-        x = np.floor(c * d[:, 0] - s * d[:, 1] + tx).astype(np.int64)
-        y = np.floor(s * d[:, 0] + c * d[:, 1] + ty).astype(np.int64)
+        if inverse:
+            d = pts - np.array([tx, ty])
+            x = np.floor(c * d[:, 0] + s * d[:, 1] + centre[0]).astype(np.int64)
+            y = np.floor(-s * d[:, 0] + c * d[:, 1] + centre[1]).astype(np.int64)
+        else:
+            d = pts - centre
+            x = np.floor(c * d[:, 0] - s * d[:, 1] + tx).astype(np.int64)
+            y = np.floor(s * d[:, 0] + c * d[:, 1] + ty).astype(np.int64)
         ok = (x >= 0) & (x < lut.shape[1]) & (y >= 0) & (y < lut.shape[0])
         out[n] = float(lut[y[ok], x[ok]].astype(np.float64).sum())
-    return out
-
-
-@numba.njit(cache=True)
-def _score_inverse(
-    lut_b: Lut,
-    xs: FloatArray,
-    ys: FloatArray,
-    cx: float,
-    cy: float,
-    thetas: FloatArray,
-    txs: FloatArray,
-    tys: FloatArray,
-) -> FloatArray:
-    # A's points into B's table under the inverse of p_a = R(theta)(p_b - c) + t
-    h, w = lut_b.shape
-    out = np.zeros(thetas.shape[0])
-    for p in range(thetas.shape[0]):
-        c = math.cos(thetas[p])
-        s = math.sin(thetas[p])
-        acc = 0.0
-        for i in range(xs.shape[0]):
-            dx = xs[i] - txs[p]
-            dy = ys[i] - tys[p]
-            col = int(math.floor(c * dx + s * dy + cx))
-            row = int(math.floor(-s * dx + c * dy + cy))
-            if 0 <= row < h and 0 <= col < w:
-                acc += lut_b[row, col]
-        out[p] = acc
-    return out
-
-
-def score_inverse_reference(
-    lut_b: Lut, pts_a: FloatArray, centre: FloatArray, poses: FloatArray
-) -> FloatArray:
-    """Slow version of the reverse half of the refinement score: sum of B's table at A's
-    points mapped by the inverse of ``p_a = R(theta)(p_b - centre) + t``."""
-    out = np.zeros(poses.shape[0])
-    for n, (theta, tx, ty) in enumerate(poses):
-        c, s = math.cos(theta), math.sin(theta)
-        d = pts_a - np.array([tx, ty])
-        x = np.floor(c * d[:, 0] + s * d[:, 1] + centre[0]).astype(np.int64)
-        y = np.floor(-s * d[:, 0] + c * d[:, 1] + centre[1]).astype(np.int64)
-        ok = (x >= 0) & (x < lut_b.shape[1]) & (y >= 0) & (y < lut_b.shape[0])
-        out[n] = float(lut_b[y[ok], x[ok]].astype(np.float64).sum())
     return out
 
 
@@ -763,9 +732,10 @@ class _Lut:
         )
 
     def score(self, thetas: FloatArray, txs: FloatArray, tys: FloatArray) -> FloatArray:
-        fwd = _score_poses(self.lut, self.xs, self.ys, self.cx, self.cy, thetas, txs, tys)
-        inv = _score_inverse(self.lut_b, self.xa, self.ya, self.cx, self.cy, thetas, txs, tys)
-        free = _score_poses(self.lut_f, self.xf, self.yf, self.cx, self.cy, thetas, txs, tys)
+        c = (self.cx, self.cy, thetas, txs, tys)
+        fwd = _score_poses(self.lut, self.xs, self.ys, *c, False)
+        inv = _score_poses(self.lut_b, self.xa, self.ya, *c, True)
+        free = _score_poses(self.lut_f, self.xf, self.yf, *c, False)
         return fwd + inv + free
 
 
@@ -999,17 +969,17 @@ def _pattern_kernel(
     oney = np.empty(1)
     oney[0] = ty
     best = (
-        _score_poses(lut, xs, ys, cx, cy, one, onex, oney)[0]
-        + _score_inverse(lut_b, xa, ya, cx, cy, one, onex, oney)[0]
-        + _score_poses(lut_f, xf, yf, cx, cy, one, onex, oney)[0]
+        _score_poses(lut, xs, ys, cx, cy, one, onex, oney, False)[0]
+        + _score_poses(lut_b, xa, ya, cx, cy, one, onex, oney, True)[0]
+        + _score_poses(lut_f, xf, yf, cx, cy, one, onex, oney, False)[0]
     )
     while step >= min_step:
         for _ in range(moves):
             pt, px, py = theta + gt * dtheta, tx + gx * step, ty + gy * step
             scores = (
-                _score_poses(lut, xs, ys, cx, cy, pt, px, py)
-                + _score_inverse(lut_b, xa, ya, cx, cy, pt, px, py)
-                + _score_poses(lut_f, xf, yf, cx, cy, pt, px, py)
+                _score_poses(lut, xs, ys, cx, cy, pt, px, py, False)
+                + _score_poses(lut_b, xa, ya, cx, cy, pt, px, py, True)
+                + _score_poses(lut_f, xf, yf, cx, cy, pt, px, py, False)
             )
             k = int(np.argmax(scores))
             if scores[k] <= best + 1e-9:

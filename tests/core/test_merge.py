@@ -287,7 +287,7 @@ def test_inverse_score_and_pattern_search_match_references(world: OccupancyGrid)
     lut_b = merge._refine_lut(pb)
     pts_a = pa.walls[::9]
     poses = np.array([[0.1, 40.0, 30.0], [-0.4, 200.0, 150.0], [2.0, -10.0, 5.0]])
-    fast = merge._score_inverse(
+    fast = merge._score_poses(
         lut_b,
         np.ascontiguousarray(pts_a[:, 0]),
         np.ascontiguousarray(pts_a[:, 1]),
@@ -296,8 +296,9 @@ def test_inverse_score_and_pattern_search_match_references(world: OccupancyGrid)
         poses[:, 0],
         poses[:, 1],
         poses[:, 2],
+        True,
     )
-    slow = merge.score_inverse_reference(lut_b, pts_a, pb.centre, poses)
+    slow = merge.score_poses_reference(lut_b, pts_a, pb.centre, poses, inverse=True)
     np.testing.assert_allclose(fast, slow, rtol=1e-5)
     lut = merge._Lut.of(merge._refine_lut(pa), pb.walls[::5], pb.centre, lut_b, pts_a)
     start = np.array([150.0, 120.0])
