@@ -153,7 +153,12 @@ SWEEP_OMEGA_CELLS = 15_000
 SWEEP = 1
 #: Finish the polished best with the least-squares fit of :mod:`collabslam.merge_fit`.
 FIT = True
-FIT_ALWAYS = False
+#: A clearly different hypothesis that would itself have a confident-sized overlap, fewer
+#: contradictions and an omega x wall agreement this much higher than the top-scoring one
+#: is ranked first instead (the score grows with the overlap, which favours the wrong
+#: half-turn of a nearly symmetric building); negative disables. The lead of the overtaken
+#: score then makes the result not confident. Chosen on seeds 0-1, checked on 2-4.
+QUALITY_OVERTAKE = 0.01
 #: At most this many rendezvous transforms and one-way anchors (an even spread of them)
 #: start candidates.
 MAX_HINTS = 24
@@ -1209,6 +1214,33 @@ def _rank(hyps: list[Hypothesis], cells: list[Pose2D]) -> tuple[list[Hypothesis]
     return [hyps[i] for i in order], [cells[i] for i in order]
 
 
+def _overtake_by_quality(
+    ranked: list[Hypothesis], cells: list[Pose2D], pts: FloatArray, thr: Thresholds
+) -> None:
+    """Move to the front, in place, the clearly different hypothesis (RMS wall displacement
+    > DISTINCT_CELLS) with the highest omega x wall agreement, if that beats the first's by
+    more than QUALITY_OVERTAKE, with fewer contradictions and an overlap that could be
+    confident."""
+    if QUALITY_OVERTAKE < 0 or not ranked:
+        return
+    first = ranked[0]
+    pick, best_q = -1, sweep_quality(first) + QUALITY_OVERTAKE
+    for k in range(1, len(ranked)):
+        h = ranked[k]
+        q = sweep_quality(h)
+        if (
+            q > best_q
+            and h.contradiction < first.contradiction
+            and h.overlap >= thr.min_overlap
+            and h.overlap_fraction >= thr.min_overlap_fraction
+            and _wall_rms(pts, cells[0], cells[k]) > DISTINCT_CELLS
+        ):
+            pick, best_q = k, q
+    if pick > 0:
+        ranked.insert(0, ranked.pop(pick))
+        cells.insert(0, cells.pop(pick))
+
+
 def score_margin(ranked: Sequence[Hypothesis], cells: Sequence[Pose2D], pts: FloatArray) -> float:
     """Relative score lead of the first hypothesis over the best-scoring clearly different
     one (RMS wall displacement > DISTINCT_CELLS), in [0, 1]; 1 when there is none."""
@@ -1516,6 +1548,7 @@ def merge_pair(
             hyps[i], cells[i] = replace(h, overlap=int(round(h.overlap * weight))), m
     rms_pts = _subsample(pb.walls, 200)
     ranked, ranked_cells = _rank(hyps, cells)
+    _overtake_by_quality(ranked, ranked_cells, rms_pts, thr)
     margin = score_margin(ranked, ranked_cells, rms_pts)
     qmargin = quality_margin(ranked, ranked_cells, rms_pts, thr)
     # 6. the winner's transform, fitted to sub-cell and sub-degree precision. Its evidence

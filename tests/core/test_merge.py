@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -364,3 +365,31 @@ def test_overlap_floor_is_relative_to_the_smaller_map_too() -> None:
     reasons = thr.reasons(_evidence(overlap=4100, overlap_fraction=0.03), 1.0, 0.5)
     assert len(reasons) == 1 and "of the smaller map" in reasons[0]
     assert thr.reasons(_evidence(overlap=4100, overlap_fraction=0.3), 1.0, 0.5) == ()
+
+
+def test_a_clearly_better_agreeing_rival_overtakes_and_is_not_confident() -> None:
+    # the wrong half-turn of a symmetric building: higher score (more overlap), but lower
+    # omega x walls and more contradictions than the truth ranked second
+    thr = merge.Thresholds()
+    pts = np.array([[x, y] for x in range(0, 100, 10) for y in range(0, 100, 10)], float)
+    half_turn = Pose2D(100.0, 100.0, math.pi)
+    wrong = _evidence(score=0.45, wall_agreement=0.95, contradiction=0.03, overlap=24_000)
+    truth = _evidence(score=0.18, wall_agreement=0.996, contradiction=0.0, overlap=8_000)
+    ranked, cells = [wrong, truth], [Pose2D(), half_turn]
+    merge._overtake_by_quality(ranked, cells, pts, thr)
+    assert ranked[0] is truth and cells[0] == half_turn
+    assert merge.score_margin(ranked, cells, pts) == 0.0
+    assert thr.reasons(ranked[0], merge.score_margin(ranked, cells, pts), 0.05)
+    # a rival whose overlap could not be confident, or that contradicts as much, does not
+    for rival in (
+        replace(truth, overlap=3_000),
+        replace(truth, contradiction=0.03),
+        replace(truth, wall_agreement=0.955),  # omega x walls lead below QUALITY_OVERTAKE
+    ):
+        ranked, cells = [wrong, rival], [Pose2D(), half_turn]
+        merge._overtake_by_quality(ranked, cells, pts, thr)
+        assert ranked[0] is wrong
+    # nor does the same alignment (not clearly different)
+    ranked, cells = [wrong, truth], [Pose2D(), Pose2D(0.5, 0.0, 0.0)]
+    merge._overtake_by_quality(ranked, cells, pts, thr)
+    assert ranked[0] is wrong
