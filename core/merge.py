@@ -944,6 +944,39 @@ def refine_reference(
 
 
 @numba.njit(cache=True)
+def _rotate(
+    xs: FloatArray,
+    ys: FloatArray,
+    cx: float,
+    cy: float,
+    theta: float,
+    rx: FloatArray,
+    ry: FloatArray,
+) -> None:
+    """``R(theta)(p - c)`` of every point into (rx, ry)."""
+    c = math.cos(theta)
+    s = math.sin(theta)
+    for i in range(xs.shape[0]):
+        dx = xs[i] - cx
+        dy = ys[i] - cy
+        rx[i] = c * dx - s * dy
+        ry[i] = s * dx + c * dy
+
+
+@numba.njit(cache=True)
+def _score_shifted(lut: Lut, rx: FloatArray, ry: FloatArray, tx: float, ty: float) -> float:
+    """Sum of ``lut`` at the rotated points shifted by t (see :func:`_rotate`)."""
+    h, w = lut.shape
+    acc = 0.0
+    for i in range(rx.shape[0]):
+        col = int(math.floor(rx[i] + tx))
+        row = int(math.floor(ry[i] + ty))
+        if 0 <= row < h and 0 <= col < w:
+            acc += lut[row, col]
+    return acc
+
+
+@numba.njit(cache=True)
 def _pattern_kernel(
     lut: Lut,
     xs: FloatArray,
@@ -978,14 +1011,27 @@ def _pattern_kernel(
         + _score_poses(lut_b, xa, ya, cx, cy, one, onex, oney, True)[0]
         + _score_poses(lut_f, xf, yf, cx, cy, one, onex, oney, False)[0]
     )
+    # B's points rotated by the current theta, shared by the translation-only moves (the
+    # same arithmetic as _score_poses, so the scores are bit-identical)
+    rot_theta = np.nan
+    rxs, rys = np.empty(xs.shape[0]), np.empty(xs.shape[0])
+    rxf, ryf = np.empty(xf.shape[0]), np.empty(xf.shape[0])
     while step >= min_step:
         for _ in range(moves):
             pt, px, py = theta + gt * dtheta, tx + gx * step, ty + gy * step
-            scores = (
-                _score_poses(lut, xs, ys, cx, cy, pt, px, py, False)
-                + _score_poses(lut_b, xa, ya, cx, cy, pt, px, py, True)
-                + _score_poses(lut_f, xf, yf, cx, cy, pt, px, py, False)
-            )
+            if theta != rot_theta:
+                _rotate(xs, ys, cx, cy, theta, rxs, rys)
+                _rotate(xf, yf, cx, cy, theta, rxf, ryf)
+                rot_theta = theta
+            scores = _score_poses(lut_b, xa, ya, cx, cy, pt, px, py, True)
+            for k in range(pt.shape[0]):
+                if pt[k] == theta:
+                    scores[k] += _score_shifted(lut, rxs, rys, px[k], py[k])
+                    scores[k] += _score_shifted(lut_f, rxf, ryf, px[k], py[k])
+                else:
+                    one[0], onex[0], oney[0] = pt[k], px[k], py[k]
+                    scores[k] += _score_poses(lut, xs, ys, cx, cy, one, onex, oney, False)[0]
+                    scores[k] += _score_poses(lut_f, xf, yf, cx, cy, one, onex, oney, False)[0]
             k = int(np.argmax(scores))
             if scores[k] <= best + 1e-9:
                 break
