@@ -26,7 +26,11 @@ docs/merge.md for the reasons behind every step and default):
    ways, contradictions (a wall of one map on the other's clear free space: one robot saw
    through where the other saw a wall), and the margin over the best *clearly different*
    hypothesis, which is what catches self-similar buildings. ``confident`` needs all of
-   them.
+   them. A clearly different rival that agrees better (omega x walls) with fewer
+   contradictions and a large enough overlap is ranked first (never confident by itself).
+5. Final fit: the winner's transform refined to sub-cell, sub-degree precision by trimmed
+   Gauss-Newton on both maps' distance fields (:mod:`collabslam.merge_fit`); its evidence
+   stays the search pose's, on which the confidence thresholds are calibrated.
 
 Rotations and shifts never invent cells: warps fill with unknown (``cv2.warpAffine`` with the
 unknown border value and nearest interpolation on class images).
