@@ -1258,9 +1258,24 @@ def rms_displacement(b: OccupancyGrid, t1: Pose2D, t2: Pose2D) -> float:
     return float(np.sqrt((d**2).sum(axis=1).mean()))
 
 
-def _rank(hyps: list[Hypothesis], cells: list[Pose2D]) -> tuple[list[Hypothesis], list[Pose2D]]:
-    """Distinct hypotheses (and their cell transforms) sorted by score, best first."""
-    order = sorted(range(len(hyps)), key=lambda i: -hyps[i].score)
+def _eligible(h: Hypothesis, thr: Thresholds) -> bool:
+    """Whether ``h``'s overlap is large enough for it ever to be confident."""
+    return h.overlap >= thr.min_overlap and h.overlap_fraction >= thr.min_overlap_fraction
+
+
+def _rank_order(hyps: Sequence[Hypothesis], thr: Thresholds) -> list[int]:
+    """Indices of ``hyps`` best first: those whose overlap could be confident, by score,
+    then the others by score. A tiny overlap (a few walls laid on a few walls) can outscore
+    the truth of a wall-poor pair -- an open warehouse floor -- and could never be
+    confident; ranking it first only hid the plausible answer."""
+    return sorted(range(len(hyps)), key=lambda i: (not _eligible(hyps[i], thr), -hyps[i].score))
+
+
+def _rank(
+    hyps: list[Hypothesis], cells: list[Pose2D], thr: Thresholds
+) -> tuple[list[Hypothesis], list[Pose2D]]:
+    """Distinct hypotheses (and their cell transforms) in :func:`_rank_order`."""
+    order = _rank_order(hyps, thr)
     return [hyps[i] for i in order], [cells[i] for i in order]
 
 
@@ -1281,8 +1296,7 @@ def _overtake_by_quality(
         if (
             q > best_q
             and h.contradiction < first.contradiction
-            and h.overlap >= thr.min_overlap
-            and h.overlap_fraction >= thr.min_overlap_fraction
+            and _eligible(h, thr)
             and _wall_rms(pts, cells[0], cells[k]) > DISTINCT_CELLS
         ):
             pick, best_q = k, q
@@ -1322,9 +1336,7 @@ def quality_margin(
     others = [
         sweep_quality(h)
         for h, mc in zip(ranked[1:], cells[1:], strict=True)
-        if h.overlap >= thr.min_overlap
-        and h.overlap_fraction >= thr.min_overlap_fraction
-        and _wall_rms(pts, cells[0], mc) > DISTINCT_CELLS
+        if _eligible(h, thr) and _wall_rms(pts, cells[0], mc) > DISTINCT_CELLS
     ]
     return sweep_quality(ranked[0]) - max(others, default=0.0)
 
@@ -1585,9 +1597,9 @@ def merge_pair(
         m = _cell_transform(theta, t, centre)
         return sweep_quality(evaluate(light_a, light_b, m, omega_pts=sweep_pts))
 
-    # 5. polish the best by evidence to a quarter cell (the fine refinement above went by
-    # the coarser scores, which need not pick the same candidates),
-    for k, i in enumerate(sorted(range(len(hyps)), key=lambda i: -hyps[i].score)[:POLISH]):
+    # 5. polish the best (in ranking order) to a quarter cell (the fine refinement above went
+    # by the coarser scores, which need not pick the same candidates)
+    for k, i in enumerate(_rank_order(hyps, thr)[:POLISH]):
         d = distinct[i]
         _, th, tt = _refine(lut_many, d.theta, d.t, step=1.0, dtheta=dtheta / 2.0, min_step=0.25)
         if k < SWEEP:
@@ -1597,7 +1609,7 @@ def merge_pair(
         if sweep_quality(h) > sweep_quality(hyps[i]):
             hyps[i], cells[i] = replace(h, overlap=int(round(h.overlap * weight))), m
     rms_pts = _subsample(pb.walls, 200)
-    ranked, ranked_cells = _rank(hyps, cells)
+    ranked, ranked_cells = _rank(hyps, cells, thr)
     _overtake_by_quality(ranked, ranked_cells, rms_pts, thr)
     margin = score_margin(ranked, ranked_cells, rms_pts)
     qmargin = quality_margin(ranked, ranked_cells, rms_pts, thr)

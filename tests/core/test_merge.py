@@ -393,3 +393,17 @@ def test_a_clearly_better_agreeing_rival_overtakes_and_is_not_confident() -> Non
     ranked, cells = [wrong, truth], [Pose2D(), Pose2D(0.5, 0.0, 0.0)]
     merge._overtake_by_quality(ranked, cells, pts, thr)
     assert ranked[0] is wrong
+
+
+def test_a_tiny_overlap_never_outranks_one_that_could_be_confident() -> None:
+    thr = merge.Thresholds()
+    tiny = _evidence(score=0.08, overlap=150, overlap_fraction=0.004, acceptance=0.83)
+    plausible = _evidence(score=0.06, overlap=12_000, overlap_fraction=0.3)
+    also = _evidence(score=0.05, overlap=9_000, overlap_fraction=0.25)
+    cells = [Pose2D(0.0, 0.0, 0.0), Pose2D(1.0, 0.0, 0.0), Pose2D(2.0, 0.0, 0.0)]
+    ranked, ranked_cells = merge._rank([tiny, also, plausible], cells, thr)
+    assert ranked == [plausible, also, tiny]
+    assert ranked_cells == [cells[2], cells[1], cells[0]]
+    # among ineligible ones, and among eligible ones, the score decides
+    ranked, _ = merge._rank([tiny, replace(tiny, score=0.2)], cells[:2], thr)
+    assert ranked[0].score == 0.2
