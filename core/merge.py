@@ -1047,9 +1047,16 @@ def _pattern_kernel(
 
 
 def _refine(
-    lut: _Lut, theta: float, t: FloatArray, *, step: float, dtheta: float, min_step: float = 0.5
+    lut: _Lut,
+    theta: float,
+    t: FloatArray,
+    *,
+    step: float,
+    dtheta: float,
+    min_step: float = 0.5,
+    stencil: tuple[FloatArray, FloatArray, FloatArray] = _STENCIL,
 ) -> tuple[float, float, FloatArray]:
-    """Fast :func:`refine_reference` (the same search, compiled)."""
+    """Fast :func:`refine_reference` (the same search, compiled) over ``stencil``."""
     best, th, tx, ty = _pattern_kernel(
         lut.lut,
         lut.xs,
@@ -1069,40 +1076,23 @@ def _refine(
         float(dtheta),
         float(min_step),
         PATTERN_MOVES,
-        *_STENCIL,
+        *stencil,
     )
     return float(best), float(th), np.array([tx, ty])
 
 
 #: Translation-only pattern-search moves (the rotation sweep fixes the rotation).
-_STENCIL_XY = tuple(np.ascontiguousarray(g[:8]) for g in _STENCIL)
+_STENCIL_XY = (
+    np.ascontiguousarray(_STENCIL[0][:8]),
+    np.ascontiguousarray(_STENCIL[1][:8]),
+    np.ascontiguousarray(_STENCIL[2][:8]),
+)
 
 
 def _refit_translation(lut: _Lut, theta: float, t: FloatArray) -> FloatArray:
     """The best translation at a fixed rotation: pattern search from ``t``, half a cell
     down to a quarter."""
-    _, _, tx, ty = _pattern_kernel(
-        lut.lut,
-        lut.xs,
-        lut.ys,
-        lut.cx,
-        lut.cy,
-        lut.lut_b,
-        lut.xa,
-        lut.ya,
-        lut.lut_f,
-        lut.xf,
-        lut.yf,
-        float(theta),
-        float(t[0]),
-        float(t[1]),
-        0.5,
-        0.0,
-        0.25,
-        PATTERN_MOVES,
-        *_STENCIL_XY,
-    )
-    return np.array([tx, ty])
+    return _refine(lut, theta, t, step=0.5, dtheta=0.0, min_step=0.25, stencil=_STENCIL_XY)[2]
 
 
 def _rotation_sweep(
