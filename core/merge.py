@@ -424,26 +424,32 @@ def _shrink_safe(cls: U8, factor: float) -> U8:
 def resample_classes(cls: U8, scale: float) -> U8:
     """Resample a class image by ``scale`` (new cells per old cell), keeping the lower-left
     corner fixed; nearest neighbour, walls kept when shrinking."""
-    import cv2
-
     h, w = cls.shape
     nh, nw = max(1, math.ceil(h * scale)), max(1, math.ceil(w * scale))
     src = _shrink_safe(cls, scale) if scale < 1 else cls
     # dst pixel centre (c' + 0.5) / scale = src centre (c + 0.5): c = c'/scale + (0.5/scale - 0.5)
     off = 0.5 / scale - 0.5
     m = np.array([[1.0 / scale, 0.0, off], [0.0, 1.0 / scale, off]])
-    out = np.asarray(
+    return warp_classes(src, m, (nh, nw))
+
+
+def warp_classes(cls: U8, m: FloatArray, shape: tuple[int, int]) -> U8:
+    """Warp a class image by the 2x3 inverse map ``m`` (output pixel -> source pixel) into
+    ``shape`` (rows, cols): nearest neighbour, and every output pixel that maps outside the
+    source is unknown -- a warp never invents free or occupied cells."""
+    import cv2
+
+    return np.asarray(
         cv2.warpAffine(
-            src,
+            cls,
             m,
-            (nw, nh),
+            (shape[1], shape[0]),
             flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=C_UNKNOWN,
         ),
         dtype=np.uint8,
     )
-    return out
 
 
 def prepare(grid: OccupancyGrid, res: float, *, label: str = "map") -> Prepared:
@@ -1806,26 +1812,11 @@ def _fused_frame(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | N
 
 
 def _warped_classes(g: OccupancyGrid, t: Pose2D, frame: _Frame) -> U8:
-    import cv2
-
     cls = classes(g)
     scale = g.resolution / frame.res
     if scale < 1.0:
         cls = _shrink_safe(cls, scale)
-    m = _to_frame_matrix(frame.origin, frame.res, g, t)
-    h, w = frame.shape
-    out = np.asarray(
-        cv2.warpAffine(
-            cls,
-            m,
-            (w, h),
-            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=C_UNKNOWN,
-        ),
-        dtype=np.uint8,
-    )
-    return out
+    return warp_classes(cls, _to_frame_matrix(frame.origin, frame.res, g, t), frame.shape)
 
 
 def fuse(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) -> OccupancyGrid:
