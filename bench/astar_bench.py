@@ -1,6 +1,6 @@
 """A* benchmark: 1000 x 1000 costmaps between far corners, against pyastar2d.
 
-Three grids, each inflated by the Pioneer's radius plus a 0.3 m cost band (core/costmap.py):
+Three grids, each inflated by the Pioneer's radius plus a 0.3 m cost band (core/nav/costmap.py):
 
 - ``building``: ../shared/maps/seed_meeting (the paper's world) resampled to 1000 x 1000
   (0.03 m cells); from the end of one wing to the end of the other.
@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from collabslam import astar, costmap
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
+from collabslam.nav import astar, costmap
 
 
 def clutter(size: int, rng: np.random.Generator) -> OccupancyGrid:
@@ -84,7 +84,7 @@ def main() -> int:
 def building(size: int) -> OccupancyGrid | None:
     import cv2
 
-    from collabslam import mapio
+    from collabslam.io import mapio
 
     path = Path("../shared/maps/seed_meeting.yaml")
     if not path.exists():

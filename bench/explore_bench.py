@@ -1,8 +1,8 @@
 """Exploration benchmark: one robot with SLAM and Algorithm 3 (or the local explorer alone).
 
 For each map: the robot starts at the traversable cell with the most clearance in the
-largest reachable region; the run uses the real simulator (core/sim.py) and SLAM
-(core/slam.py). Coverage at time t is the fraction of the *reachable free area* that the
+largest reachable region; the run uses the real simulator (core/sim/loop.py) and SLAM
+(core/slam/mapper.py). Coverage at time t is the fraction of the *reachable free area* that the
 robot's SLAM map shows as free, where the reachable free area is the map's free cells within
 ``SEEN_M`` of a cell the robot's body can reach from its start and connected to the start
 through free cells (what a 5.6 m LIDAR can see from where it can go, but not space behind
@@ -31,11 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
-from collabslam import costmap, mapio, sim
-from collabslam import scenario as scn
-from collabslam.exploration import Algorithm3, ExplorationConfig
-from collabslam.explorer import LocalExplorer
 from collabslam.geometry import Pose2D, apply, invert
+from collabslam.io import mapio
+from collabslam.nav import costmap
+from collabslam.nav.exploration import Algorithm3, ExplorationConfig
+from collabslam.nav.explorer import LocalExplorer
+from collabslam.sim import loop as sim
+from collabslam.sim import scenario as scn
 
 MAPS = Path("../shared/maps")
 SEEN_M = 1.5

@@ -1,7 +1,7 @@
 """Merge accuracy: Hough-spectrum merge vs the m-explore-style feature baseline.
 
 Builds partial-map pairs from the real maps in ../shared/maps with
-:mod:`collabslam.evaluation` (LIDAR along random paths, overlap 30/50/70 %, random frames
+:mod:`collabslam.merge.evaluation` (LIDAR along random paths, overlap 30/50/70 %, random frames
 and origins), runs both methods on every pair and prints, per method and overlap: success
 rate (RMS displacement of B's occupied cells <= 3 cells), confident rate, confident-but-
 wrong rate and runtime; then per world. ``--dump FILE`` writes per-case evidence (and every
@@ -33,8 +33,11 @@ from typing import Any
 
 import numpy as np
 
-from collabslam import evaluation, mapio, merge, merge_features
 from collabslam.geometry import wrap_angle
+from collabslam.io import mapio
+from collabslam.merge import evaluation
+from collabslam.merge import features as merge_features
+from collabslam.merge import pair as merge
 
 WORLDS = (
     "seed_meeting",

@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from collabslam import hints as hintsio
-from collabslam import mapio, merge
 from collabslam.geometry import Pose2D, relative
+from collabslam.io import hints as hintsio
+from collabslam.io import mapio
+from collabslam.merge import pair as merge
 
 #: Success radius of the evaluation (RMS displacement of B's occupied cells, in B's cells).
 SUCCESS_CELLS = 3.0

@@ -35,9 +35,10 @@ for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MK
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from collabslam import mapio, merge  # noqa: E402
 from collabslam.geometry import Pose2D  # noqa: E402
 from collabslam.grid import OccupancyGrid  # noqa: E402
+from collabslam.io import mapio  # noqa: E402
+from collabslam.merge import pair as merge  # noqa: E402
 
 cv2.setNumThreads(1)
 ROTATION_DEG = 37.0

@@ -28,8 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from collabslam import scenario, sim
-from collabslam.detect import detect_step
+from collabslam.sim import loop as sim
+from collabslam.sim import scenario
+from collabslam.sim.detect import detect_step
 
 MAP = Path("../shared/maps/seed_meeting.yaml")
 

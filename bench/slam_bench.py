@@ -32,13 +32,13 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from collabslam import mapio
-from collabslam.bag import read_scans
 from collabslam.geometry import Pose2D, compose, relative
 from collabslam.grid import OccupancyGrid
-from collabslam.merge import merge_pair
+from collabslam.io import mapio
+from collabslam.io.bag import read_scans
+from collabslam.merge.pair import merge_pair
 from collabslam.raycast import cast_rays
-from collabslam.slam import Slam, SlamConfig
+from collabslam.slam.mapper import Slam, SlamConfig
 
 SHARED = Path("../shared")
 MEETING = SHARED / "maps" / "seed_meeting.yaml"
@@ -207,10 +207,10 @@ def odometry(
     scale_error: float = 0.03,
 ) -> FloatArray:
     """Odometry poses (N, 3) in the start frame, from the simulator's own odometry model
-    (:class:`collabslam.sensors.Odometry`: per-step Gaussian errors with variance linear in
+    (:class:`collabslam.sim.sensors.Odometry`: per-step Gaussian errors with variance linear in
     the metres and radians moved, constant scale errors as Stage's odom_error)."""
-    from collabslam.scenario import OdometryNoise
-    from collabslam.sensors import Odometry
+    from collabslam.sim.scenario import OdometryNoise
+    from collabslam.sim.sensors import Odometry
 
     noise = OdometryNoise(
         translation_std=translation_std,
@@ -374,7 +374,7 @@ def bench_bag(max_scans: int | None, figures: Path | None) -> None:
             grid.data, resample_into(truth, relative(merged.transform, Pose2D()), grid)
         )
         print(
-            f"    cross-check, fit by collabslam.merge.merge_pair (confident {merged.confident}):"
+            f"    cross-check, fit by merge_pair (confident {merged.confident}):"
             f" walls {m_walls * 100:.1f}%, omega {m_omega:.3f}, fit {merged.transform.to_json()}"
         )
         maps[matching] = (grid, fit)

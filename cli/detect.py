@@ -34,8 +34,8 @@ def detect(
     that `merge --hints` reads (to -o, or to stdout)."""
     import numpy as np
 
-    from collabslam import detect as algorithm
-    from collabslam import log, mapio
+    from collabslam.io import log, mapio
+    from collabslam.sim import detect as algorithm
 
     if seed is None:
         seed = int(log.read_header(log_file).get("seed", 0))
@@ -43,7 +43,7 @@ def detect(
     result = algorithm.detect_log(
         log_file, fov_deg=fov, max_range=range_m, detectors=names, rng=np.random.default_rng(seed)
     )
-    from collabslam.hints import hints_json
+    from collabslam.io.hints import hints_json
 
     hints = hints_json(list(result.detections))
     if out is None:

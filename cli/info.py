@@ -11,7 +11,8 @@ from collabslam.cli.options import JsonOpt, MapArg, console, emit_json, guarded
 def info(map_yaml: MapArg, as_json: JsonOpt = False) -> None:
     """Describe a map_server map: size, resolution, origin, free/occupied/unknown counts and
     the bounding box of known cells (read with ROS map_server's rules)."""
-    from collabslam import grid, mapio
+    from collabslam import grid
+    from collabslam.io import mapio
 
     stats = grid.grid_stats(mapio.read(map_yaml))
     if as_json:

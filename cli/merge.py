@@ -1,6 +1,6 @@
 """``collabslam merge A.yaml B.yaml [C.yaml ...]``: find the transforms between maps, fuse them.
 
-Defaults repeat core's (``collabslam.merge.DEFAULT_*``) so ``--help`` needs no numpy; a test
+Defaults repeat core's (``collabslam.merge.pair.DEFAULT_*``) so ``--help`` needs no numpy; a test
 keeps them equal.
 """
 
@@ -60,9 +60,9 @@ def merge(
     frame. Exit 3 (and write no map) when the merge is not confident."""
     if len(maps) < 2:
         raise typer.BadParameter("give at least two maps", param_hint="MAPS")
-    from collabslam import hints as hintsio
-    from collabslam import mapio
-    from collabslam import merge as merging
+    from collabslam.io import hints as hintsio
+    from collabslam.io import mapio
+    from collabslam.merge import pair as merging
 
     try:
         how = merging.MergeMethod(method)

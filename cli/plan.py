@@ -60,10 +60,11 @@ def plan(
     when there is no path or no frontier."""
     if start is None or (goal is None) == (not frontier):
         raise typer.BadParameter("give --start and exactly one of --goal or --frontier")
-    from collabslam import astar, costmap, mapio
-    from collabslam import frontier as frontiers
     from collabslam.errors import NoPathError
     from collabslam.geometry import Pose2D
+    from collabslam.io import mapio
+    from collabslam.nav import astar, costmap
+    from collabslam.nav import frontier as frontiers
 
     grid = mapio.read(map_yaml)
     policy = costmap.UnknownPolicy.ALLOW if allow_unknown else costmap.UnknownPolicy.FORBID

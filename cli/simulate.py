@@ -10,8 +10,8 @@ import typer
 from collabslam.cli.options import OutOpt, OverwriteOpt, QuietOpt, SeedOpt, console, fail, guarded
 
 if TYPE_CHECKING:
-    from collabslam.scenario import Scenario
-    from collabslam.sim import RunResult
+    from collabslam.sim.loop import RunResult
+    from collabslam.sim.scenario import Scenario
 
 ScenarioArg = Annotated[
     Path, typer.Argument(help="Scenario YAML, or a Stage .world file.", show_default=False)
@@ -49,7 +49,8 @@ def simulate(
     when SLAM runs, one map per robot (RUN_DIR/<robot>.yaml + .pgm)."""
     if out is None:
         raise typer.BadParameter("-o/--out RUN_DIR is required", param_hint="'--out'")
-    from collabslam import scenario, sim, stage
+    from collabslam.sim import loop as sim
+    from collabslam.sim import scenario, stage
 
     if scenario_file.suffix.lower() == ".world":
         loaded = stage.load(scenario_file)
@@ -70,7 +71,7 @@ def simulate(
 
 def _run(loaded: Scenario, out: Path, *, overwrite: bool, quiet: bool) -> RunResult:
     """Run with a rich progress bar on stderr (simulated time and real-time factor)."""
-    from collabslam import sim
+    from collabslam.sim import loop as sim
 
     if quiet:
         return sim.run(loaded, out, overwrite=overwrite)

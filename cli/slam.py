@@ -44,10 +44,10 @@ def slam(
 
     from rich.progress import Progress
 
-    from collabslam import mapio
-    from collabslam.bag import read_scans
     from collabslam.cli.options import console
-    from collabslam.slam import Slam, SlamConfig, write_probabilities
+    from collabslam.io import mapio
+    from collabslam.io.bag import read_scans
+    from collabslam.slam.mapper import Slam, SlamConfig, write_probabilities
 
     outputs = [out, out.with_suffix(".pgm")]
     if probabilities is not None:

@@ -9,7 +9,7 @@ YAML). With origin ``(ox, oy, yaw)``, the centre of cell ``(row r, col c)`` is::
 
     (x, y) = (ox, oy) + R(yaw) @ ((c + 0.5) * res, (r + 0.5) * res)
 
-Image files have row 0 at the *top*; :mod:`collabslam.mapio` flips rows when reading and
+Image files have row 0 at the *top*; :mod:`collabslam.io.mapio` flips rows when reading and
 writing, and nothing else ever flips. Thresholds and ``negate`` exist only in map I/O.
 
 >>> import numpy as np

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from collabslam import mapio
 from collabslam.geometry import Pose2D
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from collabslam.io import mapio
 
 RES = 0.05  # m/cell
 WIDTH_M, HEIGHT_M = 20.0, 15.0

@@ -31,7 +31,7 @@ detection:
   bearing_std: 0.01
 controller:                     # Algorithm 3 (docs/navigation.md); 'wander' is the simple driver
   type: explore
-slam:                           # core/slam.py per robot; maps in RUN_DIR/<robot>.yaml
+slam:                           # core/slam/mapper.py per robot; maps in RUN_DIR/<robot>.yaml
   enabled: true
   every: 30.0                   # s between intermediate map writes (0 = only at the end)
 scans_every: 1

@@ -10,11 +10,12 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from collabslam import hints, mapio, merge
 from collabslam.cli import merge as merge_cmd
 from collabslam.cli.app import app
 from collabslam.geometry import Pose2D, compose, invert, relative
-from tests.core.test_merge import OFFICE, partial_view
+from collabslam.io import hints, mapio
+from collabslam.merge import pair as merge
+from tests.helpers.maps import OFFICE, partial_view
 
 runner = CliRunner()
 TRUE = Pose2D(3.0, -1.0, math.radians(30.0))

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from collabslam import astar, mapio
 from collabslam.cli.app import app
-from collabslam.costmap import CostmapConfig, body_fits, build
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
+from collabslam.io import mapio
+from collabslam.nav import astar
+from collabslam.nav.costmap import CostmapConfig, body_fits, build
 
 runner = CliRunner()
 

@@ -39,7 +39,7 @@ def test_simulate_writes_the_run_and_summarises(tmp_path: Path) -> None:
     assert metrics["ticks"] == 10 and not metrics["interrupted"]
     assert json.loads((out / "detections.json").read_text())["format"] == "collabslam-hints"
     # The shipped scenario runs SLAM: one map per robot, readable by map_server rules.
-    from collabslam import mapio
+    from collabslam.io import mapio
 
     assert mapio.read(out / "robot_0.yaml").resolution == 0.05
     assert sorted(metrics["maps"]) == ["robot_0.yaml", "robot_1.yaml"]
@@ -109,7 +109,7 @@ def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) ->
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1 and "interrupted at t =" in err
-    from collabslam import log
+    from collabslam.io import log
 
     records = list(log.read_records(log_file))  # every line valid
     assert records[-1]["type"] == "summary" and records[-1]["interrupted"] is True

@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from collabslam import mapio
 from collabslam.cli.app import app
+from collabslam.io import mapio
 from tests.conftest import SHARED_BAGS
-from tests.core.test_bag import BagSpec, write_bag
+from tests.helpers.bags import BagSpec, write_bag
 
 runner = CliRunner()
 

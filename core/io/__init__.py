@@ -1,0 +1,1 @@
+"""collabslam.io: map files, text/YAML reading, the run log, hints, bags."""

@@ -1,0 +1,1 @@
+"""collabslam.merge.pair: map merging (Carpin's Hough spectrum) and its evaluation."""

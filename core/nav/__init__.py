@@ -1,0 +1,1 @@
+"""collabslam.nav: costmap, A*, frontiers, waypoint follower, local explorer, Algorithm 3."""

@@ -1,0 +1,1 @@
+"""collabslam.sim: scenario, Stage import, world, sensors, detection, the simulation loop."""

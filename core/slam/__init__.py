@@ -1,0 +1,1 @@
+"""collabslam.slam.mapper: per-robot SLAM."""

@@ -1,0 +1,120 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from collabslam.errors import CollabslamError
+from collabslam.geometry import Pose2D
+from collabslam.grid import OccupancyGrid
+from collabslam.nav.costmap import CostmapConfig, build
+from collabslam.nav.frontier import (
+    Blacklist,
+    FrontierConfig,
+    find_unexplored,
+    frontier_cells,
+    still_useful,
+)
+
+RES = 0.05
+
+
+def corridor_world() -> OccupancyGrid:
+    """A 4 x 2 m known room; unknown beyond two openings: a long one at the right end
+    (1.5 m) and a short one at the left end (0.6 m)."""
+    data = np.full((60, 140), -1, np.int8)
+    data[10:50, 10:130] = 0
+    data[9, 10:130] = data[50, 10:130] = 100
+    data[9:51, 9] = data[9:51, 130] = 100
+    data[15:45, 130] = 0  # 1.5 m opening on the right
+    data[24:36, 9] = 0  # 0.6 m opening on the left
+    return OccupancyGrid(data, RES, Pose2D())
+
+
+def test_frontier_cells_are_free_with_unknown_neighbour() -> None:
+    g = corridor_world()
+    f = frontier_cells(g)
+    assert f[20, 130] and f[30, 9]
+    assert not f[30, 60] and not f[9, 60]  # interior free, wall
+    assert f.sum() == 30 + 12
+
+
+def test_near_small_frontier_loses_to_large_when_close_and_wins_when_far() -> None:
+    g = corridor_world()
+    cm = build(g, CostmapConfig(inflation_radius_m=0.0))
+    near = FrontierConfig(min_size_m=0.3, min_travel_m=0.0)
+    near_left = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, config=near)
+    assert len(near_left) == 2
+    best = near_left[0]
+    assert best.centroid[0] == pytest.approx(0.475, abs=0.03)  # small one, next to the robot
+    assert best.size_m == pytest.approx(0.6)
+    assert best.utility > near_left[1].utility
+    # size matters: weighting size heavily picks the long opening from the same place
+    heavy = find_unexplored(
+        g,
+        Pose2D(1.0, 1.5),
+        costmap=cm,
+        config=FrontierConfig(size_weight=10.0, min_size_m=0.3, min_travel_m=0.0),
+    )
+    assert heavy[0].size_m == pytest.approx(1.5)
+    # goals are where the robot fits and lie near their frontier
+    for f in near_left:
+        assert cm.traversable[f.goal_cell]
+        assert abs(f.goal[0] - f.centroid[0]) < 0.225 + 0.35 + 0.1
+
+
+def test_min_travel_skips_goals_next_to_the_robot() -> None:
+    g = corridor_world()
+    cm = build(g, CostmapConfig(inflation_radius_m=0.0))
+    found = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm)  # default min_travel_m 1.0
+    assert [f.size_m for f in found] == [pytest.approx(1.5)]
+    assert all(f.travel_m >= 1.0 for f in found)
+
+
+def test_min_size_drops_small_regions_and_blacklist_skips_goals() -> None:
+    g = corridor_world()
+    cm = build(g, CostmapConfig(inflation_radius_m=0.0))
+    near = FrontierConfig(min_size_m=0.3, min_travel_m=0.0)
+    big_only = find_unexplored(
+        g, Pose2D(1.0, 1.5), costmap=cm, config=FrontierConfig(min_size_m=1.0, min_travel_m=0.0)
+    )
+    assert [f.size_m for f in big_only] == [pytest.approx(1.5)]
+    bl = Blacklist()
+    first = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, config=near)[0]
+    bl.add(first.goal, t=10.0)
+    after = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, blacklist=bl, config=near)
+    assert all(math.dist(f.goal, first.goal) > 0.5 for f in after)
+    bl.expire(t=100.0, ttl=60.0)
+    assert len(bl) == 0
+    again = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm, blacklist=bl, config=near)
+    assert again[0].goal == first.goal
+
+
+def test_still_useful_while_a_frontier_is_in_reach() -> None:
+    g = corridor_world()
+    cm = build(g, CostmapConfig(inflation_radius_m=0.0))
+    goal = find_unexplored(g, Pose2D(1.0, 1.5), costmap=cm)[0].goal
+    assert still_useful(g, cm, goal)
+    data = g.data.copy()
+    data[data == -1] = 100  # everything beyond is now known (walls): nothing left to see
+    assert not still_useful(g.with_data(data), cm, goal)
+    assert not still_useful(g, cm, (3.0, 1.5))  # the middle of the room sees no frontier
+
+
+def test_unreachable_and_explored_maps_have_no_frontier() -> None:
+    g = corridor_world()
+    data = g.data.copy()
+    data[10:50, 100] = 100  # wall the right opening off
+    data[24:36, 9] = 100
+    walled = g.with_data(data)
+    found = find_unexplored(walled, Pose2D(1.0, 1.5))
+    assert found == ()
+    closed = np.zeros((40, 40), np.int8)
+    closed[0, :] = closed[-1, :] = closed[:, 0] = closed[:, -1] = 100
+    assert find_unexplored(OccupancyGrid(closed, RES), Pose2D(1.0, 1.0)) == ()
+
+
+def test_pose_outside_the_map_is_refused() -> None:
+    with pytest.raises(CollabslamError, match="robot pose"):
+        find_unexplored(corridor_world(), Pose2D(-3.0, 1.0))

@@ -1,0 +1,246 @@
+"""Per-robot SLAM: inverse sensor model vs a slow reference, matcher, known-answer runs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from collabslam.errors import OutputExistsError
+from collabslam.geometry import Pose2D, compose, relative
+from collabslam.grid import OccupancyGrid
+from collabslam.io import mapio
+from collabslam.raycast import cast_rays
+from collabslam.slam.mapper import (
+    Slam,
+    SlamConfig,
+    _integrate_kernel,
+    _match_kernel,
+    integrate_scan_reference,
+    lookup_tables,
+    write_probabilities,
+)
+
+RES = 0.05
+ANGLES = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+MAX_RANGE = 5.6
+
+
+def room(size_m: float = 6.0, *, pillar: bool = True) -> np.ndarray:
+    """(H, W) bool blocked cells: a square room with 2-cell walls and an off-centre pillar
+    (so the room has no symmetry a matcher could slip along). Origin (0, 0), 0.05 m cells."""
+    n = int(round(size_m / RES))
+    blocked = np.zeros((n, n), bool)
+    blocked[:2, :] = blocked[-2:, :] = blocked[:, :2] = blocked[:, -2:] = True
+    if pillar:
+        blocked[70:82, 30:36] = True  # y 3.5-4.1, x 1.5-1.8
+        blocked[20:24, 84:100] = True  # y 1.0-1.2, x 4.2-5.0
+    return blocked
+
+
+def scan(blocked: np.ndarray, pose: Pose2D) -> np.ndarray:
+    return cast_rays(blocked, RES, Pose2D(), pose, ANGLES, MAX_RANGE, outside_blocked=True)
+
+
+# -- inverse sensor model -----------------------------------------------------------------
+def test_integration_kernel_matches_the_slow_reference() -> None:
+    rng = np.random.default_rng(3)
+    cfg = SlamConfig()
+    fast = np.zeros((60, 70), np.float32)
+    slow = fast.copy()
+    mark = np.zeros(fast.shape, np.uint8)
+    for _ in range(6):
+        start = rng.uniform([20, 20], [40, 50])
+        n = 80
+        ang = rng.uniform(-math.pi, math.pi, n)
+        dist = rng.uniform(0.5, 35.0, n)  # cells; some beams leave the grid
+        ends = start + np.column_stack((dist * np.sin(ang), dist * np.cos(ang)))
+        hit = rng.random(n) < 0.7
+        _integrate_kernel(fast, mark, start, ends, hit, cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max)
+        integrate_scan_reference(slow, start, ends, hit, cfg)
+    np.testing.assert_allclose(fast, slow, atol=1e-6)
+    assert not mark.any()  # the scratch array is left clean
+    assert (fast > 0).any() and (fast < 0).any()
+    assert fast.max() <= cfg.l_max and fast.min() >= cfg.l_min
+
+
+def test_one_beam_frees_its_path_marks_its_hit_and_nothing_beyond() -> None:
+    cfg = SlamConfig()
+    lo = np.zeros((10, 20), np.float32)
+    mark = np.zeros(lo.shape, np.uint8)
+    _integrate_kernel(lo, mark, np.array([5.5, 2.5]), np.array([[5.5, 12.5]]),
+                      np.array([True]), cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max)  # fmt: skip
+    row = lo[5]
+    assert np.allclose(row[2:12], cfg.l_free)
+    assert row[12] == pytest.approx(cfg.l_occ)
+    assert np.all(row[13:] == 0) and np.all(row[:2] == 0)
+    assert np.count_nonzero(lo) == 11
+
+
+def test_no_return_beams_clear_only_up_to_the_limit_and_nan_is_ignored() -> None:
+    cfg = SlamConfig(max_clear_range=1.0, matching=False, min_travel=0.0, min_turn=0.0)
+    slam = Slam(cfg)
+    ranges = np.array([np.inf, 9.0, np.nan, -1.0])
+    angles = np.array([0.0, math.pi / 2, math.pi, -math.pi / 2])
+    slam.update(Pose2D(), ranges, angles, max_range=5.6)
+    for _ in range(2):
+        slam.update(Pose2D(), ranges, angles, max_range=5.6)
+    g = slam.grid()
+    # Known cells: two beams of ~1 m (20 cells + the robot's), nothing occupied.
+    assert not g.occupied.any()
+    free = g.cell_to_world(np.argwhere(g.free))
+    assert np.hypot(free[:, 0], free[:, 1]).max() <= 1.0 + RES
+    assert free[:, 0].min() >= -RES and free[:, 1].min() >= -RES  # NaN and <=0 ignored
+
+
+# -- matcher ------------------------------------------------------------------------------
+def test_coarse_table_bounds_every_fine_cell_of_its_block() -> None:
+    occ = room(3.0)
+    fine, coarse = lookup_tables(occ, RES, 0.05, 4)
+    h, w = fine.shape
+    for r in range(h):
+        for c in range(w):
+            assert coarse[r, c] == pytest.approx(fine[r : r + 4, c : c + 4].max())
+
+
+def test_branch_and_bound_finds_the_exhaustive_optimum() -> None:
+    occ = room()
+    fine, coarse = lookup_tables(occ, RES, 0.05, 4)
+    pose = Pose2D(2.0, 2.5, 0.3)
+    r = scan(occ, pose)
+    hit = np.isfinite(r)
+    pts = np.column_stack((r[hit] * np.cos(ANGLES[hit]), r[hit] * np.sin(ANGLES[hit]))) / RES
+    prior = np.array([pose.x / RES + 3.3, pose.y / RES - 2.2, pose.theta + 0.04])
+    args = (pts, prior, 8, 0.01, 6)
+    bb = _match_kernel(fine, coarse, *args, 4, 0.01, 0.5)
+    exhaustive = _match_kernel(fine, fine, *args, 1, 0.01, 0.5)
+    assert bb[:3] == exhaustive[:3]
+    assert bb[3] == pytest.approx(exhaustive[3])
+    # and it is the right answer: undo the prior's offset to within a cell and a step
+    assert (bb[1], bb[2]) in {(-3, 2), (-4, 2), (-3, 3), (-4, 3)}
+    assert abs(bb[0] * 0.01 + 0.04) <= 0.011
+
+
+# -- whole-system known answers -----------------------------------------------------------
+def drive_in_room(matching: bool, steps: int = 60) -> tuple[Slam, list[Pose2D]]:
+    """Robot circles in the room; odometry over-reads distance by 8 % and turning by 15 %."""
+    occ = room()
+    start = Pose2D(3.0, 1.8, 0.0)
+    slam = Slam(SlamConfig(matching=matching))
+    true, odom = start, Pose2D(10.0, -4.0, 1.0)  # odometry frame is arbitrary
+    truths = []
+    for k in range(steps):
+        if k:
+            true = compose(true, Pose2D(0.05, 0.0, 0.04))
+            odom = compose(odom, Pose2D(0.05 * 1.08, 0.0, 0.04 * 1.15))
+        slam.update(odom, scan(occ, true), ANGLES, max_range=MAX_RANGE)
+        truths.append(relative(start, true))
+    return slam, truths
+
+
+def test_slam_corrects_a_known_odometry_error_within_a_cell() -> None:
+    slam, truths = drive_in_room(matching=True)
+    odo, _ = drive_in_room(matching=False)
+    truth = np.array([p.as_array() for p in truths])
+    err = np.hypot(*(slam.trajectory[:, :2] - truth[:, :2]).T)
+    odo_err = np.hypot(*(odo.trajectory[:, :2] - truth[:, :2]).T)
+    assert err.max() <= RES  # within one cell over the whole run
+    assert odo_err[-1] > 5 * RES  # while odometry alone is off by many cells
+    heading = np.abs(
+        np.remainder(slam.trajectory[:, 2] - truth[:, 2] + math.pi, 2 * math.pi) - math.pi
+    )
+    assert heading.max() < 0.03  # dead-reckoned updates between fused scans drift a little
+    stats = slam.stats
+    assert stats.coasted > 0 and stats.rejected == 0 and stats.skipped == 0
+    assert stats.matched == stats.updates - stats.coasted - 1  # the first scan has no map
+
+
+def test_map_walls_land_on_the_true_walls() -> None:
+    slam, _ = drive_in_room(matching=True, steps=30)
+    g = slam.grid()
+    start = Pose2D(3.0, 1.8, 0.0)
+    occ = room()
+    walls = g.cell_to_world(np.argwhere(g.occupied))
+    world = walls + np.array([[start.x, start.y]])  # the start pose has theta 0
+    truth = OccupancyGrid(np.where(occ, 100, 0).astype(np.int8), RES)
+    cells = truth.world_to_cell(world)
+    ok = truth.in_bounds(cells)
+    near = np.zeros(len(cells), bool)
+    padded = np.pad(occ, 1)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            near[ok] |= padded[cells[ok, 0] + 1 + dr, cells[ok, 1] + 1 + dc]
+    assert near.mean() > 0.98
+
+
+def test_first_update_is_the_origin_and_grid_grows() -> None:
+    slam = Slam(SlamConfig(matching=False, occupied_above=0.5))  # one hit makes a wall
+    angles = np.linspace(-math.pi, math.pi, 90, endpoint=False)
+    ranges = np.full(90, 1.0)
+    assert slam.update(Pose2D(7.0, -3.0, 2.0), ranges, angles, max_range=5.6) == Pose2D()
+    first = slam.grid()
+    wall = first.cell_to_world(np.argwhere(first.occupied))[:1]
+    # drive 20 m (past the initial grid) and map there too
+    p = slam.update(compose(Pose2D(7.0, -3.0, 2.0), Pose2D(20.0, 0.0, 0.0)), ranges, angles,
+                    max_range=5.6)  # fmt: skip
+    assert p.x == pytest.approx(20.0) and p.y == pytest.approx(0.0, abs=1e-9)
+    grown = slam.grid()
+    assert grown.width * RES > 20.0
+    cell = grown.world_to_cell(wall)
+    assert grown.occupied[cell[0, 0], cell[0, 1]]  # old walls stay where they were
+    probs = slam.probabilities()
+    assert probs.data.shape == grown.shape and probs.origin == grown.origin
+    assert (probs.data[grown.occupied] > 0.6).all() and (probs.data[grown.free] < 0.4).all()
+
+
+def test_probabilities_round_trip_through_a_scale_mode_map(tmp_path: Path) -> None:
+    slam, _ = drive_in_room(matching=True, steps=12)
+    probs = slam.probabilities()
+    write_probabilities(tmp_path / "p.yaml", probs)
+    back = mapio.read(tmp_path / "p.yaml")
+    assert back.shape == probs.data.shape
+    assert (back.origin.x, back.origin.y) == pytest.approx(
+        (probs.origin.x, probs.origin.y), abs=1e-6
+    )
+    p = probs.data
+    assert (back.data[p == 0.5] == -1).all()
+    assert (back.data[p > 0.66] == 100).all() and (back.data[(p < 0.19) & (p != 0.5)] == 0).all()
+    mid = (p > 0.21) & (p < 0.64) & (p != 0.5)
+    expected = np.rint((p[mid] - 0.196) / (0.65 - 0.196) * 100)
+    assert np.abs(back.data[mid] - expected).max() <= 1  # 8-bit grey quantisation
+    with pytest.raises(OutputExistsError):
+        write_probabilities(tmp_path / "p.yaml", probs, overwrite=False)
+
+
+def test_bad_arguments() -> None:
+    slam = Slam()
+    with pytest.raises(ValueError, match="shape"):
+        slam.update(Pose2D(), np.ones(3), np.ones(4), max_range=5.0)
+    with pytest.raises(ValueError, match="max_range"):
+        slam.update(Pose2D(), np.ones(3), np.ones(3), max_range=0.0)
+    with pytest.raises(ValueError, match="angles"):
+        slam.update(Pose2D(), np.ones(3), np.array([0.0, np.nan, 1.0]), max_range=5.0)
+    with pytest.raises(ValueError, match="resolution"):
+        SlamConfig(resolution=0.0)
+    with pytest.raises(ValueError, match="l_free"):
+        SlamConfig(l_free=0.3)
+
+
+def test_small_motions_dead_reckon_until_the_fusing_threshold() -> None:
+    slam = Slam(SlamConfig(matching=False, min_travel=0.3, min_turn=0.15))
+    angles = np.linspace(-1.0, 1.0, 50)
+    for x in (0.0, 0.1, 0.2, 0.31, 0.35):
+        slam.update(Pose2D(x, 0.0, 0.0), np.full(50, 2.0), angles, max_range=5.0)
+    assert slam.stats.coasted == 3  # 0.1, 0.2 (from 0.0) and 0.35 (from 0.31)
+    np.testing.assert_allclose(slam.trajectory[:, 0], [0.0, 0.1, 0.2, 0.31, 0.35], atol=1e-12)
+
+
+def test_all_invalid_scan_keeps_the_odometry_and_does_not_crash() -> None:
+    slam = Slam()
+    angles = np.linspace(-1.0, 1.0, 50)
+    slam.update(Pose2D(), np.full(50, 2.0), angles, max_range=5.0)
+    p = slam.update(Pose2D(0.3, 0.0, 0.1), np.full(50, np.nan), angles, max_range=5.0)
+    assert p.as_array() == pytest.approx([0.3, 0.0, 0.1])
+    assert slam.stats.skipped == 1
