@@ -36,6 +36,7 @@ from collabslam.io import mapio
 from collabslam.nav import costmap
 from collabslam.nav.exploration import Algorithm3, ExplorationConfig
 from collabslam.nav.explorer import LocalExplorer
+from collabslam.robot import Controller, ControllerContext
 from collabslam.sim import loop as sim
 from collabslam.sim import scenario as scn
 
@@ -112,8 +113,8 @@ def run_one(
     scenario = scn.parse(data, base=Path("."))
     controllers: list[object] = []
 
-    def make(ctx: sim.ControllerContext) -> sim.Controller:
-        ctrl: sim.Controller
+    def make(ctx: ControllerContext) -> Controller:
+        ctrl: Controller
         if mode == "explore":
             ctrl = Algorithm3(ExplorationConfig(), rng=ctx.rng)
         else:

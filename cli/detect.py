@@ -13,7 +13,7 @@ from collabslam.cli.options import OutOpt, OverwriteOpt, SeedOpt, console, emit_
 LogArg = Annotated[Path, typer.Argument(help="Run log (log.jsonl).", show_default=False)]
 
 
-@guarded
+@guarded(flags={"fov_deg": "--fov", "max_range": "--range", "detectors": "--detectors"})
 def detect(
     log_file: LogArg,
     out: OutOpt = None,

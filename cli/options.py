@@ -8,15 +8,19 @@ from __future__ import annotations
 import functools
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar, cast, overload
 
 import typer
 
+if TYPE_CHECKING:
+    from collabslam.errors import CollabslamError
+
 F = TypeVar("F", bound=Callable[..., Any])
 
-#: Exit codes (DESIGN.md): 0 done, 1 bad input/failure, 2 usage, 3 nothing confident found.
+#: Exit codes (docs/architecture.md): 0 done, 1 bad input/failure, 2 usage, 3 nothing
+#: confident found.
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_NOT_FOUND = 3
@@ -34,25 +38,50 @@ MapArg = Annotated[
 ]
 
 
-def guarded(func: F) -> F:
+@overload
+def guarded(func: F) -> F: ...
+
+
+@overload
+def guarded(*, flags: Mapping[str, str]) -> Callable[[F], F]: ...
+
+
+def guarded(func: F | None = None, *, flags: Mapping[str, str] | None = None) -> Any:
     """Turn collabslam's own errors into one line on stderr and exit code 1.
 
     Only the :class:`~collabslam.errors.CollabslamError` family is caught; anything else is
-    a bug and keeps its traceback.
+    a bug and keeps its traceback. ``flags`` maps the core's names of settings (an error's
+    ``key``, e.g. ``"max_range"``) to the command's flags (``"--range"``), so the message
+    names what the user typed. Use as ``@guarded`` or ``@guarded(flags={...})``.
     """
 
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        from collabslam.errors import CollabslamError
+    def decorate(inner: F) -> F:
+        @functools.wraps(inner)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            from collabslam.errors import CollabslamError
 
-        try:
-            return func(*args, **kwargs)
-        except CollabslamError as exc:
-            fail(str(exc))
-        except KeyboardInterrupt:
-            fail("interrupted")
+            try:
+                return inner(*args, **kwargs)
+            except CollabslamError as exc:
+                fail(error_line(exc, flags or {}))
+            except KeyboardInterrupt:
+                fail("interrupted")
 
-    return wrapper  # type: ignore[return-value]
+        return cast(F, wrapper)
+
+    return decorate if func is None else decorate(func)
+
+
+def error_line(exc: CollabslamError, flags: Mapping[str, str]) -> str:
+    """``str(exc)`` with the setting named by its flag, and the flag that fixes an existing
+    output (core names no flags: it says what is wrong, the CLI says what to type)."""
+    from collabslam.errors import OutputExistsError
+
+    key = None if exc.key is None else flags.get(exc.key, exc.key)
+    line = exc.describe(key)
+    if isinstance(exc, OutputExistsError):
+        line += " (pass --overwrite to replace it)"
+    return line
 
 
 def fail(message: str, code: int = EXIT_FAILURE) -> None:
@@ -63,7 +92,7 @@ def fail(message: str, code: int = EXIT_FAILURE) -> None:
 
 def not_built(command: str) -> None:
     """Refuse plainly for a subcommand that is registered but not built yet."""
-    fail(f"'{command}' is not built yet (DESIGN.md, order of work step 5); no output was written")
+    fail(f"'{command}' is not built yet; no output was written")
 
 
 def emit_json(obj: Any) -> None:

@@ -4,7 +4,14 @@ Core code raises only these for bad input or impossible requests; the CLI catche
 this family, prints ``str(error)`` as one line on stderr and exits 1. Anything else escaping
 core is a bug and keeps its traceback.
 
-Messages name the file (when there is one), the key or field, and the bad value.
+Messages name the file (when there is one), the key or field, and the bad value, and say
+what is wrong in the library's own terms (a parameter or a scenario key, never a
+command-line flag): ``str(error)`` is ``"<path>: <key>: <message>"``, each part when known.
+The CLI may name the flag that set ``key`` instead, and adds the flag that helps (for an
+:class:`OutputExistsError`, ``--overwrite``).
+
+>>> str(ScenarioError("must be > 0, got -1", path="a.yaml", key="max_range"))
+'a.yaml: max_range: must be > 0, got -1'
 """
 
 from __future__ import annotations
@@ -15,10 +22,21 @@ from pathlib import Path
 class CollabslamError(Exception):
     """Base of every error core raises on purpose."""
 
-    def __init__(self, message: str, *, path: str | Path | None = None) -> None:
+    def __init__(
+        self, message: str, *, path: str | Path | None = None, key: str | None = None
+    ) -> None:
         self.path = None if path is None else Path(path)
+        self.key = key
         self.message = message
-        super().__init__(f"{self.path}: {message}" if self.path is not None else message)
+        super().__init__(self.describe())
+
+    def describe(self, key: str | None = None) -> str:
+        """The one-line message, naming the setting ``key`` (default: :attr:`key`)."""
+        named = key if key is not None else self.key
+        parts = [str(self.path)] if self.path is not None else []
+        if named is not None:
+            parts.append(named)
+        return ": ".join([*parts, self.message])
 
 
 class MapFormatError(CollabslamError):

@@ -31,12 +31,13 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from collabslam.errors import MergeError
 from collabslam.geometry import Pose2D, compose, invert, wrap_angle
+from collabslam.io.config import read_config
 
 HINTS_FORMAT = "collabslam-hints"
 HINTS_VERSION = 1
@@ -52,7 +53,7 @@ class Detection:
     t: float
     detector: str
     target: str
-    range: float
+    range: float = field(metadata={"ge": 0.0})
     bearing: float
     detector_pose: Pose2D
     #: The target's pose in the target's own map frame at ``t``, when the writer knew it.
@@ -105,25 +106,13 @@ class PairHints:
     anchors: tuple[Anchor, ...]
 
 
-def _pose(obj: Any, where: str, path: Path | None) -> Pose2D:
-    if not isinstance(obj, dict):
-        raise MergeError(f"{where}: expected an object with x, y, theta", path=path)
-    try:
-        pose = Pose2D(float(obj["x"]), float(obj["y"]), float(obj["theta"]))
-    except KeyError as exc:
-        raise MergeError(f"{where}: missing key {exc.args[0]!r}", path=path) from None
-    except (TypeError, ValueError):
-        raise MergeError(f"{where}: x, y, theta must be numbers", path=path) from None
-    if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
-        raise MergeError(f"{where}: x, y, theta must be finite", path=path)
-    return pose
-
-
-_KEYS = {"t", "detector", "target", "range", "bearing", "detector_pose", "target_pose"}
-
-
 def parse_hints(doc: Any, *, path: Path | None = None) -> tuple[Detection, ...]:
-    """Validate a parsed hints document and return its detections (file order)."""
+    """Validate a parsed hints document and return its detections (file order).
+
+    Each entry of ``detections`` is read by the configuration reader into a
+    :class:`Detection` (so an unknown or missing key, or a value of the wrong type, names
+    ``detections[i].<key>``); robot names must be non-empty and differ.
+    """
     if not isinstance(doc, dict) or doc.get("format") != HINTS_FORMAT:
         raise MergeError(f'not a hints file (expected "format": "{HINTS_FORMAT}")', path=path)
     if doc.get("version") != HINTS_VERSION:
@@ -137,49 +126,15 @@ def parse_hints(doc: Any, *, path: Path | None = None) -> tuple[Detection, ...]:
     out = []
     for i, d in enumerate(dets):
         where = f"detections[{i}]"
-        if not isinstance(d, dict):
-            raise MergeError(f"{where}: expected an object", path=path)
-        unknown = sorted(set(d) - _KEYS)
-        if unknown:
-            raise MergeError(f"{where}: unknown key {unknown[0]!r}", path=path)
-        missing = [
-            k
-            for k in ("t", "detector", "target", "range", "bearing", "detector_pose")
-            if k not in d
-        ]
-        if missing:
-            raise MergeError(f"{where}: missing key {missing[0]!r}", path=path)
-        for k in ("detector", "target"):
-            if not isinstance(d[k], str) or not d[k]:
-                raise MergeError(f"{where}.{k}: must be a non-empty robot name", path=path)
-        if d["detector"] == d["target"]:
+        det = read_config(Detection, d, where=where, source=path, error=MergeError)
+        for name in ("detector", "target"):
+            if not getattr(det, name):
+                raise MergeError("must be a non-empty robot name", path=path, key=f"{where}.{name}")
+        if det.detector == det.target:
             raise MergeError(
-                f"{where}: a robot cannot detect itself ({d['detector']!r})", path=path
+                f"a robot cannot detect itself ({det.detector!r})", path=path, key=where
             )
-        try:
-            t, rng, bearing = float(d["t"]), float(d["range"]), float(d["bearing"])
-        except (TypeError, ValueError):
-            raise MergeError(f"{where}: t, range and bearing must be numbers", path=path) from None
-        if not all(math.isfinite(v) for v in (t, rng, bearing)):
-            raise MergeError(f"{where}: t, range and bearing must be finite", path=path)
-        if rng < 0:
-            raise MergeError(f"{where}.range: must be >= 0, got {rng}", path=path)
-        target_pose = (
-            None
-            if d.get("target_pose") is None
-            else _pose(d["target_pose"], f"{where}.target_pose", path)
-        )
-        out.append(
-            Detection(
-                t,
-                d["detector"],
-                d["target"],
-                rng,
-                bearing,
-                _pose(d["detector_pose"], f"{where}.detector_pose", path),
-                target_pose,
-            )
-        )
+        out.append(det)
     return tuple(out)
 
 

@@ -88,7 +88,7 @@ class LogWriter:
     ) -> None:
         self.path = Path(path)
         if self.path.exists() and not overwrite:
-            raise OutputExistsError("exists (pass --overwrite to replace it)", path=self.path)
+            raise OutputExistsError("exists", path=self.path)
         self.header = {
             "type": "header",
             "t": 0.0,

@@ -397,7 +397,7 @@ def atomic_path(target: str | Path, *, overwrite: bool = True) -> Iterator[Path]
     """
     target = Path(target)
     if not overwrite and target.exists():
-        raise OutputExistsError("exists (pass --overwrite to replace it)", path=target)
+        raise OutputExistsError("exists", path=target)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
@@ -433,7 +433,7 @@ def write(yaml_path: str | Path, grid: OccupancyGrid, *, overwrite: bool = True)
     if not overwrite:
         for p in (ypath, image):
             if p.exists():
-                raise OutputExistsError("exists (pass --overwrite to replace it)", path=p)
+                raise OutputExistsError("exists", path=p)
     write_bytes_atomic(image, encode_pgm(grid))
     write_bytes_atomic(ypath, yaml_text(grid, image.name).encode("utf-8"))
     return image

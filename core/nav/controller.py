@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D, wrap_angle
+from collabslam.io.config import check_bounds
 
 FloatArray = NDArray[np.float64]
 
@@ -58,31 +59,18 @@ class ControllerConfig:
     min_speed : floor of the linear speed while driving, so the last centimetres finish.
     """
 
-    delta_theta: float = 0.15
-    delta_xy: float = 0.03
-    pass_radius_m: float = 0.15
-    realign_rad: float = 0.6
-    max_speed: float = 0.4
-    max_omega: float = 1.0
-    k_v: float = 1.0
-    k_omega: float = 2.0
-    min_speed: float = 0.02
+    delta_theta: float = field(default=0.15, metadata={"gt": 0.0})
+    delta_xy: float = field(default=0.03, metadata={"gt": 0.0})
+    pass_radius_m: float = field(default=0.15, metadata={"gt": 0.0})
+    realign_rad: float = field(default=0.6, metadata={"gt": 0.0})
+    max_speed: float = field(default=0.4, metadata={"gt": 0.0})
+    max_omega: float = field(default=1.0, metadata={"gt": 0.0})
+    k_v: float = field(default=1.0, metadata={"gt": 0.0})
+    k_omega: float = field(default=2.0, metadata={"gt": 0.0})
+    min_speed: float = field(default=0.02, metadata={"gt": 0.0})
 
     def __post_init__(self) -> None:
-        for name in (
-            "delta_theta",
-            "delta_xy",
-            "pass_radius_m",
-            "realign_rad",
-            "max_speed",
-            "max_omega",
-            "k_v",
-            "k_omega",
-            "min_speed",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise CollabslamError(f"controller {name} must be a number > 0, got {value}")
+        check_bounds(self, what="controller")
         if self.realign_rad < self.delta_theta:
             raise CollabslamError(
                 f"controller realign_rad ({self.realign_rad}) must be at "

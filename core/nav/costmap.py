@@ -22,15 +22,15 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
+from collabslam.io.config import check_bounds
 
 FloatGrid = NDArray[np.float32]
 BoolGrid = NDArray[np.bool_]
@@ -66,24 +66,15 @@ class CostmapConfig:
     unknown_cost : extra cost per metre through an unknown cell under ``ALLOW``.
     """
 
-    robot_radius_m: float = PIONEER_RADIUS_M
-    inflation_radius_m: float = 0.3
-    band_cost: float = 4.0
-    cost_scaling: float = 6.0
+    robot_radius_m: float = field(default=PIONEER_RADIUS_M, metadata={"ge": 0.0})
+    inflation_radius_m: float = field(default=0.3, metadata={"ge": 0.0})
+    band_cost: float = field(default=4.0, metadata={"ge": 0.0})
+    cost_scaling: float = field(default=6.0, metadata={"ge": 0.0})
     unknown: UnknownPolicy = UnknownPolicy.FORBID
-    unknown_cost: float = 1.0
+    unknown_cost: float = field(default=1.0, metadata={"ge": 0.0})
 
     def __post_init__(self) -> None:
-        for name in (
-            "robot_radius_m",
-            "inflation_radius_m",
-            "band_cost",
-            "cost_scaling",
-            "unknown_cost",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise CollabslamError(f"costmap {name} must be a finite number >= 0, got {value}")
+        check_bounds(self, what="costmap")
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -4,7 +4,8 @@ Reference: "Multi-Agent Collaborative Map Exploration" (uob-ir-g10), Algorithm 3
 locally for N seconds, then run a navigation cycle: ``P = find_unexplored(G)`` on the map
 ``G``, an A* path to ``P``, and the waypoint controller along it; repeat.
 
-This controller implements the simulator's protocol, ``command(obs) -> (v, omega)``, with
+This controller implements the controller protocol of :mod:`collabslam.robot`,
+``command(obs) -> (v, omega)``, with
 ``obs.slam.grid()`` as ``G`` and ``obs.slam_pose`` as the robot's pose (both in the robot's
 own SLAM frame). Without SLAM it can only explore locally.
 
@@ -24,29 +25,28 @@ The cycle, as a small state machine (:class:`Phase`):
   robot stops; the map is explored as far as this robot can tell.
 
 Every parameter is in :class:`ExplorationConfig`; :func:`config_from_params` fills it from
-a scenario's ``controller.params`` (unknown keys are errors with a suggestion).
+a scenario's ``controller.params`` with the configuration reader (nested sections for the
+components; unknown keys are errors with a suggestion, bad values name the key).
 """
 
 from __future__ import annotations
 
-import difflib
 import enum
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from collabslam.errors import CollabslamError, ScenarioError
+from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D
+from collabslam.io.config import check_bounds, read_config
 from collabslam.nav import astar, costmap, frontier
 from collabslam.nav.controller import ControllerConfig, FollowStatus, WaypointFollower
 from collabslam.nav.explorer import ExplorerConfig, LocalExplorer, free_ahead
-
-if TYPE_CHECKING:
-    from collabslam.sim.loop import ControllerContext, Observation
+from collabslam.robot import ControllerContext, Observation
 
 
 class Phase(str, enum.Enum):
@@ -78,18 +78,18 @@ class ExplorationConfig:
     costmap, frontier, controller, explorer : component settings.
     """
 
-    local_s: float = 2.0
-    first_local_s: float = 3.0
-    replan_s: float = 4.0
-    nav_timeout_s: float = 90.0
-    watchdog_s: float = 8.0
-    watchdog_progress_m: float = 0.2
-    obstacle_stop_m: float = 0.35
-    max_blocked: int = 3
-    max_goal_tries: int = 3
-    keep_goal_m: float = 1.0
-    blacklist_s: float = 180.0
-    done_after: int = 3
+    local_s: float = field(default=2.0, metadata={"gt": 0.0})
+    first_local_s: float = field(default=3.0, metadata={"ge": 0.0})
+    replan_s: float = field(default=4.0, metadata={"gt": 0.0})
+    nav_timeout_s: float = field(default=90.0, metadata={"gt": 0.0})
+    watchdog_s: float = field(default=8.0, metadata={"gt": 0.0})
+    watchdog_progress_m: float = field(default=0.2, metadata={"ge": 0.0})
+    obstacle_stop_m: float = field(default=0.35, metadata={"ge": 0.0})
+    max_blocked: int = field(default=3, metadata={"ge": 0})
+    max_goal_tries: int = field(default=3, metadata={"ge": 0})
+    keep_goal_m: float = field(default=1.0, metadata={"ge": 0.0})
+    blacklist_s: float = field(default=180.0, metadata={"ge": 0.0})
+    done_after: int = field(default=3, metadata={"ge": 0})
     smooth: bool = True
     costmap: costmap.CostmapConfig = field(
         default_factory=lambda: costmap.CostmapConfig(robot_radius_m=0.25)
@@ -98,63 +98,25 @@ class ExplorationConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     explorer: ExplorerConfig = field(default_factory=ExplorerConfig)
 
-
-def _fill(kind: type, params: Mapping[str, Any], where: str, source: Path | None) -> Any:
-    """A dataclass of type ``kind`` with defaults replaced by ``params`` (nested sections
-    for dataclass fields); unknown keys and ill-typed values raise ScenarioError."""
-    if not isinstance(params, Mapping):
-        raise ScenarioError(f"{where}: must be a mapping, got {params!r}", path=source)
-    default = kind()
-    known = {f.name: f for f in fields(kind)}
-    values: dict[str, Any] = {}
-    for key, value in params.items():
-        if key not in known:
-            close = difflib.get_close_matches(str(key), list(known), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise ScenarioError(
-                f"{where}.{key}: unknown key{hint}; known keys: {', '.join(known)}", path=source
-            )
-        current = getattr(default, key)
-        name = f"{where}.{key}"
-        if is_dataclass(current):
-            values[key] = _fill(type(current), value, name, source)
-        elif isinstance(current, enum.Enum):
-            try:
-                values[key] = type(current)(value)
-            except ValueError:
-                choices = ", ".join(str(m.value) for m in type(current))
-                raise ScenarioError(
-                    f"{name}: must be one of {choices}, got {value!r}", path=source
-                ) from None
-        elif isinstance(current, bool):
-            if not isinstance(value, bool):
-                raise ScenarioError(f"{name}: must be true or false, got {value!r}", path=source)
-            values[key] = value
-        elif isinstance(current, int):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ScenarioError(f"{name}: must be an integer >= 0, got {value!r}", path=source)
-            values[key] = value
-        else:
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ScenarioError(f"{name}: must be a number, got {value!r}", path=source)
-            values[key] = float(value)
-    try:
-        return replace(default, **values)
-    except CollabslamError as exc:
-        raise ScenarioError(f"{where}: {exc}", path=source) from None
+    def __post_init__(self) -> None:
+        check_bounds(self, what="exploration")
 
 
 def config_from_params(
-    params: Mapping[str, Any], *, source: Path | None = None, where: str = "controller.params"
+    params: Mapping[str, Any],
+    *,
+    source: Path | None = None,
+    where: str = "controller.params",
+    base: ExplorationConfig | None = None,
 ) -> ExplorationConfig:
-    """:class:`ExplorationConfig` from a scenario's ``controller.params`` mapping."""
-    cfg: ExplorationConfig = _fill(ExplorationConfig, params, where, source)
-    for name in ("local_s", "replan_s", "nav_timeout_s", "watchdog_s"):
-        if getattr(cfg, name) <= 0.0:
-            raise ScenarioError(
-                f"{where}.{name}: must be > 0, got {getattr(cfg, name)}", path=source
-            )
-    return cfg
+    """:class:`ExplorationConfig` from a scenario's ``controller.params`` mapping; keys left
+    out keep the value of ``base`` (default: :class:`ExplorationConfig`'s defaults).
+
+    >>> cfg = config_from_params({"local_s": 5, "costmap": {"unknown": "allow"}})
+    >>> cfg.local_s, cfg.costmap.unknown.value, cfg.costmap.robot_radius_m
+    (5.0, 'allow', 0.25)
+    """
+    return read_config(ExplorationConfig, params, where=where, source=source, base=base)
 
 
 @dataclass(frozen=True, slots=True)
@@ -188,15 +150,6 @@ class Algorithm3:
         self._anchor = (0.0, 0.0)
         self._blocked = 0
         self._empty_cycles = 0
-
-    @staticmethod
-    def from_context(ctx: ControllerContext) -> Algorithm3:
-        """Factory for the simulator (``controller.type``), parameters from the scenario."""
-        cfg = config_from_params(ctx.params, source=ctx.source)
-        explorer_cfg = cfg.explorer
-        if "explorer" not in ctx.params or "radius" not in ctx.params["explorer"]:
-            explorer_cfg = replace(explorer_cfg, radius=ctx.spec.radius)
-        return Algorithm3(replace(cfg, explorer=explorer_cfg), rng=ctx.rng)
 
     @property
     def goal(self) -> tuple[float, float] | None:
@@ -291,7 +244,7 @@ class Algorithm3:
         self._planned_t = t
 
     def command(self, obs: Observation) -> tuple[float, float]:
-        """(v m/s, omega rad/s) for this observation (simulator protocol)."""
+        """(v m/s, omega rad/s) for this observation (controller protocol)."""
         cfg = self.config
         t = obs.t
         if self.phase is Phase.DONE:
@@ -351,5 +304,10 @@ class Algorithm3:
 
 
 def from_context(ctx: ControllerContext) -> Algorithm3:
-    """``controller.type: "collabslam.nav.exploration:from_context"`` (or a registered name)."""
-    return Algorithm3.from_context(ctx)
+    """The factory behind ``controller.type: explore``: parameters from the scenario's
+    ``controller.params``; the local explorer's corridor uses the robot's own radius unless
+    ``explorer.radius`` is given."""
+    defaults = ExplorationConfig()
+    base = replace(defaults, explorer=replace(defaults.explorer, radius=ctx.spec.radius))
+    cfg = config_from_params(ctx.params, source=ctx.source, base=base)
+    return Algorithm3(cfg, rng=ctx.rng)

@@ -27,16 +27,14 @@ from __future__ import annotations
 import enum
 import math
 from collections import deque
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.errors import CollabslamError
-
-if TYPE_CHECKING:
-    from collabslam.sim.loop import Observation
+from collabslam.io.config import check_bounds
+from collabslam.robot import Observation
 
 FloatArray = NDArray[np.float64]
 
@@ -69,28 +67,25 @@ class ExplorerConfig:
     unstick_turn_s : turning phase of recovery.
     """
 
-    radius: float = 0.225
-    side_margin_m: float = 0.08
-    speed: float = 0.4
-    min_speed: float = 0.08
-    turn_rate: float = 1.0
-    stop_m: float = 0.55
-    clear_m: float = 0.9
-    slow_m: float = 1.3
-    steer_gain: float = 0.8
-    open_gain: float = 0.6
-    stuck_window_s: float = 4.0
-    stuck_move_m: float = 0.05
-    turn_timeout_s: float = 8.0
-    backup_s: float = 1.2
-    backup_speed: float = 0.15
-    unstick_turn_s: float = 1.6
+    radius: float = field(default=0.225, metadata={"gt": 0.0})
+    side_margin_m: float = field(default=0.08, metadata={"gt": 0.0})
+    speed: float = field(default=0.4, metadata={"gt": 0.0})
+    min_speed: float = field(default=0.08, metadata={"gt": 0.0})
+    turn_rate: float = field(default=1.0, metadata={"gt": 0.0})
+    stop_m: float = field(default=0.55, metadata={"gt": 0.0})
+    clear_m: float = field(default=0.9, metadata={"gt": 0.0})
+    slow_m: float = field(default=1.3, metadata={"gt": 0.0})
+    steer_gain: float = field(default=0.8, metadata={"gt": 0.0})
+    open_gain: float = field(default=0.6, metadata={"gt": 0.0})
+    stuck_window_s: float = field(default=4.0, metadata={"gt": 0.0})
+    stuck_move_m: float = field(default=0.05, metadata={"gt": 0.0})
+    turn_timeout_s: float = field(default=8.0, metadata={"gt": 0.0})
+    backup_s: float = field(default=1.2, metadata={"gt": 0.0})
+    backup_speed: float = field(default=0.15, metadata={"gt": 0.0})
+    unstick_turn_s: float = field(default=1.6, metadata={"gt": 0.0})
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise CollabslamError(f"explorer {name} must be a number > 0, got {value}")
+        check_bounds(self, what="explorer")
         if not self.stop_m < self.clear_m:
             raise CollabslamError(
                 f"explorer stop_m ({self.stop_m}) must be below clear_m ({self.clear_m})"
@@ -163,8 +158,8 @@ def free_ahead(
 
 
 class LocalExplorer:
-    """The reactive explorer; ``command(obs)`` implements the simulator's controller
-    protocol (``collabslam.sim.loop.Controller``)."""
+    """The reactive explorer; ``command(obs)`` implements the controller protocol
+    (:class:`collabslam.robot.Controller`)."""
 
     def __init__(self, config: ExplorerConfig | None = None, *, rng: np.random.Generator) -> None:
         self.config = config or ExplorerConfig()

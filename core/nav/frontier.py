@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
+from collabslam.io.config import check_bounds
 from collabslam.nav import astar
 from collabslam.nav.costmap import Costmap, CostmapConfig, build
 
@@ -61,27 +62,16 @@ class FrontierConfig:
     max_snap_m : how far the robot's own pose may be snapped to a cell where it fits.
     """
 
-    min_size_m: float = 0.8
-    approach_m: float = 0.35
-    size_weight: float = 1.0
-    distance_weight: float = 1.0
-    min_travel_m: float = 1.0
-    blacklist_radius_m: float = 0.5
-    max_snap_m: float = 1.0
+    min_size_m: float = field(default=0.8, metadata={"ge": 0.0})
+    approach_m: float = field(default=0.35, metadata={"ge": 0.0})
+    size_weight: float = field(default=1.0, metadata={"ge": 0.0})
+    distance_weight: float = field(default=1.0, metadata={"ge": 0.0})
+    min_travel_m: float = field(default=1.0, metadata={"ge": 0.0})
+    blacklist_radius_m: float = field(default=0.5, metadata={"ge": 0.0})
+    max_snap_m: float = field(default=1.0, metadata={"ge": 0.0})
 
     def __post_init__(self) -> None:
-        for name in (
-            "min_size_m",
-            "approach_m",
-            "size_weight",
-            "distance_weight",
-            "min_travel_m",
-            "blacklist_radius_m",
-            "max_snap_m",
-        ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise CollabslamError(f"frontier {name} must be a finite number >= 0, got {value}")
+        check_bounds(self, what="frontier")
 
 
 @dataclass(slots=True)

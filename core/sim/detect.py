@@ -280,19 +280,21 @@ def detect_log(
     rng_max = logged_range if max_range is None else max_range
     if not 0 < fov <= logged_fov + 1e-9:
         raise ScenarioError(
-            f"--fov: must be in (0, {logged_fov:g}] degrees (the logged "
-            f"LIDAR's field of view), got {fov:g}"
+            f"must be in (0, {logged_fov:g}] degrees (the logged LIDAR's field of view), "
+            f"got {fov:g}",
+            key="fov_deg",
         )
     if not 0 < rng_max <= logged_range + 1e-9:
         raise ScenarioError(
-            f"--range: must be in (0, {logged_range:g}] m (the logged "
-            f"LIDAR's range), got {rng_max:g}"
+            f"must be in (0, {logged_range:g}] m (the logged LIDAR's range), got {rng_max:g}",
+            key="max_range",
         )
     chosen = default_detectors if detectors is None else detectors
     for name in chosen:
         if name not in names:
             raise ScenarioError(
-                f"--detectors: no robot named {name!r} in the log (robots: {', '.join(names)})"
+                f"no robot named {name!r} in the log (robots: {', '.join(names)})",
+                key="detectors",
             )
     config = DetectorConfig(
         fov=math.radians(fov),
@@ -331,7 +333,8 @@ def detect_log(
         )
     if steps == 0:
         raise LogFormatError(
-            "no tick has the detectors' scans logged (run simulate with --scans-every K)",
+            "no tick has the detectors' scans logged (a run logs every K-th scan with the "
+            "scenario's scans_every: K)",
             path=path,
         )
     return LogDetectionResult(tuple(found), config, tuple(chosen), steps)

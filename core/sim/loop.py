@@ -6,14 +6,10 @@ steps the physics; odometry integrates the true motion with noise; when a scan i
 (``lidar.rate_hz``) all robots scan at once, SLAM (if enabled) updates, and Algorithm 1
 runs for the detector robots; then the tick's lines go to the log in one write.
 
-Plug-in points (no need to edit this module):
-
-- controllers implement :class:`Controller`; the scenario's ``controller.type`` names one
-  in :data:`CONTROLLERS` (:func:`register_controller`) or is an import path
-  ``"package.module:factory"``; a factory takes a :class:`ControllerContext`;
-- SLAM implements :class:`SlamLike`; ``slam.type`` names a factory in :data:`SLAM_BACKENDS`
-  or an import path; the factory takes a :class:`SlamContext`;
-- :class:`SimHooks` passes factories (and a per-tick callback) directly, overriding both.
+Plug-in points (no need to edit this module): controllers and SLAM implement the protocols
+of :mod:`collabslam.robot`; the scenario's ``controller.type`` and ``slam.type`` name a
+factory (:mod:`collabslam.sim.plugins`); :class:`SimHooks` passes factories (and a
+per-tick callback) directly, overriding both.
 
 Random streams are spawned from the scenario seed in a fixed order (starts, LIDAR noise,
 detection noise, then per robot: odometry, controller, SLAM), so a seed gives one run.
@@ -22,28 +18,36 @@ detection noise, then per robot: odometry, controller, SLAM), so a seed gives on
 from __future__ import annotations
 
 import contextlib
-import importlib
 import json
 import math
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from collabslam.errors import OutputExistsError, ScenarioError
+from collabslam.errors import OutputExistsError
 from collabslam.geometry import Pose2D, relative
-from collabslam.grid import OccupancyGrid
 from collabslam.io import log as runlog
 from collabslam.io import mapio
 from collabslam.io.hints import Detection, hints_json
+from collabslam.robot import (
+    Controller,
+    ControllerContext,
+    ControllerFactory,
+    Observation,
+    SlamContext,
+    SlamFactory,
+    SlamLike,
+)
 from collabslam.sim.detect import DetectorConfig, detect_step
-from collabslam.sim.scenario import LidarConfig, PluginConfig, RobotSpec, Scenario
+from collabslam.sim.plugins import controller_factory, slam_factory
+from collabslam.sim.scenario import Scenario
 from collabslam.sim.sensors import Lidar, Odometry, sensor_poses
 from collabslam.sim.world import MapInfo, World, load_map, resolve_starts
 
@@ -53,85 +57,6 @@ METRICS_FORMAT = "collabslam-metrics"
 LOG_NAME = "log.jsonl"
 DETECTIONS_NAME = "detections.json"
 METRICS_NAME = "metrics.json"
-
-
-# --------------------------------------------------------------------------------------
-# plug-in protocols
-# --------------------------------------------------------------------------------------
-class SlamLike(Protocol):
-    """Per-robot SLAM (core/slam/mapper.py's ``Slam``): ``update`` takes the base's odometry pose
-    and the scan (laser frame, the laser ``lidar.mount_x`` ahead of the base) and returns
-    the base pose in the robot's own start frame."""
-
-    def update(
-        self, odom: Pose2D, ranges: FloatArray, angles: FloatArray, *, max_range: float
-    ) -> Pose2D: ...
-
-    def grid(self) -> OccupancyGrid: ...
-
-
-@dataclass(frozen=True, slots=True)
-class Observation:
-    """What one robot knows at time ``t``.
-
-    ranges : (B,) latest scan, metres (``inf`` = no return), taken at ``scan_t`` (-inf
-        before the first scan, with ranges all ``inf``). angles : (B,) radians from the
-        heading. odom : odometry pose in the robot's start frame. slam_pose / slam: the
-        SLAM estimate and instance (call ``slam.grid()`` for the map) when SLAM runs.
-    v, omega : the velocity executed in the last tick (after limits).
-    """
-
-    t: float
-    robot: str
-    ranges: FloatArray
-    angles: FloatArray
-    scan_t: float
-    max_range: float
-    odom: Pose2D
-    slam_pose: Pose2D | None = None
-    slam: SlamLike | None = None
-    v: float = 0.0
-    omega: float = 0.0
-
-    @property
-    def pose(self) -> Pose2D:
-        """Best own-frame pose estimate: SLAM if it runs, else odometry."""
-        return self.slam_pose if self.slam_pose is not None else self.odom
-
-
-class Controller(Protocol):
-    """Turns observations into commands: (v m/s, omega rad/s), limited by the world."""
-
-    def command(self, obs: Observation) -> tuple[float, float]: ...
-
-
-@dataclass(frozen=True, slots=True)
-class ControllerContext:
-    """What a controller factory gets: the robot, its sensor, the time step, its own
-    parameters (from the scenario; the factory must reject unknown keys with
-    ScenarioError) and its own random generator."""
-
-    spec: RobotSpec
-    lidar: LidarConfig
-    dt: float
-    params: Mapping[str, Any]
-    rng: np.random.Generator
-    source: Path | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class SlamContext:
-    """What a SLAM factory gets (same conventions as :class:`ControllerContext`)."""
-
-    spec: RobotSpec
-    lidar: LidarConfig
-    params: Mapping[str, Any]
-    rng: np.random.Generator
-    source: Path | None = None
-
-
-ControllerFactory = Callable[[ControllerContext], Controller]
-SlamFactory = Callable[[SlamContext], SlamLike]
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,155 +79,6 @@ class SimHooks:
     controller: ControllerFactory | None = None
     slam: SlamFactory | None = None
     on_tick: Callable[[TickState], None] | None = None
-
-
-# --------------------------------------------------------------------------------------
-# the default controller
-# --------------------------------------------------------------------------------------
-class WanderController:
-    """A reactive driver so runs move: go ahead, veer to the roomier side, turn in place
-    (one way, until clear) when something is close in front. Not exploration.
-
-    Parameters (scenario ``controller.params``): ``speed`` m/s (0.4), ``turn_rate``
-    rad/s (1.0), ``safe_distance`` m (0.7), ``jitter`` rad/s of random steering (0.2).
-    """
-
-    KEYS = ("speed", "turn_rate", "safe_distance", "jitter")
-
-    def __init__(
-        self,
-        *,
-        rng: np.random.Generator,
-        speed: float = 0.4,
-        turn_rate: float = 1.0,
-        safe_distance: float = 0.7,
-        jitter: float = 0.2,
-    ) -> None:
-        self.rng = rng
-        self.speed = speed
-        self.turn_rate = turn_rate
-        self.safe = safe_distance
-        self.jitter = jitter
-        self._turning = 0.0
-        self._bias = 0.0
-        self._sectors: tuple[slice, slice, slice] | None = None
-
-    @staticmethod
-    def from_context(ctx: ControllerContext) -> WanderController:
-        values: dict[str, float] = {}
-        for key, value in ctx.params.items():
-            if key not in WanderController.KEYS:
-                import difflib
-
-                close = difflib.get_close_matches(str(key), WanderController.KEYS, n=1)
-                hint = f" (did you mean '{close[0]}'?)" if close else ""
-                raise ScenarioError(
-                    f"controller.params.{key}: unknown key{hint}; known keys: "
-                    f"{', '.join(WanderController.KEYS)}",
-                    path=ctx.source,
-                )
-            if isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
-                raise ScenarioError(
-                    f"controller.params.{key}: must be a number >= 0, got {value!r}",
-                    path=ctx.source,
-                )
-            values[key] = float(value)
-        return WanderController(rng=ctx.rng, **values)
-
-    def command(self, obs: Observation) -> tuple[float, float]:
-        if not math.isfinite(obs.scan_t):
-            return 0.0, 0.0
-        if self._sectors is None:
-            # Beams are sorted by angle, so each sector is a contiguous slice.
-            a = obs.angles
-            edge = math.radians(25.0)
-            i0, i1 = np.searchsorted(a, [-edge, edge + 1e-12])
-            j0, j1 = np.searchsorted(a, [-math.pi / 2, math.pi / 2 + 1e-12])
-            self._sectors = (
-                slice(int(i0), int(i1)),
-                slice(int(i1), int(j1)),
-                slice(int(j0), int(i0)),
-            )
-        front_s, left_s, right_s = self._sectors
-        r = np.minimum(obs.ranges, obs.max_range)
-        front = float(r[front_s].min()) if front_s.stop > front_s.start else obs.max_range
-        left = float(r[left_s].sum()) / max(left_s.stop - left_s.start, 1)
-        right = float(r[right_s].sum()) / max(right_s.stop - right_s.start, 1)
-        if front < self.safe:
-            if self._turning == 0.0:
-                self._turning = 1.0 if left >= right else -1.0
-            return 0.0, self._turning * self.turn_rate
-        self._turning = 0.0
-        if self.rng.random() < 0.05:
-            self._bias = float(self.rng.normal(0.0, self.jitter))
-        steer = 0.5 * (left - right) / max(obs.max_range, 1e-9) + self._bias
-        slow = min(1.0, (front - self.safe) / max(self.safe, 1e-9) + 0.3)
-        return self.speed * slow, max(-1.0, min(1.0, steer)) * self.turn_rate
-
-
-#: Controllers by name: a factory, or the import path of one (imported on first use, so a
-#: built-in name costs nothing until a scenario asks for it).
-CONTROLLERS: dict[str, ControllerFactory | str] = {
-    "wander": WanderController.from_context,
-    "explore": "collabslam.nav.exploration:from_context",  # Algorithm 3 (core/nav/exploration.py)
-}
-
-
-def _default_slam(ctx: SlamContext) -> SlamLike:
-    """``slam.type: default``: core/slam/mapper.py's ``Slam`` built from ``SlamConfig(**params)``,
-    with the laser mounted ``lidar.mount_x`` ahead of the base."""
-    try:
-        slam_module = importlib.import_module("collabslam.slam.mapper")
-    except ImportError as exc:
-        raise ScenarioError(
-            f"slam: SLAM is enabled but collabslam.slam.mapper is not available ({exc})",
-            path=ctx.source,
-        ) from None
-    config_type = getattr(slam_module, "SlamConfig", None)
-    slam_type = getattr(slam_module, "Slam", None)
-    if config_type is None or slam_type is None:
-        raise ScenarioError("slam: collabslam.slam.mapper has no Slam/SlamConfig", path=ctx.source)
-    try:
-        params = {"laser_pose": Pose2D(ctx.lidar.mount_x, 0.0, 0.0), **dict(ctx.params)}
-        config = config_type(**params)
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"slam.params: {exc}", path=ctx.source) from None
-    return slam_type(config)
-
-
-SLAM_BACKENDS: dict[str, SlamFactory | str] = {"default": _default_slam}
-
-
-def register_controller(name: str, factory: ControllerFactory) -> None:
-    """Make ``controller.type: name`` available to scenarios."""
-    CONTROLLERS[name] = factory
-
-
-def register_slam(name: str, factory: SlamFactory) -> None:
-    """Make ``slam.type: name`` available to scenarios."""
-    SLAM_BACKENDS[name] = factory
-
-
-def resolve_factory(
-    kind: str, config: PluginConfig, registry: Mapping[str, Any], source: Path | None
-) -> Any:
-    """A factory by registry name, or by ``"module:attribute"`` import path."""
-    target = registry.get(config.type, config.type)
-    if not isinstance(target, str):
-        return target
-    if ":" in target:
-        module_name, _, attr = target.partition(":")
-        try:
-            return getattr(importlib.import_module(module_name), attr)
-        except (ImportError, AttributeError) as exc:
-            raise ScenarioError(
-                f"{kind}.type: cannot import {target!r} ({exc})", path=source
-            ) from None
-    raise ScenarioError(
-        f"{kind}.type: unknown {kind} {config.type!r}; known: "
-        f"{', '.join(sorted(registry))} or 'module:factory'",
-        path=source,
-    )
 
 
 # --------------------------------------------------------------------------------------
@@ -440,9 +216,7 @@ class _Run:
         self.names = [r.name for r in scenario.robots]
         self.radii = np.array([r.radius for r in scenario.robots], dtype=np.float64)
         self.odoms = [Odometry(scenario.odometry, rngs[3 + 3 * i]) for i in range(n)]
-        make_ctrl = hooks.controller or resolve_factory(
-            "controller", scenario.controller, CONTROLLERS, source
-        )
+        make_ctrl = hooks.controller or controller_factory(scenario.controller, source=source)
         self.controllers: list[Controller] = [
             make_ctrl(
                 ControllerContext(
@@ -458,7 +232,7 @@ class _Run:
         ]
         self.slams: list[SlamLike | None] = [None] * n
         if scenario.slam.enabled:
-            make_slam = hooks.slam or resolve_factory("slam", scenario.slam, SLAM_BACKENDS, source)
+            make_slam = hooks.slam or slam_factory(scenario.slam, source=source)
             self.slams = [
                 make_slam(
                     SlamContext(spec, scenario.lidar, scenario.slam.params, rngs[5 + 3 * i], source)
@@ -658,7 +432,7 @@ def run(
     if not overwrite:
         for path in output_paths(run_dir, scenario):
             if path.exists():
-                raise OutputExistsError("exists (pass --overwrite to replace it)", path=path)
+                raise OutputExistsError("exists", path=path)
     state = _Run(scenario, hooks)
     dt, ticks = scenario.dt, scenario.ticks
     map_every = scenario.slam.every if scenario.slam.enabled else 0.0

@@ -27,7 +27,8 @@ from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D, compose, relative
 from collabslam.raycast import traversal_start
-from collabslam.sim.scenario import LidarConfig, OdometryNoise
+from collabslam.robot import LidarConfig
+from collabslam.sim.scenario import OdometryNoise
 from collabslam.sim.world import MapInfo
 
 FloatArray = NDArray[np.float64]

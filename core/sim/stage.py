@@ -32,7 +32,8 @@ from pathlib import Path
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.io.textio import read_text
-from collabslam.sim.scenario import Floorplan, LidarConfig, OdometryNoise, RobotSpec, Scenario
+from collabslam.robot import LidarConfig, RobotSpec
+from collabslam.sim.scenario import Floorplan, OdometryNoise, Scenario
 
 DEFAULT_DURATION_S = 120.0
 #: Stage's own default simulation step, milliseconds.

@@ -29,7 +29,8 @@ from collabslam.errors import MapFormatError, ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import mapio
-from collabslam.sim.scenario import Floorplan, RobotSpec, Scenario
+from collabslam.robot import RobotSpec
+from collabslam.sim.scenario import Floorplan, Scenario
 
 BoolGrid = NDArray[np.bool_]
 
@@ -170,7 +171,7 @@ def resolve_starts(
             if not bool(info.grid.in_bounds(rc)[0]):
                 problem = "is outside the map"
             elif info.blocked[rc[0, 0], rc[0, 1]] and info.grid.unknown[rc[0, 0], rc[0, 1]]:
-                problem = "is in unknown space (solid unless unknown_is_free / --unknown-free)"
+                problem = "is in unknown space (solid unless the scenario sets unknown_is_free)"
             else:
                 problem = (
                     f"is inside or touching a wall (free space {room:.2f} m < radius "

@@ -177,7 +177,7 @@ def write_probabilities(
     if not overwrite:
         for target in (ypath, image):
             if target.exists():
-                raise OutputExistsError("exists (pass --overwrite to replace it)", path=target)
+                raise OutputExistsError("exists", path=target)
     grey = np.rint(255.0 * (1.0 - probs.data)).astype(np.uint8)
     alpha = np.where(probs.data == 0.5, 0, 255).astype(np.uint8)
     bgra = np.flipud(np.stack((grey, grey, grey, alpha), axis=-1))  # image row 0 is the top

@@ -1,39 +1,35 @@
 """A tiny kinematic world for navigation tests: true-pose unicycle, grid ray casting, and a
-perfect-pose "SLAM" map built from the scans. Independent of core/sim/loop.py on purpose, so the
-navigation tests check navigation only."""
+perfect-pose "SLAM" map built from the scans. Independent of the simulator on purpose (it
+drives controllers through the robot interface, collabslam.robot, as the simulator does),
+so the navigation tests check navigation only."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, Protocol
 
 import numpy as np
 
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.raycast import cast_rays
+from collabslam.robot import Controller, MapSource, Observation
 
 ANGLES = np.linspace(-math.pi / 2, math.pi / 2, 181)
 MAX_RANGE = 5.6
 
 
-@dataclass(frozen=True, slots=True)
-class Obs:
-    """The fields of collabslam.sim.loop.Observation that navigation reads."""
-
-    t: float
-    ranges: np.ndarray
-    angles: np.ndarray
-    scan_t: float
-    max_range: float
-    odom: Pose2D
-    slam_pose: Pose2D | None = None
-    slam: Any = None
-
-
-class Ctrl(Protocol):
-    def command(self, obs: Any) -> tuple[float, float]: ...
+def Obs(  # noqa: N802 - reads like the record it builds
+    t: float,
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    scan_t: float,
+    max_range: float,
+    odom: Pose2D,
+    slam_pose: Pose2D | None = None,
+    slam: MapSource | None = None,
+) -> Observation:
+    """An :class:`~collabslam.robot.Observation` of robot "r" (positional, for brevity)."""
+    return Observation(t, "r", ranges, angles, scan_t, max_range, odom, slam_pose, slam)
 
 
 class PerfectSlam:
@@ -78,7 +74,7 @@ def fits(truth: OccupancyGrid, blocked_dist: np.ndarray, pose: Pose2D, radius: f
 
 def run(
     truth: OccupancyGrid,
-    ctrl: Ctrl,
+    ctrl: Controller,
     start: Pose2D,
     seconds: float,
     *,

@@ -113,12 +113,20 @@ def good_doc() -> dict[str, Any]:
         (lambda d: d.update(format="other"), "not a hints file"),
         (lambda d: d.update(version=2), "unsupported hints version 2"),
         (lambda d: d.update(detections={}), "must be a list"),
-        (lambda d: d["detections"][0].pop("range"), "missing key 'range'"),
-        (lambda d: d["detections"][0].update(rnage=1.0), "unknown key 'rnage'"),
+        (lambda d: d["detections"][0].pop("range"), r"detections\[0\]\.range: is required"),
+        (
+            lambda d: d["detections"][0].update(rnage=1.0),
+            r"detections\[0\]\.rnage: unknown key \(did you mean 'range'\?\)",
+        ),
         (lambda d: d["detections"][0].update(range=-1.0), "range: must be >= 0"),
-        (lambda d: d["detections"][0].update(bearing="left"), "must be numbers"),
+        (lambda d: d["detections"][0].update(bearing="left"), "bearing: must be a number"),
         (lambda d: d["detections"][0].update(target="robot_0"), "cannot detect itself"),
-        (lambda d: d["detections"][0]["detector_pose"].pop("theta"), "missing key 'theta'"),
+        (lambda d: d["detections"][0].update(target=""), "target: must be a non-empty robot"),
+        (
+            lambda d: d["detections"][0]["detector_pose"].pop("theta"),
+            r"detector_pose\.theta: is required",
+        ),
+        (lambda d: d["detections"][0].update(target_pose=[1, 2]), "target_pose: must be"),
     ],
 )
 def test_bad_documents_name_the_problem(tmp_path: Path, edit: Any, message: str) -> None:

@@ -8,7 +8,14 @@ import pytest
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.nav.costmap import UnknownPolicy
-from collabslam.nav.exploration import Algorithm3, ExplorationConfig, Phase, config_from_params
+from collabslam.nav.exploration import (
+    Algorithm3,
+    ExplorationConfig,
+    Phase,
+    config_from_params,
+    from_context,
+)
+from collabslam.robot import ControllerContext, LidarConfig, RobotSpec
 from tests.helpers.nav import ANGLES, MAX_RANGE, Obs, longest_stay, rooms_world, run
 
 
@@ -25,6 +32,8 @@ def test_params_fill_nested_sections() -> None:
     assert cfg.costmap.robot_radius_m == 0.3 and cfg.costmap.unknown is UnknownPolicy.ALLOW
     assert cfg.controller.delta_theta == 0.1 and cfg.controller.delta_xy == 0.03
     assert cfg.frontier == ExplorationConfig().frontier
+    # a nested section changes only the keys it names: the rest keep the parent's defaults
+    assert config_from_params({"costmap": {"unknown": "allow"}}).costmap.robot_radius_m == 0.25
 
 
 @pytest.mark.parametrize(
@@ -39,7 +48,13 @@ def test_params_fill_nested_sections() -> None:
         ({"smooth": "yes"}, r"smooth: must be true or false"),
         ({"max_blocked": 1.5}, r"max_blocked: must be an integer"),
         ({"local_s": 0}, r"local_s: must be > 0"),
-        ({"controller": {"delta_xy": -1}}, r"controller.params.controller: .*delta_xy"),
+        ({"controller": {"delta_xy": -1}}, r"controller.params.controller.delta_xy: must be > 0"),
+        (
+            {"controller": {"realign_rad": 0.1}},
+            r"controller.params.controller: controller realign_rad \(0.1\) must be at least",
+        ),
+        ({"explorer": {"stop_m": 2.0}}, r"controller.params.explorer: explorer stop_m"),
+        ({"costmap": {"band_cost": "x"}}, r"costmap.band_cost: must be a number, got 'x'"),
         ({"frontier": 3}, r"frontier: must be a mapping"),
     ],
 )
@@ -100,16 +115,13 @@ def test_stops_when_nothing_is_left() -> None:
 
 
 def test_factory_takes_scenario_params_and_the_robot_radius() -> None:
-    from types import SimpleNamespace
+    spec = RobotSpec("r", size=0.6)
 
-    spec = SimpleNamespace(radius=0.3)
-    ctx = SimpleNamespace(
-        spec=spec, params={"local_s": 2.0}, rng=np.random.default_rng(0), source=None
-    )
-    ctrl = Algorithm3.from_context(ctx)  # type: ignore[arg-type]
+    def context(params: dict[str, object]) -> ControllerContext:
+        return ControllerContext(spec, LidarConfig(), 0.1, params, np.random.default_rng(0))
+
+    ctrl = from_context(context({"local_s": 2.0}))
     assert ctrl.config.local_s == 2.0 and ctrl.config.explorer.radius == 0.3
-    bad = SimpleNamespace(
-        spec=spec, params={"locals": 2.0}, rng=np.random.default_rng(0), source=None
-    )
+    assert from_context(context({"explorer": {"radius": 0.2}})).config.explorer.radius == 0.2
     with pytest.raises(ScenarioError, match="did you mean 'local_s'"):
-        Algorithm3.from_context(bad)  # type: ignore[arg-type]
+        from_context(context({"locals": 2.0}))

@@ -10,9 +10,9 @@ import pytest
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import hints
+from collabslam.robot import LidarConfig
 from collabslam.sim import detect, sensors, world
 from collabslam.sim.detect import DetectorConfig
-from collabslam.sim.scenario import LidarConfig
 
 RES = 0.05
 LIDAR = LidarConfig(beams=500, fov_deg=180.0, max_range=5.6, range_std=0.0)

@@ -13,6 +13,7 @@ from collabslam.errors import LogFormatError, OutputExistsError, ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import log
+from collabslam.robot import Observation, SlamContext
 from collabslam.sim import detect, scenario
 from collabslam.sim import loop as sim
 
@@ -70,7 +71,7 @@ def test_offline_detection_needs_logged_scans(tmp_path: Path) -> None:
     path = tmp_path / "short" / "log.jsonl"
     lines = [ln for ln in path.read_text().splitlines(keepends=True) if '"type":"scan"' not in ln]
     path.write_text("".join(lines))
-    with pytest.raises(LogFormatError, match="--scans-every"):
+    with pytest.raises(LogFormatError, match="scans_every"):
         detect.detect_log(path, rng=np.random.default_rng(0))
 
 
@@ -78,7 +79,7 @@ class Interrupting:
     def __init__(self, at: float, error: type[BaseException]) -> None:
         self.at, self.error = at, error
 
-    def command(self, obs: sim.Observation) -> tuple[float, float]:
+    def command(self, obs: Observation) -> tuple[float, float]:
         if obs.t >= self.at:
             raise self.error("stop")
         return 0.2, 0.0
@@ -125,14 +126,14 @@ class FakeSlam:
 def test_slam_hook_gets_scans_and_its_maps_are_written(tmp_path: Path) -> None:
     made: list[FakeSlam] = []
 
-    def factory(ctx: sim.SlamContext) -> FakeSlam:
+    def factory(ctx: SlamContext) -> FakeSlam:
         made.append(FakeSlam())
         return made[-1]
 
     seen: list[Pose2D | None] = []
 
     class Watch:
-        def command(self, obs: sim.Observation) -> tuple[float, float]:
+        def command(self, obs: Observation) -> tuple[float, float]:
             seen.append(obs.slam_pose)
             return 0.1, 0.0
 
@@ -150,7 +151,10 @@ def test_slam_hook_gets_scans_and_its_maps_are_written(tmp_path: Path) -> None:
 
 
 def test_controller_by_import_path_and_unknown_names(tmp_path: Path) -> None:
-    s = make(controller={"type": "collabslam.sim.loop:WanderController.from_context"})
+    by_path = sim.run(make(controller={"type": "collabslam.nav.wander:from_context"}), tmp_path)
+    by_name = sim.run(make(controller={"type": "wander"}), tmp_path / "w")
+    assert by_path.robots == by_name.robots  # the same factory, the same run
+    s = make(controller={"type": "collabslam.nav.wander:nope"})
     with pytest.raises(ScenarioError, match="controller.type: cannot import"):
         sim.run(s, tmp_path / "x")
     with pytest.raises(ScenarioError, match="unknown controller 'nope'"):
@@ -184,7 +188,7 @@ def test_offline_detection_reproduces_the_online_one(tmp_path: Path) -> None:
     )
     assert {d.detector for d in narrow.detections} <= {"a"}
     assert len(narrow.detections) < len(offline.detections)
-    with pytest.raises(ScenarioError, match="--range"):
+    with pytest.raises(ScenarioError, match="max_range: must be in"):
         detect.detect_log(
             tmp_path / "run" / "log.jsonl", max_range=9.0, rng=np.random.default_rng(0)
         )

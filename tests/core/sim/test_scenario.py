@@ -10,6 +10,7 @@ import pytest
 
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
+from collabslam.robot import PIONEER_SIZE_M, LidarConfig, RobotSpec
 from collabslam.sim import scenario
 
 BASE = {"map": "m.yaml", "robots": [{"name": "a", "start": [1.0, 2.0, 0.5]}]}
@@ -24,9 +25,16 @@ def test_defaults_and_relative_map_path() -> None:
     assert s.map_path == Path("/w/m.yaml")
     assert s.dt == 0.1 and s.duration == 120.0 and s.ticks == 1200
     assert s.robots[0].start == Pose2D(1.0, 2.0, 0.5)
-    assert s.robots[0].size == scenario.PIONEER_SIZE_M
+    assert s.robots[0].size == PIONEER_SIZE_M
     assert (s.lidar.beams, s.lidar.fov_deg, s.lidar.max_range) == (500, 180.0, 5.6)
     assert s.controller.type == "wander" and not s.slam.enabled
+
+
+def test_file_defaults_are_the_dataclass_defaults() -> None:
+    # A scenario that sets nothing else is the Scenario built in code with its defaults.
+    robot = RobotSpec("a", start=Pose2D(1.0, 2.0, 0.5))
+    assert parse() == scenario.Scenario(Path("/w/m.yaml"), (robot,))
+    assert parse(robots=[{}, {}]).robots[1].name == "robot_1"
 
 
 @pytest.mark.parametrize(
@@ -44,12 +52,12 @@ def test_start_forms(start: object, expected: Pose2D | None) -> None:
 
 
 def test_half_circle_angles_reach_both_edges() -> None:
-    a = scenario.LidarConfig(beams=5, fov_deg=180).angles()
+    a = LidarConfig(beams=5, fov_deg=180).angles()
     assert np.allclose(a, [-math.pi / 2, -math.pi / 4, 0, math.pi / 4, math.pi / 2])
 
 
 def test_full_circle_angles_do_not_repeat_the_first_beam() -> None:
-    lid = scenario.LidarConfig(beams=360, fov_deg=360)
+    lid = LidarConfig(beams=360, fov_deg=360)
     a = lid.angles()
     assert a[0] == -math.pi and math.isclose(a[-1] + lid.angle_increment, math.pi)
     assert np.allclose(np.diff(a), 2 * math.pi / 360)

@@ -12,8 +12,9 @@ from hypothesis import strategies as st
 from collabslam.geometry import Pose2D, relative, wrap_angle
 from collabslam.grid import OccupancyGrid
 from collabslam.raycast import cast_rays_many
+from collabslam.robot import LidarConfig
 from collabslam.sim import sensors, world
-from collabslam.sim.scenario import LidarConfig, OdometryNoise
+from collabslam.sim.scenario import OdometryNoise
 
 RES = 0.05
 

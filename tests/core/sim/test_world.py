@@ -13,8 +13,9 @@ from hypothesis import strategies as st
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
+from collabslam.robot import RobotSpec
 from collabslam.sim import world
-from collabslam.sim.scenario import Floorplan, RobotSpec
+from collabslam.sim.scenario import Floorplan
 
 RES = 0.05
 

@@ -1,0 +1,215 @@
+"""The robot interface: what a robot is, what its controller sees and returns, what its SLAM
+takes, and what a controller or SLAM factory is given.
+
+This module is on the ground floor (it imports only :mod:`collabslam.geometry` and
+:mod:`collabslam.grid`), so the simulator (``sim/``), navigation (``nav/``) and SLAM
+(``slam/``) all build on it without importing each other: the loop in ``sim/`` calls
+controllers and SLAM through these protocols, and a controller in ``nav/`` never sees the
+simulator. Frames: poses in a robot's own frame (its start pose, or SLAM's first pose);
+ranges in metres, angles in radians CCW from the heading.
+
+>>> lidar = LidarConfig(beams=3, fov_deg=180.0)
+>>> [round(a, 4) for a in lidar.angles()]
+[-1.5708, 0.0, 1.5708]
+>>> RobotSpec("r0").radius
+0.225
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from collabslam.geometry import Pose2D
+from collabslam.grid import OccupancyGrid
+
+FloatArray = NDArray[np.float64]
+
+#: The paper's robot: a Pioneer 3-DX, 0.45 m square (Stage model), simulated as a disc of
+#: that diameter (detection and LIDAR treat robots as discs).
+PIONEER_SIZE_M = 0.45
+
+# Field metadata (gt/ge/le bounds, none_if, theta_optional, read) is the vocabulary of the
+# configuration reader, collabslam.io.config, which reads these records from scenarios.
+
+
+@dataclass(frozen=True, slots=True)
+class LidarConfig:
+    """A planar laser scanner, ROS ``sensor_msgs/LaserScan`` style.
+
+    Beams are spread evenly over ``fov_deg`` centred on the robot's heading; with a full
+    360-degree field of view the last beam stops one increment short of the first.
+    Beams that hit nothing within ``max_range`` report ``inf`` (REP 117).
+    """
+
+    beams: int = field(default=500, metadata={"ge": 1})
+    fov_deg: float = field(default=180.0, metadata={"gt": 0.0, "le": 360.0})
+    max_range: float = field(default=5.6, metadata={"gt": 0.0})  # metres
+    rate_hz: float = field(default=10.0, metadata={"gt": 0.0})  # scans per simulated second
+    range_std: float = field(default=0.01, metadata={"ge": 0.0})  # metres, Gaussian noise
+    mount_x: float = 0.0  # metres ahead of the robot centre
+
+    @property
+    def fov(self) -> float:
+        """Field of view in radians."""
+        return math.radians(self.fov_deg)
+
+    @property
+    def full_circle(self) -> bool:
+        return self.fov_deg >= 360.0 - 1e-9
+
+    @property
+    def angle_increment(self) -> float:
+        """Radians between consecutive beams."""
+        if self.beams == 1:
+            return 0.0
+        if self.full_circle:
+            return 2.0 * math.pi / self.beams
+        return self.fov / (self.beams - 1)
+
+    @property
+    def angle_min(self) -> float:
+        """Angle of the first beam, radians relative to the heading."""
+        return -math.pi if self.full_circle else -self.fov / 2.0
+
+    def angles(self) -> FloatArray:
+        """(beams,) beam angles in radians relative to the heading, increasing (CCW)."""
+        return self.angle_min + self.angle_increment * np.arange(self.beams, dtype=np.float64)
+
+    def to_json(self) -> dict[str, float | int]:
+        return {
+            "beams": self.beams,
+            "fov_deg": self.fov_deg,
+            "max_range": self.max_range,
+            "rate_hz": self.rate_hz,
+            "range_std": self.range_std,
+            "mount_x": self.mount_x,
+            "angle_min": self.angle_min,
+            "angle_increment": self.angle_increment,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class RobotSpec:
+    """One robot: identity, start and drive limits.
+
+    ``start`` None means a seeded random free start, drawn when the world is built (a
+    scenario writes ``start: random`` or leaves it out). ``detector`` (runs Algorithm 1 on
+    its scans) is set from the scenario's ``detectors`` list, not per robot.
+    """
+
+    name: str
+    team: str = "0"
+    start: Pose2D | None = field(
+        default=None, metadata={"none_if": "random", "theta_optional": True}
+    )
+    size: float = field(default=PIONEER_SIZE_M, metadata={"gt": 0.0})  # m, disc diameter
+    max_speed: float = field(default=0.5, metadata={"gt": 0.0})  # m/s, |v|
+    max_omega: float = field(default=1.5, metadata={"gt": 0.0})  # rad/s, |omega|
+    max_accel: float = field(default=1.0, metadata={"gt": 0.0})  # m/s^2
+    max_alpha: float = field(default=3.0, metadata={"gt": 0.0})  # rad/s^2
+    detector: bool = field(default=True, metadata={"read": False})
+
+    @property
+    def radius(self) -> float:
+        return self.size / 2.0
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "team": self.team,
+            "start": None if self.start is None else self.start.to_json(),
+            "size": self.size,
+            "max_speed": self.max_speed,
+            "max_omega": self.max_omega,
+            "max_accel": self.max_accel,
+            "max_alpha": self.max_alpha,
+            "detector": self.detector,
+        }
+
+
+class MapSource(Protocol):
+    """Anything that has a robot's current map (what a controller may read of its SLAM)."""
+
+    def grid(self) -> OccupancyGrid: ...
+
+
+class SlamLike(MapSource, Protocol):
+    """Per-robot SLAM (``collabslam.slam.mapper.Slam``): ``update`` takes the base's
+    odometry pose and the scan (laser frame, the laser ``lidar.mount_x`` ahead of the base)
+    and returns the base pose in the robot's own start frame; ``grid`` is the map so far."""
+
+    def update(
+        self, odom: Pose2D, ranges: FloatArray, angles: FloatArray, *, max_range: float
+    ) -> Pose2D: ...
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What one robot knows at time ``t``.
+
+    ranges : (B,) latest scan, metres (``inf`` = no return), taken at ``scan_t`` (-inf
+        before the first scan, with ranges all ``inf``). angles : (B,) radians from the
+        heading. odom : odometry pose in the robot's start frame. slam_pose / slam: the
+        SLAM estimate and map (``slam.grid()``) when SLAM runs.
+    v, omega : the velocity executed in the last tick (after limits).
+    """
+
+    t: float
+    robot: str
+    ranges: FloatArray
+    angles: FloatArray
+    scan_t: float
+    max_range: float
+    odom: Pose2D
+    slam_pose: Pose2D | None = None
+    slam: MapSource | None = None
+    v: float = 0.0
+    omega: float = 0.0
+
+    @property
+    def pose(self) -> Pose2D:
+        """Best own-frame pose estimate: SLAM if it runs, else odometry."""
+        return self.slam_pose if self.slam_pose is not None else self.odom
+
+
+class Controller(Protocol):
+    """Turns observations into commands: (v m/s, omega rad/s), limited by the world."""
+
+    def command(self, obs: Observation) -> tuple[float, float]: ...
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerContext:
+    """What a controller factory gets: the robot, its sensor, the time step, its own
+    parameters (the scenario's ``controller.params``; the factory reads them with
+    :func:`collabslam.io.config.read_config`, which rejects unknown keys) and its own
+    random generator. ``source`` is the scenario file, for messages."""
+
+    spec: RobotSpec
+    lidar: LidarConfig
+    dt: float
+    params: Mapping[str, Any]
+    rng: np.random.Generator
+    source: Path | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class SlamContext:
+    """What a SLAM factory gets (same conventions as :class:`ControllerContext`)."""
+
+    spec: RobotSpec
+    lidar: LidarConfig
+    params: Mapping[str, Any]
+    rng: np.random.Generator
+    source: Path | None = None
+
+
+ControllerFactory = Callable[[ControllerContext], Controller]
+SlamFactory = Callable[[SlamContext], SlamLike]
