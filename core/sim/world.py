@@ -339,7 +339,7 @@ class World:
                 .reshape(-1, 4, 2)
                 .tolist()
             )
-            shapes += [pymunk.Poly(static, [tuple(v) for v in box]) for box in corners]
+            shapes += [pymunk.Poly(static, [(v[0], v[1]) for v in box]) for box in corners]
         h, w = grid.shape
         ring = grid.cell_to_world(
             np.array(

@@ -13,6 +13,7 @@ from collabslam.grid import OccupancyGrid
 from collabslam.io import mapio
 from collabslam.nav import astar
 from collabslam.nav.costmap import CostmapConfig, body_fits, build
+from tests.helpers.images import read_image
 
 runner = CliRunner()
 
@@ -59,9 +60,7 @@ def test_plan_json_path_is_free_and_shortest(tmp_path: Path) -> None:
     cm = build(grid, CostmapConfig(inflation_radius_m=0.0))
     field = astar.distance_field(cm.cost, tuple(cells[0]))
     assert doc["length_m"] <= 1.1 * field[tuple(cells[-1])] * 0.05
-    import cv2
-
-    img = cv2.imread(str(tmp_path / "p.png"))
+    img = read_image(tmp_path / "p.png")
     assert img.shape == (60, 120, 3)
 
 

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -15,6 +16,7 @@ from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import mapio
 from tests.conftest import all_shared_maps, shared_map
+from tests.helpers.images import read_image
 
 YAML = (
     "image: {image}\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: {negate}\n"
@@ -47,7 +49,7 @@ def pgm_p2(img: np.ndarray, maxval: int = 255) -> bytes:
 # ------------------------------------------------------------------ reference interpretation
 def reference_trinary(path: Path, occ_t: float, free_t: float, negate: bool) -> np.ndarray:
     """map_server's trinary rule written out per pixel class from OpenCV's decode."""
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    img = read_image(str(path))
     maxval = 65535.0 if img.dtype == np.uint16 else 255.0
     img = img.astype(np.float64)
     if img.ndim == 3:
@@ -81,7 +83,7 @@ def test_every_shared_map_matches_map_server_rules(yaml_path: Path) -> None:
 def test_seed_meeting_counts_are_its_pixel_classes() -> None:
     path = shared_map("seed_meeting")
     grid = mapio.read(path)
-    img = cv2.imread(str(path.with_suffix(".pgm")), cv2.IMREAD_UNCHANGED)
+    img = read_image(str(path.with_suffix(".pgm")))
     # occ = 1 - v/255: occupied above 0.65 means v <= 89; free below 0.196 means v >= 206,
     # so gmapping's 205 "unknown" grey stays unknown.
     assert int(grid.occupied.sum()) == int((img <= 89).sum()) == 6020
@@ -93,7 +95,7 @@ def test_seed_meeting_counts_are_its_pixel_classes() -> None:
 def test_antialiased_rotated_png_uses_both_thresholds() -> None:
     path = shared_map("aws_warehouse_005_rotated")
     grid = mapio.read(path)
-    img = cv2.imread(str(path.with_suffix(".png")), cv2.IMREAD_UNCHANGED).astype(float)
+    img = read_image(str(path.with_suffix(".png"))).astype(float)
     occ = 1.0 - img.mean(axis=2) / 255.0
     assert len(np.unique(img)) > 100  # really anti-aliased
     assert int(grid.occupied.sum()) == int((occ > 0.65).sum())
@@ -136,7 +138,7 @@ def test_written_files_are_what_map_server_expects(tmp_path: Path) -> None:
     mapio.write(tmp_path / "out.yaml", OccupancyGrid(data, 0.1, Pose2D(1.0, 2.0, 0.0)))
     raw = (tmp_path / "out.pgm").read_bytes()
     assert raw.startswith(b"P5\n")
-    pix = cv2.imread(str(tmp_path / "out.pgm"), cv2.IMREAD_UNCHANGED)
+    pix = read_image(str(tmp_path / "out.pgm"))
     # image row 0 is the top = highest y = last nav row
     np.testing.assert_array_equal(pix, [[254, 254], [0, 254], [205, 254]])
     import yaml
@@ -187,7 +189,9 @@ def test_p2_and_p5_read_the_same(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("encode", [pgm_p5, pgm_p2])
-def test_sixteen_bit_pgm_scales_by_maxval(tmp_path: Path, encode) -> None:  # noqa: ANN001
+def test_sixteen_bit_pgm_scales_by_maxval(
+    tmp_path: Path, encode: Callable[[np.ndarray, int], bytes]
+) -> None:
     wide = SHADES.astype(np.uint32) * 257  # same shades at 16 bits
     a = mapio.read(write_map(tmp_path, "w.pgm", encode(wide, 65535)))
     b = mapio.read(write_map(tmp_path, "n.pgm", pgm_p5(SHADES)))

@@ -7,6 +7,7 @@ import pytest
 
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
+from collabslam.grid import OccupancyGrid
 from collabslam.nav.costmap import UnknownPolicy
 from collabslam.nav.exploration import (
     Algorithm3,
@@ -96,9 +97,7 @@ def test_stops_when_nothing_is_left() -> None:
     ctrl = Algorithm3(cfg, rng=np.random.default_rng(0))
 
     class Closed:
-        def grid(self):  # a fully known closed room: no frontier at all
-            from collabslam.grid import OccupancyGrid
-
+        def grid(self) -> OccupancyGrid:  # a fully known closed room: no frontier at all
             data = np.zeros((40, 40), np.int8)
             data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
             return OccupancyGrid(data, 0.05, Pose2D(-1.0, -1.0, 0.0))

@@ -8,6 +8,7 @@ import pytest
 from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D
 from collabslam.nav.explorer import ExplorerConfig, ExplorerMode, LocalExplorer, summarise
+from collabslam.robot import Observation
 from tests.helpers.nav import ANGLES, MAX_RANGE, Obs, longest_stay, rooms_world, run
 
 
@@ -22,7 +23,7 @@ def corridor_scan(half_width: float, wall_ahead: float | None = None) -> np.ndar
     return np.where(r <= MAX_RANGE, r, np.inf)
 
 
-def obs(t: float, ranges: np.ndarray, pose: Pose2D = Pose2D()) -> Obs:
+def obs(t: float, ranges: np.ndarray, pose: Pose2D = Pose2D()) -> Observation:
     return Obs(t, ranges, ANGLES, t, MAX_RANGE, pose)
 
 

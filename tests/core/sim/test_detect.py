@@ -169,7 +169,9 @@ def test_hints_document_format() -> None:
     found, _ = scene((5.0, 4.0))
     doc = hints.hints_json(found)
     assert doc["format"] == "collabslam-hints" and doc["version"] == 1
-    (item,) = doc["detections"]  # type: ignore[misc]
+    detections = doc["detections"]
+    assert isinstance(detections, list)
+    (item,) = detections
     assert set(item) == {
         "t",
         "detector",

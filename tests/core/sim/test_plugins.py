@@ -67,12 +67,13 @@ def test_slam_params_go_through_the_reader() -> None:
     cfg = slam_config({"laser_pose": [0.1, 0, 0], "resolution": 0.1, "theta_step": None})
     assert cfg.laser_pose == Pose2D(0.1, 0.0, 0.0) and cfg.resolution == 0.1
     assert slam_config({"laser_pose": {"x": 0.1, "y": 0.0, "theta": 0.1}}).laser_pose.theta == 0.1
-    for params, message in [
+    cases: list[tuple[dict[str, Any], str]] = [
         ({"resolutin": 0.1}, r"s\.yaml: slam\.params\.resolutin: unknown key \(did you mean"),
         ({"laser_pose": [0.1, 0]}, r"slam\.params\.laser_pose: must be \[x, y, theta\]"),
         ({"matching": "no"}, r"slam\.params\.matching: must be true or false"),
         ({"coarse_factor": 2.5}, r"slam\.params\.coarse_factor: must be an integer"),
         ({"l_free": 0.3}, r"slam\.params: SlamConfig\.l_free must be negative"),
-    ]:
+    ]
+    for params, message in cases:
         with pytest.raises(ScenarioError, match=message):
             slam_config(params)
