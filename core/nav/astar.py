@@ -3,7 +3,7 @@
 Reference: Hart, Nilsson & Raphael, "A Formal Basis for the Heuristic Determination of
 Minimum Cost Paths", IEEE Trans. SSC 4(2), 1968. The octile distance is the exact shortest
 8-connected distance on an empty grid, so it is admissible and consistent here. The
-heuristic adds a lower bound on the cost band around the goal (:func:`_goal_rings`: the
+heuristic adds a lower bound on the cost band around the goal (:func:`goal_ring_bounds`: the
 cheapest cell of each Chebyshev ring a path must cross), which stays admissible and
 consistent and, with the goal in a band, halves the cells expanded or better.
 
@@ -51,7 +51,7 @@ _STEPS = (
 #: Ties in f are broken toward larger g (deeper nodes) by inflating h by this relative
 #: amount; bounds suboptimality by the same factor and cuts expansions on open floors.
 TIE_BREAK = 1e-7
-#: Rings around the goal whose cost lifts the heuristic (:func:`_goal_rings`).
+#: Rings around the goal whose cost lifts the heuristic (:func:`goal_ring_bounds`).
 MAX_RINGS = 64
 
 
@@ -235,10 +235,15 @@ def _search(
     return expanded
 
 
-class _Workspace:
-    """Work arrays of :func:`_search` for one grid shape, kept between calls (per thread) so
-    a search neither allocates nor clears ~13 bytes per cell: the padded costmap (its inf
-    ring written once), g, parent and the generation stamps."""
+class SearchWorkspace:
+    """Work arrays of the search kernel for one grid shape, kept between calls (per thread,
+    :func:`workspace`) so a search neither allocates nor clears ~13 bytes per cell: the
+    padded costmap (its inf ring written once), g, parent and the generation stamps.
+
+    ``gen`` is the generation of the last search: a cell's ``g`` and ``parent`` belong to
+    the current search only when its stamp is ``gen`` (open) or ``gen + 1`` (closed); when
+    the stamps would overflow 32 bits they are cleared and counting starts again.
+    """
 
     def __init__(self, shape: tuple[int, int]) -> None:
         h, w = shape[0] + 2, shape[1] + 2
@@ -264,12 +269,28 @@ class _Workspace:
 _local = threading.local()
 
 
-def _workspace(shape: tuple[int, int]) -> _Workspace:
-    ws: _Workspace | None = getattr(_local, "ws", None)
+def workspace(shape: tuple[int, int]) -> SearchWorkspace:
+    """The calling thread's :class:`SearchWorkspace` for grids of ``shape`` (one is kept;
+    a search on another shape replaces it)."""
+    ws: SearchWorkspace | None = getattr(_local, "ws", None)
     if ws is None or ws.shape != shape:
-        ws = _Workspace(shape)
+        ws = SearchWorkspace(shape)
         _local.ws = ws
     return ws
+
+
+def goal_ring_bounds(cost: NDArray[np.float32], goal: tuple[int, int]) -> FloatArray:
+    """The heuristic's lower bounds on the extra cost of reaching ``goal`` (row, col) of the
+    cost grid, by Chebyshev ring (see the kernel's docstring): entry ``D`` bounds the cost
+    band a path from ``D`` rings away must cross; cells farther than the last entry use it.
+
+    >>> cost = np.zeros((5, 5), np.float32)
+    >>> cost[1:4, 1:4] = 2.0  # a band around the goal, free beyond it
+    >>> goal_ring_bounds(cost, (2, 2)).tolist()
+    [0.0, 2.0, 4.0]
+    """
+    padded = np.pad(np.asarray(cost, np.float32), 1, constant_values=np.inf)
+    return np.asarray(_goal_rings(padded, goal[0] + 1, goal[1] + 1), np.float64)
 
 
 def search(
@@ -292,7 +313,7 @@ def search(
     w = cost.shape[1] + 2
     s = (start[0] + 1) * w + start[1] + 1
     t = (goal[0] + 1) * w + goal[1] + 1
-    ws = _workspace((cost.shape[0], cost.shape[1]))
+    ws = workspace((cost.shape[0], cost.shape[1]))
     expanded = ws.run(cost, s, t, True)
     if ws.stamp[t] != ws.gen + 1:
         return np.zeros((0, 2), np.int64), math.inf, expanded
@@ -305,7 +326,7 @@ def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatAr
     Returns (H, W) float64 path cost in cell units from ``start`` (inf where unreachable).
     """
     h, w = cost.shape
-    ws = _workspace((h, w))
+    ws = workspace((h, w))
     ws.run(cost, (start[0] + 1) * (w + 2) + start[1] + 1, -1, False)
     reached = (ws.stamp == ws.gen + 1).reshape(h + 2, w + 2)[1:-1, 1:-1]
     return np.where(reached, ws.g.reshape(h + 2, w + 2)[1:-1, 1:-1], np.inf)

@@ -109,7 +109,7 @@ def test_reused_work_arrays_do_not_leak_between_searches() -> None:
     astar.search(b, free_cells(b)[0], free_cells(b)[-1])
     field_b = astar.distance_field(b, free_cells(b)[0])
     assert np.isinf(field_b[~np.isfinite(b)]).all()
-    ws = astar._workspace((30, 30))
+    ws = astar.workspace((30, 30))
     ws.gen = 2**32 - 3  # the next search wraps the stamps around
     for again in (astar.search(a, start, goal), astar.search(a, start, goal)):
         np.testing.assert_array_equal(again[0], first[0])
@@ -128,8 +128,7 @@ def test_goal_ring_bound_is_known_and_keeps_search_optimal() -> None:
     cost[ring == 3] = 0.7
     cost[18, 15] = 0.0
     cost[5, 5:25] = np.inf
-    padded = np.pad(cost, 1, constant_values=np.inf)
-    np.testing.assert_allclose(astar._goal_rings(padded, 16, 16), [0.0, 3.0, 5.0, 6.0])
+    np.testing.assert_allclose(astar.goal_ring_bounds(cost, (15, 15)), [0.0, 3.0, 5.0, 6.0])
     rng = np.random.default_rng(0)
     for start in rng.integers(0, 30, (20, 2)):
         s = (int(start[0]), int(start[1]))
