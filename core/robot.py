@@ -9,7 +9,7 @@ simulator. Frames: poses in a robot's own frame (its start pose, or SLAM's first
 ranges in metres, angles in radians CCW from the heading.
 
 >>> lidar = LidarConfig(beams=3, fov_deg=180.0)
->>> [round(a, 4) for a in lidar.angles()]
+>>> [round(float(a), 4) for a in lidar.angles()]
 [-1.5708, 0.0, 1.5708]
 >>> RobotSpec("r0").radius
 0.225

@@ -77,7 +77,7 @@ class LogWriter:
 
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "log.jsonl"
-    >>> with LogWriter(p, {"scenario": {}}) as log:
+    >>> with LogWriter(p, {"scenario": {}, "robots": [], "lidar": {}, "map": {}}) as log:
     ...     log.write_block([{"type": "tick", "t": 0.1, "step": 1, "robots": {}}])
     >>> [r["type"] for r in read_records(p)]
     ['header', 'tick']

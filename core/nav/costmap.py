@@ -157,10 +157,10 @@ def build(grid: OccupancyGrid, config: CostmapConfig | None = None) -> Costmap:
     --------
     >>> import numpy as np
     >>> g = OccupancyGrid(np.zeros((5, 9), np.int8), 0.1, Pose2D())
-    >>> g.data[:, 4] = 100
+    >>> g.data[:, 4] = 100  # a wall across the middle column
     >>> cm = build(g, CostmapConfig(robot_radius_m=0.1, inflation_radius_m=0.0))
-    >>> np.isfinite(cm.cost[2]).astype(int).tolist()
-    [0, 1, 0, 0, 0, 0, 0, 1, 0]
+    >>> np.isfinite(cm.cost[2]).astype(int).tolist()  # lethal: the wall, one cell beside it
+    [0, 1, 1, 0, 0, 0, 1, 1, 0]
     """
     cfg = config or CostmapConfig()
     blocked = blocking_cells(grid, cfg.unknown)

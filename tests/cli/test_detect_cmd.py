@@ -15,12 +15,15 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def run_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    # The default scenario with the simple 'wander' driver: its robots drive down the
-    # corridor towards each other, so they detect each other within 20 s.
+    # The default scenario with the simple 'wander' driver and without SLAM (detection
+    # needs neither): its robots drive down the corridor towards each other, so they detect
+    # each other within 20 s.
     folder = tmp_path_factory.mktemp("det")
     text = Path("scenarios/office_2robots.yaml").read_text()
-    text = text.replace("type: explore", "type: wander").replace(
-        "../maps/office.yaml", str(Path("maps/office.yaml").resolve())
+    text = (
+        text.replace("type: explore", "type: wander")
+        .replace("../maps/office.yaml", str(Path("maps/office.yaml").resolve()))
+        .replace("enabled: true", "enabled: false")
     )
     scenario = folder / "wander.yaml"
     scenario.write_text(text)

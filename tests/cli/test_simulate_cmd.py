@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from collabslam.cli.app import app
@@ -78,6 +79,7 @@ def test_missing_map_and_missing_out(tmp_path: Path) -> None:
     assert runner.invoke(app, ["simulate", SCENARIO]).exit_code == 2
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) -> None:
     import signal
     import subprocess

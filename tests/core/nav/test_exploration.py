@@ -71,6 +71,7 @@ def test_without_slam_it_explores_locally() -> None:
     assert v > 0 and ctrl.phase is Phase.LOCAL
 
 
+@pytest.mark.slow
 def test_explores_the_rooms_world_with_a_perfect_map() -> None:
     cfg = config_from_params({"local_s": 4.0})
     ctrl = Algorithm3(cfg, rng=np.random.default_rng(1))
