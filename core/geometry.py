@@ -2,8 +2,8 @@
 
 A :class:`Pose2D` ``(x, y, theta)`` is in metres and radians, ``theta`` counter-clockwise
 from +x. The same type is used for transforms between frames: ``T_ab`` maps a point expressed
-in frame B into frame A, ``p_A = R(theta) p_B + (x, y)`` (DESIGN.md's merge convention).
-Composition follows the usual subscript rule: ``T_ac = compose(T_ab, T_bc)``.
+in frame B into frame A, ``p_A = R(theta) p_B + (x, y)`` (the transform convention of
+docs/architecture.md). Composition follows the usual subscript rule: ``T_ac = compose(T_ab, T_bc)``.
 
 >>> import numpy as np
 >>> t = Pose2D(1.0, 0.0, np.pi / 2)
@@ -52,7 +52,7 @@ class Pose2D:
         return Pose2D(float(m[0, 2]), float(m[1, 2]), math.atan2(float(m[1, 0]), float(m[0, 0])))
 
     def to_json(self) -> dict[str, float]:
-        """``{"x", "y", "theta"}`` as in DESIGN.md's transform contract."""
+        """``{"x", "y", "theta"}``, the transform contract of docs/architecture.md."""
         return {"x": float(self.x), "y": float(self.y), "theta": float(self.theta)}
 
     @staticmethod

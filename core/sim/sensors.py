@@ -13,7 +13,7 @@ robot is seen at its true surface.
 
 Odometry: the model of :class:`collabslam.sim.scenario.OdometryNoise`; each robot integrates
 noisy measurements of its true motion increments, starting at the identity (every robot's
-odometry frame is its own start pose, DESIGN.md).
+odometry frame is its own start pose, docs/architecture.md).
 """
 
 from __future__ import annotations

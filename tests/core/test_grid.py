@@ -11,7 +11,7 @@ from collabslam.grid import OccupancyGrid, grid_stats
 
 
 def test_cell_centre_formula_with_nonzero_origin() -> None:
-    # DESIGN.md: centre of image pixel (r_img, c) of an H-row image is
+    # map_server's convention: centre of image pixel (r_img, c) of an H-row image is
     # x = ox + (c + 0.5) res, y = oy + (H - r_img - 0.5) res; in nav layout row = H-1-r_img.
     h, w, res = 7, 5, 0.2
     g = OccupancyGrid(np.zeros((h, w), np.int8), res, Pose2D(-3.0, 4.0, 0.0))
