@@ -24,7 +24,12 @@ def _point(text: str | None, name: str) -> tuple[float, float] | None:
     return (x, y)
 
 
-@guarded
+@guarded(
+    flags={
+        "costmap.robot_radius_m": "--robot-radius",
+        "costmap.inflation_radius_m": "--inflation-radius",
+    }
+)
 def plan(
     map_yaml: MapArg,
     start: PointOpt = None,

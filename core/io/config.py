@@ -298,14 +298,15 @@ def check_bounds(obj: Any, *, what: str) -> None:
     Raises
     ------
     CollabslamError
-        ``"<what> <field> must be > 0, got -1"``.
+        with key ``"<what>.<field>"``: ``"costmap.robot_radius_m: must be >= 0, got -1"``
+        (a command maps that key to the flag that set it).
     """
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
         if isinstance(value, bool) or not isinstance(value, int | float):
             continue
         if not math.isfinite(value):
-            raise CollabslamError(f"{what} {f.name} must be finite, got {value}")
+            raise CollabslamError(f"must be finite, got {value}", key=f"{what}.{f.name}")
         problem = bounds_problem(value, f.metadata)
         if problem is not None:
-            raise CollabslamError(f"{what} {f.name} {problem}")
+            raise CollabslamError(problem, key=f"{what}.{f.name}")

@@ -126,3 +126,8 @@ def test_plan_bad_input_one_line(tmp_path: Path) -> None:
         ],
     )
     assert missing.exit_code == 1 and not (tmp_path / "x.png").exists()
+    negative = runner.invoke(
+        app, ["plan", str(m), "--start", "0,0", "--goal", "1,1", "--robot-radius", "-0.1"]
+    )
+    assert negative.exit_code == 1
+    assert negative.stderr.strip() == "collabslam: error: --robot-radius: must be >= 0, got -0.1"

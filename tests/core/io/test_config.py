@@ -137,9 +137,10 @@ def test_key_paths_and_error_family() -> None:
 
 
 def test_check_bounds_guards_code_built_configs() -> None:
-    with pytest.raises(CollabslamError, match="inner gain must be > 0, got 0"):
+    with pytest.raises(CollabslamError, match=r"^inner\.gain: must be > 0, got 0$") as info:
         Inner(gain=0.0)
-    with pytest.raises(CollabslamError, match="inner gain must be finite"):
+    assert info.value.key == "inner.gain"
+    with pytest.raises(CollabslamError, match=r"inner\.gain: must be finite"):
         Inner(gain=float("nan"))
 
 
