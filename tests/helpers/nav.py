@@ -18,7 +18,7 @@ ANGLES = np.linspace(-math.pi / 2, math.pi / 2, 181)
 MAX_RANGE = 5.6
 
 
-def Obs(  # noqa: N802 - reads like the record it builds
+def Obs(
     t: float,
     ranges: np.ndarray,
     angles: np.ndarray,
