@@ -27,7 +27,7 @@ import math
 import statistics
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +35,11 @@ import numpy as np
 
 from collabslam.geometry import wrap_angle
 from collabslam.io import mapio
-from collabslam.merge import evaluation
+from collabslam.merge import evaluation, fusion
 from collabslam.merge import features as merge_features
-from collabslam.merge import pair as merge
+from collabslam.merge.methods import MergeMethod
+from collabslam.merge.pair import merge_pair
+from collabslam.merge.types import PairResult, SearchConfig, Thresholds
 
 WORLDS = (
     "seed_meeting",
@@ -72,7 +74,24 @@ class Outcome:
     hypotheses: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _evidence(r: merge.PairResult) -> dict[str, Any]:
+def merge_code_sha1() -> str:
+    """sha1 (10 digits) of the merge package's source files, in name order."""
+    h = hashlib.sha1()
+    for path in sorted(Path(evaluation.__file__).parent.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:10]
+
+
+def search_config(options: dict[str, float]) -> SearchConfig:
+    """The default SearchConfig with ``options`` (SearchConfig field names) changed."""
+    known = {f.name for f in fields(SearchConfig)}
+    bad = sorted(set(options) - known)
+    if bad:
+        raise SystemExit(f"--hough-option: not SearchConfig fields: {', '.join(bad)}")
+    return replace(SearchConfig(), **options)  # type: ignore[arg-type]
+
+
+def _evidence(r: PairResult) -> dict[str, Any]:
     return {
         "acceptance": r.acceptance,
         "overlap_cells": r.overlap,
@@ -88,7 +107,7 @@ def run_case(
     case: evaluation.MergeCase, method: str, options: dict[str, float] | None = None
 ) -> Outcome:
     if method == "hough":
-        r = merge.merge_pair(case.a, case.b, **(options or {}))
+        r = merge_pair(case.a, case.b, search=search_config(options or {}))
     else:
         r = merge_features.merge_pair_features(case.a, case.b)
     err = evaluation.rms_error(case.b, r.transform, case.transform)
@@ -253,24 +272,20 @@ def tables(outs: list[Outcome], *, markdown: bool = False) -> tuple[str, bool]:
 def plot(outs: list[Outcome], path: Path) -> None:
     """Right/wrong histograms of the Hough result's evidence (matplotlib, Agg), zoomed on
     where the two overlap (values outside a panel's range are counted in its end bins), with
-    merge.py's default thresholds drawn as dashed lines."""
+    the default thresholds drawn as dashed lines."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     sel = [x for x in outs if x.method == "hough"]
+    th = Thresholds()
     feats = [
-        ("acceptance", "omega (eq. 1)", (0.95, 1.0), merge.DEFAULT_MIN_ACCEPTANCE),
-        ("wall_agreement", "wall agreement", (0.8, 1.0), merge.DEFAULT_MIN_WALL_AGREEMENT),
-        ("contradiction", "contradiction", (0.0, 0.15), merge.DEFAULT_MAX_CONTRADICTION),
-        ("margin", "margin over runner-up", (0.0, 1.0), merge.DEFAULT_MIN_MARGIN),
-        (
-            "overlap_cells",
-            "overlap (log10 cells)",
-            (2.0, 5.5),
-            math.log10(merge.DEFAULT_MIN_OVERLAP),
-        ),
+        ("acceptance", "omega (eq. 1)", (0.95, 1.0), th.min_acceptance),
+        ("wall_agreement", "wall agreement", (0.8, 1.0), th.min_wall_agreement),
+        ("contradiction", "contradiction", (0.0, 0.15), th.max_contradiction),
+        ("margin", "margin over runner-up", (0.0, 1.0), th.min_margin),
+        ("overlap_cells", "overlap (log10 cells)", (2.0, 5.5), math.log10(th.min_overlap)),
     ]
     fig, axes = plt.subplots(1, len(feats), figsize=(3.6 * len(feats), 3.2))
     for ax, (key, label, (lo, hi), thr) in zip(axes, feats, strict=True):
@@ -295,7 +310,7 @@ def plot(outs: list[Outcome], path: Path) -> None:
     axes[0].legend(fontsize=8)
     fig.suptitle(
         "Hough merge, evidence of the chosen transform: right (RMS <= 3 cells) vs "
-        "wrong; dashed: merge.py default threshold",
+        "wrong; dashed: default threshold",
         fontsize=10,
     )
     fig.tight_layout()
@@ -364,7 +379,7 @@ def run_groups(
     options: dict[str, float],
 ) -> int:
     """n-map mode: per world, overlap and case, ``args.robots`` maps merged with
-    ``merge.merge_maps``; a map is right when its T_0k is within 3 cells (RMS of its walls)."""
+    ``fusion.merge_maps``; a map is right when its T_0k is within 3 cells (RMS of its walls)."""
     rows: dict[tuple[str, float], list[tuple[int, int, int, bool, float]]] = {}
     for name in worlds:
         world = mapio.read(args.maps / f"{name}.yaml")
@@ -375,8 +390,8 @@ def run_groups(
                     world, robots=args.robots, overlap=o, rng=rng, name=name, noise=noise
                 )
                 for m in methods:
-                    kw: dict[str, Any] = dict(options) if m == "hough" else {}
-                    r = merge.merge_maps(list(g.maps), method=merge.MergeMethod(m), **kw)
+                    search = search_config(options if m == "hough" else {})
+                    r = fusion.merge_maps(list(g.maps), method=MergeMethod(m), search=search)
                     joined = right = wrong = 0
                     for k in range(1, args.robots):
                         t = r.transforms[k]
@@ -393,8 +408,7 @@ def run_groups(
     k = args.robots - 1
     print(
         f"{args.robots} robots per case, {cases} cases per world and overlap; "
-        f"mapper noise {args.noise}; merge.py sha1 "
-        f"{hashlib.sha1(Path(merge.__file__).read_bytes()).hexdigest()[:10]}"
+        f"mapper noise {args.noise}; merge code sha1 {merge_code_sha1()}"
     )
     print(
         f"{'method':9} {'overlap':>7} {'groups':>6} {'all right':>9} {'maps joined':>11} "
@@ -437,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
         "--robots",
         type=int,
         default=2,
-        help="robots per case; > 2 evaluates merge.merge_maps on n maps",
+        help="robots per case; > 2 evaluates fusion.merge_maps on n maps",
     )
     ap.add_argument("--markdown", action="store_true", help="print the tables as Markdown")
     ap.add_argument(
@@ -451,7 +465,7 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="keyword for merge.merge_pair, e.g. hypotheses=20 (repeatable)",
+        help="a SearchConfig field for the Hough merge, e.g. hypotheses=20 (repeatable)",
     )
     ap.add_argument(
         "--pair-figure",
@@ -482,11 +496,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         worlds, cases = worlds[:2], 1
     if args.from_dump:
-        outs = [_outcome(c) for c in json.loads(args.from_dump.read_text())["cases"]]
-        text, ok = tables(outs, markdown=args.markdown)
+        dumped = [_outcome(c) for c in json.loads(args.from_dump.read_text())["cases"]]
+        text, ok = tables(dumped, markdown=args.markdown)
         print(text)
         if not args.no_figure:
-            plot(outs, args.figure)
+            plot(dumped, args.figure)
             print(f"figure: {args.figure}")
         return 0
     if not args.maps.is_dir():
@@ -524,9 +538,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"{m} {sum(x.success for x in done if x.method == m)}/{cases}" for m in methods
             )
             print(f"{name:24} overlap {o:.0%}: {line}", file=sys.stderr, flush=True)
-    digest = hashlib.sha1(Path(merge.__file__).read_bytes()).hexdigest()[:10]
+    digest = merge_code_sha1()
     print(
-        f"mapper noise: {xy} m, {th} deg per scan (std); merge.py sha1 {digest}; "
+        f"mapper noise: {xy} m, {th} deg per scan (std); merge code sha1 {digest}; "
         f"merge_pair options {hough_options or 'default'}; "
         f"B resolution {args.resolution_b or 'as the world'}"
     )

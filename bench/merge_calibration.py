@@ -4,7 +4,7 @@ Reads per-case dumps of ``bench/merge_accuracy.py --dump`` (clean and noisy sets
 optionally, simulator runs (``collabslam simulate ... -o DIR``: every pair of the robots'
 SLAM maps is merged with the run's hints, truth ``T_ij = relative(start_i, start_j)`` from
 the log header), and prints, per set, how many best answers are right and how many are
-confident-and-right / confident-but-wrong under the current ``merge.Thresholds``. Draws
+confident-and-right / confident-but-wrong under the current ``Thresholds``. Draws
 the right/wrong distributions of each piece of evidence with its thresholds.
 
     nice python bench/merge_calibration.py runs/clean.json runs/noisy.json \
@@ -27,7 +27,11 @@ import numpy as np
 from collabslam.geometry import Pose2D, relative
 from collabslam.io import hints as hintsio
 from collabslam.io import mapio
-from collabslam.merge import pair as merge
+from collabslam.merge.decision import confidence_reasons
+from collabslam.merge.evaluation import rms_error
+from collabslam.merge.evidence import quality
+from collabslam.merge.pair import merge_pair
+from collabslam.merge.types import Hypothesis, Thresholds
 
 #: Success radius of the evaluation (RMS displacement of B's occupied cells, in B's cells).
 SUCCESS_CELLS = 3.0
@@ -39,13 +43,13 @@ class Row:
 
     name: str
     right: bool
-    hyp: merge.Hypothesis
+    hyp: Hypothesis
     margin: float
     quality_margin: float
 
 
-def _hypothesis(h: dict[str, Any]) -> merge.Hypothesis:
-    return merge.Hypothesis(
+def _hypothesis(h: dict[str, Any]) -> Hypothesis:
+    return Hypothesis(
         transform=Pose2D(h["x"], h["y"], h["theta"]),
         acceptance=h["acceptance"],
         score=h["score"],
@@ -71,16 +75,16 @@ def from_dump(path: Path) -> list[Row]:
             qm = c["quality_margin"]
         else:
             rivals = [
-                merge.sweep_quality(_hypothesis(h))
+                quality(_hypothesis(h))
                 for h in hs[1:]
-                if h["overlap"] >= merge.DEFAULT_MIN_OVERLAP
-                and h.get("overlap_fraction", 1.0) >= merge.DEFAULT_MIN_OVERLAP_FRACTION
+                if h["overlap"] >= Thresholds().min_overlap
+                and h.get("overlap_fraction", 1.0) >= Thresholds().min_overlap_fraction
                 and (
                     abs(math.remainder(h["theta"] - best["theta"], 2 * math.pi)) > math.radians(2)
                     or math.hypot(h["x"] - best["x"], h["y"] - best["y"]) > 0.4
                 )
             ]
-            qm = merge.sweep_quality(_hypothesis(best)) - max(rivals, default=0.0)
+            qm = quality(_hypothesis(best)) - max(rivals, default=0.0)
         name = f"{c['world']} {round(100 * c['target_overlap'])}%"
         rows.append(Row(name, bool(c["success"]), _hypothesis(best), c["margin"], qm))
     return rows
@@ -98,18 +102,18 @@ def from_simulation(run: Path) -> list[Row]:
     rows = []
     for i, j in itertools.combinations(names, 2):
         ph = hintsio.pair_hints(detections, i, j)
-        r = merge.merge_pair(grids[i], grids[j], hints=ph.transforms, anchors=ph.anchors)
-        err = merge.rms_displacement(grids[j], r.transform, relative(starts[i], starts[j]))
-        right = err / grids[j].resolution <= SUCCESS_CELLS
+        r = merge_pair(grids[i], grids[j], hints=ph.transforms, anchors=ph.anchors)
+        err = rms_error(grids[j], r.transform, relative(starts[i], starts[j]))
+        right = err <= SUCCESS_CELLS
         rows.append(Row(f"{run.name} {i}-{j}", right, r.hypotheses[0], r.margin, r.quality_margin))
     return rows
 
 
-def confident(row: Row, thr: merge.Thresholds) -> bool:
-    return not thr.reasons(row.hyp, row.margin, row.quality_margin)
+def confident(row: Row, thr: Thresholds) -> bool:
+    return not confidence_reasons(row.hyp, row.margin, row.quality_margin, thr)
 
 
-def summary(sets: dict[str, list[Row]], thr: merge.Thresholds) -> None:
+def summary(sets: dict[str, list[Row]], thr: Thresholds) -> None:
     print(f"{'set':>14} {'n':>4} {'right':>6} {'conf-right':>10} {'conf-wrong':>10} {'c-b-w %':>8}")
     total_n = total_w = 0
     for name, rows in sets.items():
@@ -130,7 +134,7 @@ def summary(sets: dict[str, list[Row]], thr: merge.Thresholds) -> None:
     print(f"{'all':>14} {total_n:>4} confident-but-wrong {100 * total_w / max(1, total_n):.2f} %")
 
 
-def figure(sets: dict[str, list[Row]], thr: merge.Thresholds, path: Path) -> None:
+def figure(sets: dict[str, list[Row]], thr: Thresholds, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -208,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     if not sets:
         print("nothing to read: give dumps and/or --sim runs")
         return 1
-    thr = merge.Thresholds()
+    thr = Thresholds()
     summary(sets, thr)
     if args.figure is not None:
         figure(sets, thr, args.figure)

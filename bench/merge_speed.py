@@ -38,7 +38,10 @@ import numpy as np  # noqa: E402
 from collabslam.geometry import Pose2D  # noqa: E402
 from collabslam.grid import OccupancyGrid  # noqa: E402
 from collabslam.io import mapio  # noqa: E402
-from collabslam.merge import pair as merge  # noqa: E402
+from collabslam.merge.evaluation import rms_error  # noqa: E402
+from collabslam.merge.pair import merge_pair  # noqa: E402
+from collabslam.merge.prepare import classes, resample_classes  # noqa: E402
+from collabslam.merge.types import SearchConfig  # noqa: E402
 
 cv2.setNumThreads(1)
 ROTATION_DEG = 37.0
@@ -48,7 +51,7 @@ def make_pair(world: OccupancyGrid, size: int) -> tuple[OccupancyGrid, Occupancy
     """Two ``size`` x ``size`` maps of ``world`` resampled; returns (a, b, true T_ab)."""
     longest = max(world.shape)
     res = world.resolution * longest / (1.3 * size)
-    cls = merge.resample_classes(merge.classes(world), world.resolution / res)
+    cls = resample_classes(classes(world), world.resolution / res)
     values = np.array([-1, 0, 100], np.int8)[cls]
     h, w = values.shape
     a = np.full((size, size), -1, np.int8)
@@ -97,17 +100,17 @@ def main(argv: list[str] | None = None) -> int:
     for size in (int(s) for s in args.sizes.split(",")):
         a, b, true = make_pair(world, size)
         walls = int(np.count_nonzero(b.occupied))
-        merge.merge_pair(a, b)  # warm-up (numba cache, page faults)
+        merge_pair(a, b)  # warm-up (numba cache, page faults)
         for eps in (float(e) for e in args.epsilons.split(",")):
             for n in (int(k) for k in args.hypotheses.split(",")):
                 times, cpu, r = [], [], None
                 for _ in range(args.repeats):
                     c0 = time.process_time()
-                    r = merge.merge_pair(a, b, hypotheses=n, epsilon_deg=eps)
+                    r = merge_pair(a, b, search=SearchConfig(hypotheses=n, epsilon_deg=eps))
                     cpu.append(time.process_time() - c0)
                     times.append(r.time_s)
                 assert r is not None
-                err = merge.rms_displacement(b, r.transform, true) / a.resolution
+                err = rms_error(b, r.transform, true)
                 print(
                     f"{size:>4}x{size:<4} {walls:>7} {n:>3} {eps:>4g} "
                     f"{statistics.median(times):>9.3f} {min(times):>7.3f} "

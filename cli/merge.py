@@ -1,13 +1,15 @@
 """``collabslam merge A.yaml B.yaml [C.yaml ...]``: find the transforms between maps, fuse them.
 
-Defaults repeat core's (``collabslam.merge.pair.DEFAULT_*``) so ``--help`` needs no numpy; a test
-keeps them equal.
+Defaults repeat core's (``collabslam.merge.types.SearchConfig`` / ``Thresholds``) so ``--help``
+needs no numpy; a test keeps them equal. The ``--method`` choices come from core's
+:class:`~collabslam.merge.methods.MergeMethod`.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -20,6 +22,10 @@ from collabslam.cli.options import (
     emit_json,
     guarded,
 )
+from collabslam.merge.methods import MergeMethod
+
+if TYPE_CHECKING:
+    from collabslam.merge.types import MergeResult
 
 MapsArg = Annotated[
     list[Path], typer.Argument(help="Two or more map YAML files.", show_default=False)
@@ -48,7 +54,9 @@ def merge(
             help="Robot names of the maps, a,b,... (default: file stems).", show_default=False
         ),
     ] = None,
-    method: Annotated[str, typer.Option(help="hough or features (OpenCV baseline).")] = "hough",
+    method: Annotated[
+        MergeMethod, typer.Option(help="Search method (features: the OpenCV ORB baseline).")
+    ] = MergeMethod.HOUGH,
     overlay: Annotated[
         Path | None,
         typer.Option(help="Write a PNG of the maps in two colours.", show_default=False),
@@ -62,44 +70,92 @@ def merge(
         raise typer.BadParameter("give at least two maps", param_hint="MAPS")
     from collabslam.io import hints as hintsio
     from collabslam.io import mapio
-    from collabslam.merge import pair as merging
+    from collabslam.merge import fusion
+    from collabslam.merge.types import SearchConfig, Thresholds
 
-    try:
-        how = merging.MergeMethod(method)
-    except ValueError:
-        choices = ", ".join(m.value for m in merging.MergeMethod)
-        raise typer.BadParameter(f"choose one of {choices}", param_hint="--method") from None
     robot_names = names.split(",") if names else _stems(maps)
     if len(robot_names) != len(maps):
         raise typer.BadParameter(
             f"{len(robot_names)} names for {len(maps)} maps", param_hint="--names"
         )
     grids = [mapio.read(p) for p in maps]
-    result = merging.merge_maps(
+    result = fusion.merge_maps(
         grids,
         names=robot_names,
         labels=[str(p) for p in maps],
         hints=hintsio.read_hints(hints) if hints else (),
-        hypotheses=hypotheses,
-        epsilon_deg=epsilon,
-        theta_res_deg=theta_res,
-        min_acceptance=min_acceptance,
-        min_overlap=min_overlap,
-        method=how,
+        method=method,
+        search=SearchConfig(hypotheses=hypotheses, epsilon_deg=epsilon, theta_res_deg=theta_res),
+        thresholds=Thresholds(min_acceptance=min_acceptance, min_overlap=min_overlap),
     )
     for w in result.warnings:
         typer.echo(f"collabslam: warning: {w}", err=True)
     if result.grid is not None and out is not None:
         mapio.write(out, result.grid, overwrite=overwrite)
     if overlay is not None:
-        png = merging.overlay_png(grids, result.best_guess())
+        png = fusion.overlay_png(grids, result.best_guess())
         mapio.write_bytes_atomic(overlay, png, overwrite=overwrite)
     if as_json:
         emit_json(result.to_json())
     else:
-        console().print(merging.summary_table(result))
+        console().print(summary_table(result))
     if not result.confident:
         raise typer.Exit(EXIT_NOT_FOUND)
+
+
+def summary_table(result: MergeResult) -> Any:
+    """A rich renderable: one row per map (transform into the first map's frame), one per
+    pair (evidence, why not confident), and the first pair's hypotheses."""
+    from rich.console import Group
+    from rich.table import Table
+
+    table = Table(title="merge: " + ("confident" if result.confident else "NOT confident"))
+    for col in ("map", "x (m)", "y (m)", "theta (deg)", "via"):
+        table.add_column(col)
+    for k, (name, t) in enumerate(zip(result.names, result.transforms, strict=True)):
+        via = (
+            next(
+                (f"{result.names[i]}-{result.names[j]}" for i, j in result.tree if k in (i, j)), "-"
+            )
+            if k
+            else "reference"
+        )
+        if t is None:
+            table.add_row(name, "-", "-", "-", "not joined")
+        else:
+            table.add_row(name, f"{t.x:.3f}", f"{t.y:.3f}", f"{math.degrees(t.theta):.2f}", via)
+    pairs = Table(title="pairs (best hypothesis)")
+    for col in ("pair", "omega", "overlap", "walls", "contra", "margin", "confident", "why not"):
+        pairs.add_column(col)
+    for e in result.pairs:
+        r = e.result
+        pairs.add_row(
+            f"{result.names[e.i]}-{result.names[e.j]}",
+            f"{r.acceptance:.3f}",
+            str(r.overlap),
+            f"{r.wall_agreement:.2f}",
+            f"{r.contradiction:.2f}",
+            f"{r.margin:.2f}",
+            "yes" if r.confident else "no",
+            "; ".join(r.reasons),
+        )
+    hyps = Table(title=f"hypotheses {result.names[0]}-{result.names[1]} (best first)")
+    for col in ("#", "x (m)", "y (m)", "theta (deg)", "omega", "score", "overlap", "source"):
+        hyps.add_column(col)
+    first = result.edge(0, 1)
+    for n, h in enumerate(first.hypotheses[:10] if first else ()):
+        t = h.transform
+        hyps.add_row(
+            str(n),
+            f"{t.x:.3f}",
+            f"{t.y:.3f}",
+            f"{math.degrees(t.theta):.2f}",
+            f"{h.acceptance:.3f}",
+            f"{h.score:.3f}",
+            str(h.overlap),
+            h.source.value,
+        )
+    return Group(table, pairs, hyps)
 
 
 def _stems(maps: list[Path]) -> list[str]:

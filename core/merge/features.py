@@ -19,9 +19,9 @@ acceptance-index threshold to tune.
 
 The fitted similarity is projected to a rigid transform (its rotation angle; the
 least-squares translation of the inliers under that rotation) and converted from pixels to
-the maps' world frames, so the result is a :class:`collabslam.merge.pair.PairResult` like the
+the maps' world frames, so the result is a :class:`collabslam.merge.types.PairResult` like the
 Hough method's, with the acceptance index omega (Carpin 2008, eq. 1) and the other evidence
-of the found transform (:func:`collabslam.merge.pair.evaluate_transform`) reported for
+of the found transform (:func:`collabslam.merge.evidence.evaluate_transform`) reported for
 comparison; ``PairResult.score`` is the feature confidence and ``time_s`` covers the feature
 pipeline only (the evidence is not part of map_merge's method).
 """
@@ -40,7 +40,9 @@ from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
-from collabslam.merge.pair import HypothesisSource, MergeMethod, PairResult, evaluate_transform
+from collabslam.merge.evidence import evaluate_transform
+from collabslam.merge.methods import MergeMethod
+from collabslam.merge.types import HypothesisSource, PairResult
 
 FloatArray = NDArray[np.float64]
 #: Binary (ORB, uint8) or float (SIFT) descriptors, one row per keypoint.
@@ -210,8 +212,6 @@ def merge_pair_features(
     *,
     feature: FeatureType = FeatureType.ORB,
     min_confidence: float = DEFAULT_CONFIDENCE,
-    min_acceptance: float | None = None,
-    min_overlap: int | None = None,
     rng: np.random.Generator | None = None,
 ) -> PairResult:
     """Merge two maps by feature matching, deciding ``confident`` as map_merge does.
@@ -222,16 +222,12 @@ def merge_pair_features(
     feature : detector (:class:`FeatureType`).
     min_confidence : map_merge's ``estimation_confidence``: confident when
         inliers / (8 + 0.3 matches) exceeds it.
-    min_acceptance, min_overlap : accepted so :func:`collabslam.merge.pair.merge_pair` can pass
-        its options through, and deliberately NOT used: the baseline is map_merge's rule,
-        without acceptance-index tuning (its omega and overlap are still reported).
     rng : seeds RANSAC (default seed 0).
 
     Returns
     -------
     PairResult with one hypothesis (source ``features``); ``margin`` is 1 (no runner-up).
     """
-    del min_acceptance, min_overlap
     start = time.perf_counter()
     est = estimate_features(a, b, feature=feature, rng=rng)
     elapsed = time.perf_counter() - start

@@ -1,6 +1,6 @@
 """Final least-squares fit of a merge: sub-cell, sub-degree alignment of two maps' walls.
 
-The search in :mod:`collabslam.merge.pair` finds the right basin with a truncated, quantised
+The search (:mod:`collabslam.merge.search`) finds the right basin with a truncated, quantised
 score (nearest-cell lookups, quarter-cell and 0.1-degree steps). At low overlap that is not
 precise enough: a 1-degree error over a 30 %-overlap pair moves B's far walls by 3-5
 cells. This module finishes the best hypothesis the way ICP against a distance field does
@@ -16,8 +16,9 @@ point is an inlier while its distance is below a radius that shrinks stage by st
 must not pull the fit towards some other wall).
 
 Frames: everything in cells of the working resolution, points as (x, y) = (col + 0.5,
-row + 0.5) as in :class:`collabslam.merge.pair.Prepared`; the transform is in the centre form
-``p_a = R(theta) (p_b - centre) + t`` used by the merge search.
+row + 0.5) as in :class:`collabslam.merge.prepare.Prepared`; the transform is in the centre
+form ``p_a = R(theta) (p_b - centre) + t`` used by the merge search
+(:mod:`collabslam.merge.frames`).
 """
 
 from __future__ import annotations
@@ -29,8 +30,12 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
-U8 = NDArray[np.uint8]
+from collabslam.geometry import Pose2D
+from collabslam.merge.frames import cell_transform, cells_to_world, centre_form
+from collabslam.merge.prepare import Prepared
+from collabslam.merge.types import F32, U8, FloatArray
+
+BoolArray = NDArray[np.bool_]
 
 #: Inlier radius per stage (cells): wide first to pull in, then tight to be precise.
 FIT_RADII = (3.0, 2.0, 1.5, 1.0)
@@ -58,13 +63,13 @@ class FitSide:
     """One map as the fit sees it: its distance field and class image (for the "known"
     test of the other map's points landing on it) and its wall points."""
 
-    dt: NDArray[np.float32]  # (H, W) distance to the nearest wall, cells
+    dt: F32  # (H, W) distance to the nearest wall, cells
     cls: U8  # (H, W) 0 unknown, 1 free, 2 occupied
     xs: FloatArray  # (K,) wall points x (cells)
     ys: FloatArray  # (K,) wall points y (cells)
 
     @staticmethod
-    def of(dt: NDArray[np.float32], cls: U8, walls: FloatArray, limit: int = FIT_POINTS) -> FitSide:
+    def of(dt: F32, cls: U8, walls: FloatArray, limit: int = FIT_POINTS) -> FitSide:
         step = max(1, math.ceil(walls.shape[0] / limit))
         pts = walls[::step]
         return FitSide(
@@ -88,7 +93,7 @@ class FitResult:
 
 
 @numba.njit(cache=True)
-def _sample(dt: NDArray[np.float32], x: float, y: float) -> tuple[float, float, float, bool]:
+def _sample(dt: F32, x: float, y: float) -> tuple[float, float, float, bool]:
     """Bilinear distance at (x, y) (cell centres at +0.5) and the interpolant's gradient."""
     h, w = dt.shape
     u = x - 0.5
@@ -113,7 +118,7 @@ def _sample(dt: NDArray[np.float32], x: float, y: float) -> tuple[float, float, 
 
 @numba.njit(cache=True)
 def _normal_equations(
-    dt: NDArray[np.float32],
+    dt: F32,
     cls: U8,
     xs: FloatArray,
     ys: FloatArray,
@@ -169,6 +174,30 @@ def _normal_equations(
     return hh, g, n, sse
 
 
+def normal_equations(
+    side: FitSide, theta: float, t: FloatArray, centre: FloatArray, radius: float, inverse: bool
+) -> tuple[FloatArray, FloatArray, int, float]:
+    """J^T J (3x3), J^T r (3), inlier count and sum of squared residuals of the points
+    ``side.xs, side.ys`` sampled in the field ``side.dt, side.cls`` (the other map's) at
+    the centre-form pose (theta, t): forward (``inverse`` False) B's points in A's field,
+    ``q = R (p - c) + t``; inverse A's points in B's field, ``q = R^T (p - t) + c``.
+    (Compiled.)"""
+    hh, g, n, sse = _normal_equations(
+        side.dt,
+        side.cls,
+        side.xs,
+        side.ys,
+        float(theta),
+        float(t[0]),
+        float(t[1]),
+        float(centre[0]),
+        float(centre[1]),
+        float(radius),
+        inverse,
+    )
+    return np.asarray(hh), np.asarray(g), int(n), float(sse)
+
+
 def normal_equations_reference(
     side: FitSide, theta: float, t: FloatArray, centre: FloatArray, radius: float, inverse: bool
 ) -> tuple[FloatArray, FloatArray, int, float]:
@@ -186,7 +215,7 @@ def normal_equations_reference(
     known = np.zeros(qx.shape, bool)
     known[inside] = side.cls[qy[inside].astype(int), qx[inside].astype(int)] != 0
 
-    def bil(x: FloatArray, y: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    def bil(x: FloatArray, y: FloatArray) -> tuple[FloatArray, BoolArray]:
         u, v = x - 0.5, y - 0.5
         ok = (u >= 0) & (v >= 0) & (np.floor(u) < w - 1) & (np.floor(v) < h - 1)
         c0 = np.clip(np.floor(u).astype(int), 0, w - 2)
@@ -198,7 +227,7 @@ def normal_equations_reference(
         )
         return val, ok
 
-    def residual(p: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    def residual(p: FloatArray) -> tuple[FloatArray, BoolArray]:
         c, s = math.cos(p[0]), math.sin(p[0])
         if inverse:
             bx, by = side.xs - p[1], side.ys - p[2]
@@ -273,3 +302,17 @@ def fit(
     if moved > MAX_MOVE_CELLS or turned > MAX_TURN_DEG:
         return FitResult(float(theta), np.array(t, dtype=np.float64), n, 0.0, False)
     return FitResult(th, tt, n, math.sqrt(sse / max(1, n)), True)
+
+
+def fit_answer(pa: Prepared, pb: Prepared, cell: Pose2D) -> Pose2D | None:
+    """The world ``T_ab`` of the cell-frame transform ``cell`` (B cells into A cells) after
+    :func:`fit` on both maps' walls (B's rotation centre: its wall centre), or None when
+    the fit was not kept."""
+    centre = pb.centre
+    theta, t = centre_form(cell, centre)
+    fr = fit(
+        FitSide.of(pa.dt, pa.cls, pa.walls), FitSide.of(pb.dt, pb.cls, pb.walls), centre, theta, t
+    )
+    if not fr.kept:
+        return None
+    return cells_to_world(cell_transform(fr.theta, fr.t, centre), pa, pb)

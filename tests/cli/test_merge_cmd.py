@@ -14,7 +14,9 @@ from collabslam.cli import merge as merge_cmd
 from collabslam.cli.app import app
 from collabslam.geometry import Pose2D, compose, invert, relative
 from collabslam.io import hints, mapio
-from collabslam.merge import pair as merge
+from collabslam.merge import evaluation as ev
+from collabslam.merge.methods import MergeMethod
+from collabslam.merge.types import SearchConfig, Thresholds
 from tests.helpers.maps import OFFICE, partial_view
 
 runner = CliRunner()
@@ -34,9 +36,20 @@ def maps(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
 
 def test_defaults_match_core() -> None:
     params = inspect.signature(merge_cmd.merge).parameters
-    assert params["min_acceptance"].default == merge.DEFAULT_MIN_ACCEPTANCE
-    assert params["min_overlap"].default == merge.DEFAULT_MIN_OVERLAP
-    assert params["method"].default == merge.MergeMethod.HOUGH.value
+    thr, cfg = Thresholds(), SearchConfig()
+    assert params["min_acceptance"].default == thr.min_acceptance
+    assert params["min_overlap"].default == thr.min_overlap
+    assert params["hypotheses"].default == cfg.hypotheses
+    assert params["epsilon"].default == cfg.epsilon_deg
+    assert params["theta_res"].default == cfg.theta_res_deg
+    assert params["method"].default is MergeMethod.HOUGH
+
+
+def test_method_choices_are_core_s() -> None:
+    res = runner.invoke(app, ["merge", "--help"])
+    assert res.exit_code == 0
+    for m in MergeMethod:
+        assert m.value in res.stdout
 
 
 def test_confident_merge_writes_map_overlay_and_json(
@@ -53,8 +66,7 @@ def test_confident_merge_writes_map_overlay_and_json(
     assert doc["confident"] is True
     assert {"x", "y", "theta", "acceptance"} <= set(doc["hypotheses"][0])
     found = Pose2D.from_json(doc["transform"])
-    err = merge.rms_displacement(mapio.read(b), found, TRUE) / 0.05
-    assert err < 1.5
+    assert ev.rms_error(mapio.read(b), found, TRUE) < 1.5
     merged = mapio.read(out)
     assert merged.resolution == 0.05 and merged.width > mapio.read(a).width
     assert png.read_bytes()[:4] == b"\x89PNG"
@@ -115,6 +127,20 @@ def test_hints_and_names(maps: tuple[Path, Path, Path], tmp_path: Path) -> None:
     # default names are the file stems, which this file does not mention
     res = runner.invoke(app, ["merge", str(a), str(b), "--hints", str(path)])
     assert res.exit_code == 1 and "names two of the maps" in res.stderr
+
+
+def test_thresholds_options_reach_the_decision(maps: tuple[Path, Path, Path]) -> None:
+    a, b, _ = maps
+    res = runner.invoke(app, ["merge", str(a), str(b), "--min-overlap", "10000000", "--json"])
+    assert res.exit_code == 3, res.output
+    assert any("< 10000000 cells" in r for r in json.loads(res.stdout)["pairs"][0]["reasons"])
+
+
+def test_bad_search_option_is_one_line(maps: tuple[Path, Path, Path]) -> None:
+    a, b, _ = maps
+    res = runner.invoke(app, ["merge", str(a), str(b), "--hypotheses", "0"])
+    assert res.exit_code == 1 and res.stderr.count("\n") == 1
+    assert "hypotheses must be >= 1" in res.stderr
 
 
 @pytest.mark.parametrize("args", [["--method", "magic"], ["--names", "x"]])

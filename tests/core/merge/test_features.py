@@ -13,7 +13,8 @@ from collabslam.geometry import Pose2D, compose, invert
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from collabslam.merge import evaluation as ev
 from collabslam.merge import features as mf
-from collabslam.merge.pair import MergeMethod, merge_pair
+from collabslam.merge.methods import MergeMethod
+from collabslam.merge.registry import PAIR_METHODS
 
 MAPS = Path("../shared/maps")
 
@@ -59,9 +60,9 @@ def test_recovers_a_known_transform(hospital_pair: tuple[OccupancyGrid, ...]) ->
     assert r.confident and r.method is MergeMethod.FEATURES
     assert r.score == pytest.approx(mf.estimate_features(a, b).confidence)
     assert r.acceptance > 0.95 and len(r.hypotheses) == 1
-    # The Hough method dispatches here for --method features.
-    via = merge_pair(a, b, method=MergeMethod.FEATURES)
-    assert via.transform == r.transform
+    # the registry's features method is this one
+    via = PAIR_METHODS[MergeMethod.FEATURES](a, b)
+    assert via.transform == r.transform and via.method is MergeMethod.FEATURES
 
 
 def test_identical_maps_give_identity(hospital_pair: tuple[OccupancyGrid, ...]) -> None:

@@ -1,0 +1,86 @@
+"""Tests of collabslam.merge.fusion and .registry: n maps, the fused grid, the overlay."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from collabslam.errors import MergeError
+from collabslam.geometry import Pose2D
+from collabslam.grid import OccupancyGrid
+from collabslam.io import mapio
+from collabslam.merge import evaluation as ev
+from collabslam.merge import fusion
+from collabslam.merge.methods import MergeMethod
+from collabslam.merge.pair import merge_pair
+from collabslam.merge.registry import PAIR_METHODS
+from collabslam.merge.types import Thresholds
+from tests.helpers.maps import OFFICE, pair, partial_view
+
+
+@pytest.fixture(scope="module")
+def world() -> OccupancyGrid:
+    return mapio.read(OFFICE)
+
+
+def test_three_maps_chain_into_the_first_frame(world: OccupancyGrid) -> None:
+    a = partial_view(world, Pose2D(), (-1.0, 9.0), 0.05)
+    f1, f2 = Pose2D(2.0, 1.0, 0.7), Pose2D(-3.0, 4.0, -2.0)
+    b = partial_view(world, f1, (5.0, 15.0), 0.05)
+    c = partial_view(world, f2, (11.0, 21.0), 0.05)
+    r = fusion.merge_maps([a, b, c], names=["a", "b", "c"])
+    assert r.confident and r.grid is not None
+    assert r.transforms[0] == Pose2D()
+    assert ev.rms_error(b, r.transforms[1] or Pose2D(), f1) <= 1.5
+    assert ev.rms_error(c, r.transforms[2] or Pose2D(), f2) <= 1.5
+    # the fused map knows (nearly) everything the world knows
+    known = np.count_nonzero(r.grid.data >= 0)
+    assert known >= 0.97 * np.count_nonzero(world.data >= 0)
+    doc = r.to_json()
+    assert [t["name"] for t in doc["transforms"]] == ["a", "b", "c"]
+    assert {"transform", "acceptance", "confident", "hypotheses", "time_s"} <= set(doc)
+
+
+def test_thresholds_reach_every_pair(world: OccupancyGrid) -> None:
+    a, b, _ = pair(world, 30.0)
+    strict = Thresholds(min_overlap=10**7)
+    r = fusion.merge_maps([a, b], thresholds=strict)
+    assert not r.confident and r.grid is None and r.transforms[1] is None
+    assert any("< 10000000 cells" in x for x in r.pairs[0].result.reasons)
+    assert r.best_guess()[1] == r.pairs[0].result.transform
+
+
+def test_bad_names_are_errors(world: OccupancyGrid) -> None:
+    with pytest.raises(MergeError, match="at least two"):
+        fusion.merge_maps([world])
+    with pytest.raises(MergeError, match="distinct"):
+        fusion.merge_maps([world, world], names=["x", "x"])
+
+
+def test_fuse_known_beats_unknown_and_ties_go_to_occupied() -> None:
+    d1 = np.array([[-1, 0, 100, 0]], np.int8)
+    d2 = np.array([[0, -1, 0, 0]], np.int8)
+    g1, g2 = OccupancyGrid(d1, 1.0), OccupancyGrid(d2, 1.0)
+    fused = fusion.fuse([g1, g2], [Pose2D(), Pose2D()])
+    np.testing.assert_array_equal(fused.data, [[0, 0, 100, 0]])
+    assert fused.origin == Pose2D()
+
+
+def test_fuse_resamples_and_places_a_shifted_map() -> None:
+    d = np.full((4, 4), -1, np.int8)
+    d[1, 2] = 100
+    a = OccupancyGrid(np.zeros((4, 4), np.int8), 1.0)
+    b = OccupancyGrid(d, 1.0)
+    fused = fusion.fuse([a, b], [Pose2D(), Pose2D(2.0, 0.0, 0.0)])
+    assert fused.shape == (4, 5)  # up to b's only known cell
+    assert fused.data[1, 4] == 100 and np.count_nonzero(fused.data == 100) == 1
+
+
+def test_overlay_is_a_png(world: OccupancyGrid) -> None:
+    png = fusion.overlay_png([world, world], [Pose2D(), Pose2D(0.5, 0.0, 0.0)])
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_every_method_has_a_function() -> None:
+    assert set(PAIR_METHODS) == set(MergeMethod)
+    assert PAIR_METHODS[MergeMethod.HOUGH] is merge_pair
