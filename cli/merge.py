@@ -92,7 +92,9 @@ def merge(
     if result.grid is not None and out is not None:
         mapio.write(out, result.grid, overwrite=overwrite)
     if overlay is not None:
-        png = merging.overlay_png(grids, result.best_guess())
+        from collabslam.render.figures import merge_overlay_png
+
+        png = merge_overlay_png(grids, result.best_guess())
         mapio.write_bytes_atomic(overlay, png, overwrite=overwrite)
     if as_json:
         emit_json(result.to_json())

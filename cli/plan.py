@@ -77,6 +77,7 @@ def plan(
     s = _point(start, "--start")
     assert s is not None
     target = _point(goal, "--goal")
+    found: list[frontiers.Frontier] = []
     if frontier:
         found = frontiers.find_unexplored(grid, Pose2D(*s), costmap=cm)
         if not found:
@@ -89,11 +90,14 @@ def plan(
         fail(f"{map_yaml}: {exc}", EXIT_NOT_FOUND)
         return
     if png is not None:
-        import cv2
+        from collabslam.render.figures import plan_png
 
-        img = costmap.render(grid, cm, result.cells, marks=(result.start.cell, result.goal.cell))
-        ok, buf = cv2.imencode(".png", img[:, :, ::-1])
-        mapio.write_bytes_atomic(png, buf.tobytes())
+        picture = plan_png(
+            grid, cm, result.path, start=result.start.point, goal=result.goal.point,
+            frontiers=[f.goal for f in found],
+            caption=[f"{map_yaml.name}: {result.length_m:.2f} m, cost {result.cost:.2f}"],
+        )  # fmt: skip
+        mapio.write_bytes_atomic(png, picture)
     for end, snap in (("start", result.start), ("goal", result.goal)):
         if snap.snapped:
             typer.echo(

@@ -47,3 +47,7 @@ class BagError(CollabslamError):
 
 class OutputExistsError(CollabslamError):
     """An output file that exists where the command was not allowed to overwrite it."""
+
+
+class RenderError(CollabslamError):
+    """A picture, video or bag export that cannot be made (bad options, unwritable output)."""

@@ -13,6 +13,13 @@ object per line, each with ``"type"`` and ``"t"`` (simulated seconds):
 - ``detection``: one Algorithm 1 detection (the hints fields);
 - ``summary`` (last line of a finished or interrupted run): ``ticks``, ``interrupted``.
 
+Record types written by later parts of the project, accepted by the reader so that their
+logs stay readable by every command (a command ignores the types it has no use for;
+``collabslam render`` draws ``merge``): ``merge`` (a map merge event of collaborative
+exploration: ``team``, ``robot``, ``pair``, ``old``, ``new``, ``omega``, ``source``,
+``reason``) and the battle mode's ``shot``, ``hit`` and ``health``. Any other type is an
+error (it would mean another schema).
+
 The lines of one tick (tick, scans, detections) are written with a single ``write`` and a
 flush, so a crash or Ctrl-C leaves a log that ends at the last full tick. Nothing from the
 wall clock goes in: the same scenario and seed give a byte-identical log.
@@ -34,7 +41,11 @@ from collabslam.errors import LogFormatError, OutputExistsError
 
 LOG_FORMAT = "collabslam-log"
 LOG_VERSION = 1
-RECORD_TYPES = ("header", "tick", "scan", "detection", "summary")
+#: Types written by the simulator itself.
+CORE_RECORD_TYPES = ("header", "tick", "scan", "detection", "summary")
+#: Types of later parts (collaborative exploration; the battle mode): readers accept them.
+EXTENSION_RECORD_TYPES = ("merge", "shot", "hit", "health")
+RECORD_TYPES = CORE_RECORD_TYPES + EXTENSION_RECORD_TYPES
 #: Decimals kept in the log for poses: 1e-6 m / rad. Ranges are whole millimetres (a tenth
 #: of the default range noise; integers also encode about 3x faster than floats).
 POSE_DECIMALS = 6
@@ -122,15 +133,26 @@ class LogWriter:
             self._file = None
 
 
+class TruncatedLogError(LogFormatError):
+    """The log's last line was cut off mid-way (a run killed while writing); every record
+    before it was read. ``line`` is its number."""
+
+    def __init__(self, message: str, *, path: str | Path, line: int) -> None:
+        super().__init__(message, path=path)
+        self.line = line
+
+
 def read_records(path: str | Path) -> Iterator[dict[str, Any]]:
     """Yield every record of a log, checking each line.
 
     Raises
     ------
     LogFormatError
-        Naming the file and line number: not JSON, not an object, no ``type``/``t``, a last
-        line cut off mid-way, a first line that is not a collabslam log header, or a newer
-        schema version.
+        Naming the file and line number: not JSON, not an object, no ``type``/``t``, a
+        first line that is not a collabslam log header, or a newer schema version.
+    TruncatedLogError
+        (a LogFormatError) for a last line cut off mid-way, after the lines before it were
+        yielded, so a reader that can use a partial log catches it and keeps them.
     """
     path = Path(path)
     try:
@@ -143,9 +165,10 @@ def read_records(path: str | Path) -> Iterator[dict[str, Any]]:
         number = 0
         for number, raw in enumerate(handle, start=1):  # noqa: B007 - used after the loop
             if not raw.endswith(b"\n"):
-                raise LogFormatError(
+                raise TruncatedLogError(
                     f"line {number}: truncated mid-line (no newline at the end of the file)",
                     path=path,
+                    line=number,
                 )
             try:
                 record = json.loads(raw)
