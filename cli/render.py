@@ -116,7 +116,9 @@ def render(
         for note in src.notes:
             typer.echo(f"collabslam: {source}: {note}", err=True)
         with _bar(
-            err, f"render {out.name}", disable=quiet or kind is output.OutputKind.PNG
+            err,
+            f"render {out.name}",
+            disable=quiet or kind is output.OutputKind.PNG or not err.is_terminal,
         ) as step:
             done = pipeline.write(
                 src, tmp, kind, at=time, fps=fps, speed=speed, t_from=t_from, t_to=t_to,
@@ -127,10 +129,14 @@ def render(
     if isinstance(done, export.ExportSummary):
         typer.echo(f"{out}: {done.messages} messages on {len(done.topics)} topics, "
                    f"{done.duration_s:.1f} s of the run", err=True)  # fmt: skip
+    elif done.frames == 1:
+        typer.echo(
+            f"{out}: 1 frame at {done.width}x{done.height} in {done.seconds:.1f} s", err=True
+        )
     else:
-        typer.echo(f"{out}: {done.frames} frame{'s' * (done.frames > 1)} at "
-                   f"{done.width}x{done.height} in {done.seconds:.1f} s "
-                   f"({done.frames / max(done.seconds, 1e-9):.0f} frames/s)", err=True)  # fmt: skip
+        typer.echo(f"{out}: {done.frames} frames at {done.width}x{done.height} in "
+                   f"{done.seconds:.1f} s ({done.frames / max(done.seconds, 1e-9):.0f} frames/s)",
+                   err=True)  # fmt: skip
 
 
 @contextmanager

@@ -48,6 +48,7 @@ at the end. ``world -> team_T/map`` is the estimate of :meth:`Run.team_frame`.
 from __future__ import annotations
 
 import math
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -337,21 +338,25 @@ def export_run(
         The bag writer fails.
     """
     opts = options or ExportOptions()
+    bag_dir = path.parent / f".{path.stem}.rosbag2"
     if ros1:
         sink = _Sink(path, ros1=True)
         bag_file = path
     else:
-        bag_dir = path.parent / (path.stem + "_bag")
         sink = _Sink(bag_dir, ros1=False)
         bag_file = bag_dir / f"{bag_dir.name}.mcap"
     try:
-        summary = _write(run, sink, opts, progress)
-        sink.close()
-    except BaseException:
-        sink.abort()
-        raise
-    if not ros1:
-        bag_file.replace(path)
+        try:
+            summary = _write(run, sink, opts, progress)
+            sink.close()
+        except BaseException:
+            sink.abort()
+            raise
+        if not ros1:
+            bag_file.replace(path)
+    finally:
+        if not ros1:  # the rosbag2 folder's metadata.yaml: the .mcap file carries it too
+            shutil.rmtree(bag_dir, ignore_errors=True)
     return summary
 
 

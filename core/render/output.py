@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import enum
 import os
+import queue
 import shutil
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
@@ -188,28 +190,62 @@ def video_frame_count(path: Path) -> int:
         cap.release()
 
 
+class _Encoder:
+    """An ``mp4v`` VideoWriter fed by a thread, so that encoding one frame overlaps drawing
+    the next (OpenCV releases the GIL; on two cores this takes the encoder's 5-6 ms per
+    720p frame off the drawing loop). The queue is short: at most a few frames in memory."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]) -> None:
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, size)
+        if not self.writer.isOpened():
+            raise RenderError("OpenCV cannot open an mp4v video writer", path=path)
+        self.queue: queue.Queue[Image | None] = queue.Queue(maxsize=4)
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, name="mp4-encoder", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while (img := self.queue.get()) is not None:
+            if self.error is None:
+                try:
+                    self.writer.write(cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+                except BaseException as exc:  # handed to the drawing thread
+                    self.error = exc
+
+    def write(self, img: Image) -> None:
+        if self.error is not None:
+            raise self.error
+        self.queue.put(img)
+
+    def close(self) -> None:
+        """Finish the queued frames (the sentinel goes last), then release the file."""
+        self.queue.put(None)
+        self.thread.join()
+        self.writer.release()
+        if self.error is not None:
+            raise self.error
+
+
 def _write_mp4(
     frames: Iterable[Image], path: Path, *, fps: float, count: int, progress: Progress | None
 ) -> tuple[int, int]:
-    writer: cv2.VideoWriter | None = None
+    encoder: _Encoder | None = None
     size = (0, 0)
     done = 0
     try:
         for img in frames:
-            if writer is None:
+            if encoder is None:
                 size = (img.shape[1], img.shape[0])
-                writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, size)
-                if not writer.isOpened():
-                    raise RenderError("OpenCV cannot open an mp4v video writer", path=path)
+                encoder = _Encoder(path, fps, size)
             if (img.shape[1], img.shape[0]) != size:
                 raise RenderError(f"frame {done} has another size than the first", path=path)
-            writer.write(cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+            encoder.write(img)
             done += 1
             if progress is not None:
                 progress(done, count)
     finally:
-        if writer is not None:
-            writer.release()
+        if encoder is not None:
+            encoder.close()
     if done == 0:
         raise RenderError("no frames to write", path=path)
     return size

@@ -106,12 +106,6 @@ class Layout:
     panel_x: int
     font: float
 
-    @property
-    def map_area(self) -> PixelFrame:
-        """The view cropped to the map area (what maps are warped into)."""
-        return PixelFrame(self.view.origin, self.view.resolution, self.view_width,
-                          self.view.height)  # fmt: skip
-
     @staticmethod
     def make(bounds: tuple[float, float, float, float], options: RenderOptions) -> Layout:
         w, h = options.width, options.height
@@ -121,9 +115,10 @@ class Layout:
         view = PixelFrame(fit.origin, fit.resolution, w, h)
         return Layout(view, w - panel, w - panel, font=float(np.clip(h / 1500, 0.34, 0.7)))
 
-    def blank(self) -> Image:
-        """A new frame in the panel colour."""
-        return _blank(self.view.height, self.view.width).copy()
+    def maps_frame(self, cells: Image, lattice: Lattice) -> Image:
+        """A new frame: an RGB image of a lattice's cells (nav layout) warped into the view,
+        the panel colour around it (the legend panel is painted over later)."""
+        return draw.warp_cells(cells, lattice.origin, lattice.resolution, self.view, fill=_PANEL)
 
     def clear_panel(self, img: Image) -> None:
         """Paint the legend panel over again."""
@@ -131,6 +126,39 @@ class Layout:
 
 
 _PANEL: RGB = (246, 246, 246)
+
+
+class _LegendPanel:
+    """The legend panel: a box of the lines that change every frame (time, coverage, ...)
+    and, under it, a key (robots, symbols) drawn once and pasted while it stays the same."""
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        self._key: tuple[object, ...] | None = None
+        self._box: Image | None = None
+
+    def draw(
+        self, img: Image, dynamic: list[draw.LegendEntry], static: list[draw.LegendEntry]
+    ) -> None:
+        lay = self.layout
+        x, width = lay.panel_x + 8, img.shape[1] - lay.panel_x - 16
+        _, h = draw.draw_legend(img, dynamic, at=(x, 8), scale=lay.font, width=width,
+                                background=draw.WHITE, alpha=1.0)  # fmt: skip
+        top = 8 + h + 8
+        room = img.shape[0] - top - 8
+        key = (tuple(static), top, width)
+        if key != self._key:
+            entries = list(static)
+            while len(entries) > 1 and draw.legend_size(entries, scale=lay.font)[1] > room:
+                entries.pop()  # many robots on a small frame: drop lines that do not fit
+            scratch = np.empty((max(room, 1), width, 3), np.uint8)
+            scratch[...] = _PANEL
+            bw, bh = draw.draw_legend(scratch, entries, at=(0, 0), scale=lay.font, width=width,
+                                      background=draw.WHITE, alpha=1.0)  # fmt: skip
+            self._key, self._box = key, scratch[:bh, :bw].copy()
+        box = self._box
+        if box is not None and box.size and room > 0:
+            img[top : top + box.shape[0], x : x + box.shape[1]] = box
 
 
 @functools.lru_cache(maxsize=4)
@@ -221,6 +249,8 @@ class RunScene:
         self._bg = np.empty((*self.lattice.shape, 3), np.uint8)
         self._bg[...] = draw.UNKNOWN_GREY
         self._coverage: float | None = None
+        self._legend = _LegendPanel(self.layout)
+        self._has_goals = any(np.isfinite(r.goal[:, 0]).any() for r in run.robots)
         self._reset()
 
     # -- maps ----------------------------------------------------------------------------------
@@ -366,10 +396,7 @@ class RunScene:
         view = lay.view
         tick = run.tick_at(t)
         cells, self._coverage = self._map_image()
-        img = lay.blank()
-        img[:, : lay.view_width] = draw.warp_cells(
-            cells, self.lattice.origin, self.lattice.resolution, lay.map_area
-        )
+        img = lay.maps_frame(cells, self.lattice)
         if opts.beams:
             self._draw_beams(img, t, tick)
         for r, colour in zip(run.robots, self.colours, strict=True):
@@ -473,18 +500,24 @@ class RunScene:
             draw.draw_segments(img, self.layout.view, a[None], b[None], colour, thickness=4)
 
     def _draw_legend(self, img: Image, t: float) -> None:
-        run, opts, lay = self.run, self.options, self.layout
+        run, opts = self.run, self.options
         E, S = draw.LegendEntry, draw.Swatch
         title = opts.title or run.path.parent.name or run.path.name
-        entries = [E(title, bold=True), E(f"t = {t:6.1f} s of {run.t_end:.1f} s")]
+        lines = [E(title, bold=True), E(f"t = {t:6.1f} s of {run.t_end:.1f} s")]
         cov = self._coverage
-        entries.append(E("coverage  -" if cov is None else f"coverage {100 * cov:5.1f} %"))
+        lines.append(E("coverage  -" if cov is None else f"coverage {100 * cov:5.1f} %"))
         omegas = _latest_omega(run, t)
         if omegas:
             for team, omega in omegas.items():
-                entries.append(E(f"omega {team}: {omega:.3f}"))
+                lines.append(E(f"omega {team}: {omega:.3f}"))
         else:
-            entries.append(E("omega  -"))
+            lines.append(E("omega  -"))
+        if run.detections:
+            lines.append(E(f"detections: {sum(1 for d in run.detections if d.t <= t)}"))
+        if run.merges:
+            lines.append(E(f"merge events: {sum(1 for m in run.merges if m.t <= t)}"))
+        if not run.finished:
+            lines.append(E("log unfinished", (200, 30, 30)))
         source = {
             MapMode.NONE: "no maps",
             MapMode.ROBOTS: "robot maps",
@@ -492,51 +525,33 @@ class RunScene:
             MapMode.AUTO: "maps",
         }[self.mode]
         how = "rebuilt from scans" if self.rebuilt else "final maps"
-        entries.append(E(f"{source}, {how}" if self.mode is not MapMode.NONE else source))
-        if not run.finished:
-            entries.append(E("log unfinished", (200, 30, 30)))
-        entries.append(E(""))
+        key = [E(f"{source}, {how}" if self.mode is not MapMode.NONE else source)]
         for r, colour in zip(run.robots, self.colours, strict=True):
             label = r.name if len(run.teams) <= 1 else f"{r.name} ({r.team})"
-            entries.append(E(label, colour, S.ROBOT))
+            key.append(E(label, colour, S.ROBOT))
         for team, layer in self.team_layers.items():
             if layer.visible and layer.raster.scans:
-                entries.append(E(f"team {team} map", layer.colour, S.BOX))
-        entries.append(E(""))
+                key.append(E(f"team {team} map", layer.colour, S.BOX))
         if run.truth is not None:
-            entries.append(E("true walls", draw.FAINT_WALL, S.BOX))
-        entries.append(E("trail", draw.DARK, S.LINE))
+            key.append(E("true walls", draw.FAINT_WALL, S.BOX))
+        key.append(E("trail", draw.DARK, S.LINE))
         if run.detections:
-            n = sum(1 for d in run.detections if d.t <= t)
-            entries.append(E(f"detection ({n} so far)", draw.DARK, S.LINE))
+            key.append(E("detection", draw.DARK, S.LINE))
         if run.merges:
-            n = sum(1 for m in run.merges if m.t <= t)
-            entries.append(E(f"merge events ({n})", draw.DARK, S.LINE))
+            key.append(E("merge (flashed)", draw.DARK, S.LINE))
         if any(r.paths for r in run.robots):
-            entries.append(E("planned path", (150, 150, 150), S.LINE))
-        if any(np.isfinite(r.goal[:, 0]).any() for r in run.robots):
-            entries.append(E("chosen frontier", draw.DARK, S.MARKER))
+            key.append(E("planned path", (150, 150, 150), S.LINE))
+        if self._has_goals:
+            key.append(E("chosen frontier", draw.DARK, S.MARKER))
         if opts.beams:
-            entries.append(E("LIDAR beams", (150, 150, 150), S.LINE))
+            key.append(E("LIDAR beams", (150, 150, 150), S.LINE))
         if opts.estimates:
-            entries.append(E("own estimate (hollow)", draw.DARK, S.NONE))
-        draw.draw_legend(
-            img, _fit_entries(entries, lay), at=(lay.panel_x + 8, 8), scale=lay.font,
-            width=img.shape[1] - lay.panel_x - 16, background=draw.WHITE, alpha=1.0,
-        )  # fmt: skip
+            key.append(E("own estimate (hollow)", draw.DARK, S.NONE))
+        self._legend.draw(img, lines, key)
 
 
 def _xyt(row: FloatArray) -> tuple[float, float, float]:
     return (float(row[0]), float(row[1]), float(row[2]))
-
-
-def _fit_entries(entries: list[draw.LegendEntry], lay: Layout) -> list[draw.LegendEntry]:
-    """Drop lines that would run past the frame's bottom (many robots on a small frame)."""
-    _, h = draw.legend_size(entries, scale=lay.font)
-    while h > lay.view.height - 16 and len(entries) > 3:
-        entries = entries[:-1]
-        _, h = draw.legend_size(entries, scale=lay.font)
-    return entries
 
 
 def _merge_text(m: MergeEvent) -> str:
@@ -617,6 +632,9 @@ class ScanScene:
         self.layout = Layout.make(bounds, options)
         self.lattice = Lattice.around(bounds, resolution)
         self.max_clear = clear_range(records)
+        self._legend = _LegendPanel(self.layout)
+        steps = np.hypot(*np.diff(self.odom[:, :2], axis=0).T)
+        self._driven = np.concatenate(([0.0], np.cumsum(steps)))
         self._under = None
         if self.overlay.grid is not None:
             self._under = _static_raster(self.overlay.grid, self.overlay.grid_pose, self.lattice)
@@ -657,10 +675,7 @@ class ScanScene:
         if self._under is not None:
             img_c[self._under.occupied] = draw.FAINT_WALL
         img_c[self.raster.occupied] = draw.shade(_ODOM_COLOUR, 0.6)
-        img = lay.blank()
-        img[:, : lay.view_width] = draw.warp_cells(
-            img_c, self.lattice.origin, self.lattice.resolution, lay.map_area
-        )
+        img = lay.maps_frame(img_c, self.lattice)
         k = max(0, int(np.searchsorted(self.times, t + 1e-9, side="right")) - 1)
         first = 0
         if math.isfinite(opts.trail_s):
@@ -694,27 +709,25 @@ class ScanScene:
         return img
 
     def _draw_legend(self, img: Image, t: float, k: int) -> None:
-        lay, rec = self.layout, self.records
+        rec = self.records
         E, S = draw.LegendEntry, draw.Swatch
-        dist = float(np.hypot(*np.diff(self.odom[: k + 1, :2], axis=0).T).sum()) if k else 0.0
-        entries = [
+        dist = float(self._driven[k])
+        lines = [
             E(self.options.title or self.name, bold=True),
             E(f"t = {t:6.1f} s of {self.t_end:.1f} s"),
             E(f"scan {k + 1} of {len(rec.scans)}"),
             E(f"odometry {dist:.1f} m driven"),
-            E(""),
+        ]
+        key = [
             E("odometry", _ODOM_COLOUR, S.ROBOT),
             E("map from odometry", draw.shade(_ODOM_COLOUR, 0.6), S.BOX),
             E("current scan", _SCAN_COLOUR, S.MARKER),
         ]
         if self.overlay.trajectory is not None:
-            entries.append(E(self.overlay.label or "SLAM trajectory", _SLAM_COLOUR, S.LINE))
+            key.append(E(self.overlay.label or "SLAM trajectory", _SLAM_COLOUR, S.LINE))
         if self.overlay.grid is not None:
-            entries.append(E("given map", draw.FAINT_WALL, S.BOX))
-        draw.draw_legend(
-            img, _fit_entries(entries, lay), at=(lay.panel_x + 8, 8), scale=lay.font,
-            width=img.shape[1] - lay.panel_x - 16, background=draw.WHITE, alpha=1.0,
-        )  # fmt: skip
+            key.append(E("given map", draw.FAINT_WALL, S.BOX))
+        self._legend.draw(img, lines, key)
 
 
 #: Percentile of the returned ranges up to which a beam without a return clears space.

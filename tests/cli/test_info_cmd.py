@@ -91,7 +91,7 @@ def test_console_script_error_path(tmp_path: Path) -> None:
     )
 
 
-@pytest.mark.parametrize("command", ["sweep", "render"])
+@pytest.mark.parametrize("command", ["sweep"])
 def test_unbuilt_commands_say_so_and_exit_1(command: str) -> None:
     result = runner.invoke(app, [command])
     assert result.exit_code == 1

@@ -61,8 +61,15 @@ def test_plan_json_path_is_free_and_shortest(tmp_path: Path) -> None:
     assert doc["length_m"] <= 1.1 * field[tuple(cells[-1])] * 0.05
     import cv2
 
-    img = cv2.imread(str(tmp_path / "p.png"))
-    assert img.shape == (60, 120, 3)
+    from collabslam.render import figures
+    from collabslam.render.draw import PixelFrame
+
+    img = cv2.imread(str(tmp_path / "p.png"))[:, :, ::-1]
+    k = figures.plan_scale(grid)  # the map scaled up by whole pixels per cell
+    assert img.shape == (60 * k, 120 * k, 3)
+    frame = PixelFrame.of_grid(grid, k)
+    (sc, sr), (gc, gr) = frame.pixel_of(np.array([doc["path"][0], doc["goal"]]))
+    assert tuple(img[sr, sc]) == figures.START_COLOUR and tuple(img[gr, gc]) == figures.GOAL_COLOUR
 
 
 def test_plan_text_output_and_smooth(tmp_path: Path) -> None:

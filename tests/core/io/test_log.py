@@ -102,3 +102,29 @@ def test_tick_without_poses_is_reported(tmp_path: Path) -> None:
         )
     with pytest.raises(LogFormatError, match="line 2: tick record without robot poses"):
         list(log.scan_steps(path))
+
+
+def test_records_of_later_parts_are_read(tmp_path: Path) -> None:
+    path = tmp_path / "log.jsonl"
+    write(path)
+    extra = [
+        b'{"type": "merge", "t": 0.1, "team": "t", "pair": ["a", "b"], "new": null}\n',
+        b'{"type": "shot", "t": 0.1}\n{"type": "hit", "t": 0.1}\n{"type": "health", "t": 0.1}\n',
+    ]
+    path.write_bytes(b"".join(lines(path)[:-1] + extra + lines(path)[-1:]))
+    kinds = [r["type"] for r in log.read_records(path)]
+    assert kinds[3:7] == ["merge", "shot", "hit", "health"]
+    assert [s.t for s in log.scan_steps(path)] == [0.1]  # scan steps skip them
+
+
+def test_cut_last_line_is_a_truncated_log_error_after_the_full_lines(tmp_path: Path) -> None:
+    path = tmp_path / "log.jsonl"
+    write(path)
+    data = lines(path)
+    path.write_bytes(b"".join(data[:3]) + data[3][:10])
+    seen = []
+    with pytest.raises(log.TruncatedLogError) as info:
+        for record in log.read_records(path):
+            seen.append(record["type"])
+    assert seen == ["header", "tick", "scan"] and info.value.line == 4
+    assert isinstance(info.value, LogFormatError)
