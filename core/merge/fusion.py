@@ -15,7 +15,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -39,16 +38,6 @@ from collabslam.merge.types import (
 
 #: The fused grid is refused above this many cells (int8: 1 byte/cell, plus 3 temporaries).
 MAX_FUSED_CELLS = 200_000_000
-
-#: Wall colours (RGB) of the overlay, in map order.
-OVERLAY_COLOURS = (
-    (31, 119, 180),
-    (230, 85, 13),
-    (44, 160, 44),
-    (148, 103, 189),
-    (214, 39, 40),
-    (140, 86, 75),
-)
 
 
 def merge_maps(
@@ -238,30 +227,3 @@ def fuse(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) ->
     data[free > occ] = FREE
     data[(occ > 0) & (occ >= free)] = OCCUPIED
     return OccupancyGrid(data, frame.res, frame.origin)
-
-
-def overlay_png(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) -> bytes:
-    """PNG bytes: every placed map in the first map's frame; free space white, unknown grey.
-    The first map's walls are drawn one cell wide in blue on top; the other maps' walls are
-    drawn three cells wide underneath (orange, green, ...), so a right merge shows blue
-    lines with orange edges and a wrong one shows lines of separate colours. Image row 0 =
-    highest y, like a map image."""
-    frame = _fused_frame(grids, transforms)
-    img = np.full((*frame.shape, 3), 205, np.uint8)
-    warped = [
-        (k, _warped_classes(g, t, frame))
-        for k, (g, t) in enumerate(zip(grids, transforms, strict=True))
-        if t is not None
-    ]
-    for _, w in warped:
-        img[w == C_FREE] = 255
-    grow = np.ones((3, 3), np.uint8)
-    for k, w in reversed(warped):
-        wall = (w == C_OCC).astype(np.uint8)
-        if k > 0:
-            wall = cv2.dilate(wall, grow)
-        img[wall > 0] = OVERLAY_COLOURS[k % len(OVERLAY_COLOURS)]
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(img[::-1], cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise MergeError("could not encode the overlay image")
-    return bytes(buf.tobytes())

@@ -76,11 +76,6 @@ def test_fuse_resamples_and_places_a_shifted_map() -> None:
     assert fused.data[1, 4] == 100 and np.count_nonzero(fused.data == 100) == 1
 
 
-def test_overlay_is_a_png(world: OccupancyGrid) -> None:
-    png = fusion.overlay_png([world, world], [Pose2D(), Pose2D(0.5, 0.0, 0.0)])
-    assert png[:8] == b"\x89PNG\r\n\x1a\n"
-
-
 def test_every_method_has_a_function() -> None:
     assert set(PAIR_METHODS) == set(MergeMethod)
     assert PAIR_METHODS[MergeMethod.HOUGH] is merge_pair
