@@ -82,7 +82,7 @@ def plan(
     s = _point(start, "--start")
     assert s is not None
     target = _point(goal, "--goal")
-    found: list[frontiers.Frontier] = []
+    found: tuple[frontiers.Frontier, ...] = ()
     if frontier:
         found = frontiers.find_unexplored(grid, Pose2D(*s), costmap=cm)
         if not found:

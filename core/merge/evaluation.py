@@ -174,10 +174,14 @@ def navigable(world: OccupancyGrid, clearance: float) -> BoolGrid:
     edged[:, 0] = edged[:, -1] = 0
     dist = cv2.distanceTransform(edged, cv2.DIST_L2, 5) * world.resolution
     ok = dist >= clearance
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(ok.astype(np.uint8), connectivity=8)
+    n, clear_labels, stats, _ = cv2.connectedComponentsWithStats(
+        ok.astype(np.uint8), connectivity=8
+    )
+    labels = np.asarray(clear_labels, np.int64)
     if n <= 1:
         raise MergeError(f"world map has no free space {clearance} m away from walls")
-    _, regions = cv2.connectedComponents(free, connectivity=8)
+    _, region_labels = cv2.connectedComponents(free, connectivity=8)
+    regions = np.asarray(region_labels, np.int64)
     border = np.zeros(regions.max() + 1, bool)
     border[np.concatenate([regions[0], regions[-1], regions[:, 0], regions[:, -1]])] = True
     border[0] = False

@@ -225,7 +225,8 @@ def find_unexplored(
         raise CollabslamError(f"costmap shape {cm.shape} differs from the map's {grid.shape}")
     start = astar.snap(cm, (pose.x, pose.y), what="robot pose", max_snap_m=cfg.max_snap_m)
     front = frontier_cells(grid)
-    n_comp, comp = cv2.connectedComponents(front.astype(np.uint8), connectivity=8)
+    n_comp, comp_labels = cv2.connectedComponents(front.astype(np.uint8), connectivity=8)
+    comp = np.asarray(comp_labels, np.int64)
     if n_comp <= 1:
         return ()
     res = grid.resolution
@@ -236,9 +237,10 @@ def find_unexplored(
         return ()
     kept = front & keep[comp]
     # Each cell's nearest kept-frontier cell, hence its region (label per zero pixel).
-    dist, lab = cv2.distanceTransformWithLabels(
+    dist, pixel_labels = cv2.distanceTransformWithLabels(
         (~kept).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
     )
+    lab = np.asarray(pixel_labels, np.int64)
     lut = np.zeros(int(lab.max()) + 1, np.int64)
     lut[lab[kept]] = comp[kept]
     region = lut[lab]

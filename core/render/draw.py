@@ -314,7 +314,7 @@ def draw_grid(
         wall = grid.occupied.astype(np.uint8)
         k = math.ceil(frame.resolution / grid.resolution)
         if thicken and k > 1:
-            wall = cv2.dilate(wall, np.ones((k, k), np.uint8), anchor=(0, 0))
+            wall = np.asarray(cv2.dilate(wall, np.ones((k, k), np.uint8), anchor=(0, 0)), np.uint8)
         cls[wall > 0] = 2
     warped = warp_cells(cls, origin, grid.resolution, frame, fill=0)
     if free is not None:

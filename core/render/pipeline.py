@@ -67,7 +67,7 @@ def open_source(
     """
     if is_run_log(path):
         if trajectory is not None or map_pose is not None:
-            raise RenderError("--trajectory and --map-pose apply to bags, not run logs")
+            raise RenderError("a trajectory and a map pose apply to bags, not to run logs")
         run = read_run(path, truth=truth_map)
         scene = RunScene(run, options)
         notes = list(run.notes)
@@ -88,8 +88,8 @@ def open_source(
     dropped = getattr(records, "dropped", 0)
     if dropped:
         notes.append(f"{dropped} scans outside the odometry's time span were dropped")
-    scene = ScanScene(records, options, overlay=overlay, name=path.name)
-    return Source(path, scene, None, 0.0, scene.t_end, tuple(notes))
+    scans = ScanScene(records, options, overlay=overlay, name=path.name)
+    return Source(path, scans, None, 0.0, scans.t_end, tuple(notes))
 
 
 def time_span(

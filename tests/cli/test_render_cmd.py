@@ -14,6 +14,7 @@ from collabslam.cli.app import app
 from tests.conftest import SHARED_BAGS
 from tests.helpers import runs
 from tests.helpers.bags import BagSpec, write_bag
+from tests.helpers.images import read_image
 
 runner = CliRunner()
 SMALL = ["--size", "320x180"]
@@ -42,7 +43,7 @@ def test_png_of_a_run(tmp_path: Path, log: Path) -> None:
     out = tmp_path / "last.png"
     result = runner.invoke(app, ["render", str(log), "-o", str(out), *SMALL])
     assert result.exit_code == 0, result.output
-    img = cv2.imread(str(out))
+    img = read_image(out, cv2.IMREAD_COLOR)
     assert img.shape == (180, 320, 3)
     assert "1 frame at 320x180" in result.stderr and "shot (1)" in result.stderr
     at = tmp_path / "t1.png"
@@ -50,7 +51,7 @@ def test_png_of_a_run(tmp_path: Path, log: Path) -> None:
         runner.invoke(app, ["render", str(log), "-o", str(at), "--time", "1", *SMALL]).exit_code
         == 0
     )
-    assert not np.array_equal(cv2.imread(str(at)), img)
+    assert not np.array_equal(read_image(at, cv2.IMREAD_COLOR), img)
     late = runner.invoke(app, ["render", str(log), "-o", str(tmp_path / "x.png"), "--time", "9"])
     one_error_line(late, "--time 9 s lies outside")
 
@@ -162,12 +163,11 @@ def test_bag_source(tmp_path: Path) -> None:
     result = runner.invoke(app, ["render", str(bag), "-o", str(out), *SMALL])
     assert result.exit_code == 0, result.output
     assert "scans: /scan" in result.stderr and "odometry: odom -> base_link" in result.stderr
-    assert cv2.imread(str(out)).shape == (180, 320, 3)
+    assert read_image(out, cv2.IMREAD_COLOR).shape == (180, 320, 3)
     refused = runner.invoke(app, ["render", str(bag), "-o", str(tmp_path / "x.mcap")])
     one_error_line(refused, "needs a run log")
-    empty = write_bag(tmp_path / "e", BagSpec(scan_topics=()), ros1=True) if (
-        tmp_path / "e").mkdir() is None else None  # fmt: skip
-    assert empty is not None
+    (tmp_path / "e").mkdir()
+    empty = write_bag(tmp_path / "e", BagSpec(scan_topics=()), ros1=True)
     one_error_line(runner.invoke(app, ["render", str(empty), "-o", str(tmp_path / "y.png")]),
                    "no sensor_msgs/LaserScan topic")  # fmt: skip
     assert not (tmp_path / "y.png").exists() and not (tmp_path / "x.mcap").exists()
@@ -182,4 +182,4 @@ def test_real_bag_in_its_odometry_frame(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     assert "scans: /base_scan (1640 messages" in result.stderr
     assert "odometry: odom -> base_link" in result.stderr
-    assert cv2.imread(str(out)).shape == (180, 320, 3)
+    assert read_image(out, cv2.IMREAD_COLOR).shape == (180, 320, 3)

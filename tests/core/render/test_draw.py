@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import pytest
 from hypothesis import given
@@ -14,6 +13,7 @@ from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.render import draw
 from collabslam.render.draw import PixelFrame
+from tests.helpers.images import decode_image
 
 
 def test_frame_known_pixels() -> None:
@@ -161,7 +161,7 @@ def test_legend_stays_in_its_box_and_png_keeps_rgb() -> None:
     assert touched[:, 0].min() >= 30 and touched[:, 0].max() < 30 + h
     assert touched[:, 1].min() >= 20 and touched[:, 1].max() < 20 + w
     assert np.any(np.all(img == (255, 0, 0), axis=2))  # the swatch, in RGB
-    decoded = cv2.imdecode(np.frombuffer(draw.encode_png(img), np.uint8), cv2.IMREAD_COLOR)
+    decoded = decode_image(draw.encode_png(img))
     assert np.array_equal(decoded[:, :, ::-1], img)
 
 

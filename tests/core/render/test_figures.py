@@ -1,11 +1,10 @@
-"""merge --overlay and plan --png pictures: known pixels, and the overlay's bytes unchanged
-from the merge package's original."""
+"""merge --overlay and plan --png pictures: known pixels, and the overlay drawn on the
+fused map's frame."""
 
 from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import pytest
 
@@ -14,18 +13,19 @@ from collabslam.grid import OccupancyGrid
 from collabslam.io import mapio
 from collabslam.nav import astar, costmap
 from collabslam.render import figures
+from tests.helpers.images import decode_image
 from tests.helpers.maps import OFFICE
 
 
 def decode(png: bytes) -> np.ndarray:
-    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
+    return decode_image(png)[:, :, ::-1]
 
 
 def office() -> OccupancyGrid:
     return mapio.read(OFFICE)
 
 
-CASES = {
+CASES: dict[str, tuple[list[Pose2D | None], float]] = {
     "shifted": ([Pose2D(), Pose2D(0.5, 0.3, 0.2)], 1.0),
     "turned": ([Pose2D(0.1, -0.2, 0.3), Pose2D(0.0, 0.0, 1.0)], 1.0),
     "coarser second map": ([Pose2D(), Pose2D(1.0, 2.0, -2.0)], 2.0),

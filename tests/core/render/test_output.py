@@ -103,5 +103,6 @@ def test_frame_count_mismatch_and_sizes_are_errors(tmp_path: Path) -> None:
 
 def test_output_kind_by_extension() -> None:
     assert OutputKind.of(Path("a/run.MP4")) is OutputKind.MP4
-    assert OutputKind.of(Path("run.mcap")).is_bag and OutputKind.of(Path("x.gif")).is_video
+    mcap, gif = OutputKind.of(Path("run.mcap")), OutputKind.of(Path("x.gif"))
+    assert mcap is not None and mcap.is_bag and gif is not None and gif.is_video
     assert OutputKind.of(Path("run.avi")) is None

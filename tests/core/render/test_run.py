@@ -41,7 +41,8 @@ def test_collaboration_fields(tmp_path: Path) -> None:
     # the path was logged at ticks 0 and 20 only: it holds in between
     assert [k for k, _ in a.paths] == [0, 20]
     assert a.path_at(10) == pytest.approx(np.array([[0.0, 0.0], [1.0, 0.0]]))
-    assert a.path_at(30)[-1] == pytest.approx([5.0, 1.0])
+    late = a.path_at(30)
+    assert late is not None and late[-1] == pytest.approx([5.0, 1.0])
     (m,) = run.merges
     assert m.pair == ("a", "b") and m.accepted and m.omega == pytest.approx(0.97)
     assert m.new == Pose2D(7.0, 2.0, math.pi) and m.old is None and m.source == "rendezvous"

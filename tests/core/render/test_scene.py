@@ -56,9 +56,10 @@ def test_robots_at_their_true_poses_in_their_colours(tmp_path: Path) -> None:
 def test_maps_grow_and_coverage_rises(tmp_path: Path) -> None:
     run = read_run(runs.write_run(tmp_path, duration=4.0))
     scene = RunScene(run, SMALL)
-    covers = []
+    covers: list[float] = []
     for t in (0.0, 1.0, 2.0, 4.0):
         scene.frame(t)
+        assert scene._coverage is not None
         covers.append(scene._coverage)
     assert covers == sorted(covers) and covers[0] > 0.3 and covers[-1] > 0.95
     assert scene.mode is MapMode.ROBOTS and scene.rebuilt
