@@ -12,10 +12,16 @@ cells (1 or sqrt 2), with ``cost`` the costmap's extra cost per metre (``inf`` =
 A diagonal step is allowed only when both cells it passes between are traversable, so a
 path never cuts a corner of an obstacle. :func:`plan` reports costs and lengths in metres.
 
-The search kernel is numba-compiled with an array 4-ary heap (lazy deletion) on a grid
-padded with one ring of blocked cells;
-:func:`search_reference` is the slow obvious version (``heapq``) that the tests compare it
-with, and the tests also check optimality against an independent Dijkstra (scipy).
+The search kernel is C compiled when the package is installed (``core/nav/_astar.c``, the
+extension ``collabslam.nav._astar``; no JIT, so ``collabslam plan`` starts fast): an array
+4-ary heap with lazy deletion on a grid padded with one ring of blocked cells. Each heap
+entry is one uint64, the float32 bit pattern of f (monotonic for f >= 0) above the 32-bit
+cell index, so a comparison is one integer compare; g stays float64 and only the queue
+order is rounded to float32 (relative 6e-8). The root stays in place until the first push
+of an expansion overwrites it (one sift-down of a key close to the minimum instead of a pop
+and a push). :func:`search_reference` is the slow obvious version (``heapq``) that the tests
+compare it with, and the tests also check optimality against an independent Dijkstra
+(scipy).
 """
 
 from __future__ import annotations
@@ -26,11 +32,11 @@ import threading
 import time
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.errors import CollabslamError, NoPathError
+from collabslam.nav import _astar
 from collabslam.nav.costmap import Costmap
 
 FloatArray = NDArray[np.float64]
@@ -53,186 +59,6 @@ _STEPS = (
 TIE_BREAK = 1e-7
 #: Rings around the goal whose cost lifts the heuristic (:func:`goal_ring_bounds`).
 MAX_RINGS = 64
-
-
-@numba.njit(cache=True, inline="always")
-def _sift_down(heap: NDArray[np.uint64], size: int, key: np.uint64) -> None:
-    """Put ``key`` at the root of the 4-ary min-heap ``heap[:size]`` (replacing the root)
-    and sift it down to its place."""
-    i = 0
-    while True:
-        child = 4 * i + 1
-        if child >= size:
-            break
-        best = child
-        bkey = heap[child]
-        end = min(child + 4, size)
-        for c in range(child + 1, end):
-            if heap[c] < bkey:
-                bkey = heap[c]
-                best = c
-        if key <= bkey:
-            break
-        heap[i] = bkey
-        i = best
-    if size > 0:
-        heap[i] = key
-
-
-@numba.njit(cache=True)
-def _goal_rings(padded: NDArray[np.float32], gr: int, gc: int) -> FloatArray:
-    """Lower bounds on the extra cost of reaching the goal, by Chebyshev ring.
-
-    A path from a cell ``D`` rings (Chebyshev distance) from the goal enters a cell of every
-    ring ``D - 1, ..., 0`` with a step at least one cell long, so beyond the octile
-    distance it pays at least ``sum(c_min(k) for k < D)``, with ``c_min(k)`` the smallest
-    cost of a traversable cell on ring ``k``. Returns those sums ``S[D]`` for ``D`` up to
-    the first ring holding a zero-cost cell (at most :data:`MAX_RINGS`); farther cells use
-    the last entry. Adding ``S[D]`` to the octile distance keeps the heuristic admissible and
-    consistent (a step changes ``D`` by at most one and ``S[D] - S[D - 1] = c_min(D - 1)``
-    is at most the cost of the cell it enters), and lifts it over the goal's cost band.
-    """
-    h, w = padded.shape
-    sums = np.zeros(MAX_RINGS + 1)
-    total = 0.0
-    for k in range(MAX_RINGS):
-        best = np.inf
-        for r in range(max(gr - k, 0), min(gr + k, h - 1) + 1):
-            on_edge = r == gr - k or r == gr + k
-            step = 1 if on_edge else 2 * k
-            c = gc - k
-            while c <= gc + k:
-                if 0 <= c < w:
-                    v = padded[r, c]
-                    if v < best:
-                        best = v
-                c += step if step > 0 else 1
-        if not best > 0.0 or best == np.inf:  # a free cell, or a ring with nothing open
-            return sums[: k + 1].copy()
-        total += best
-        sums[k + 1] = total
-    return sums
-
-
-@numba.njit(cache=True)
-def _search(
-    padded: NDArray[np.float32],
-    start: int,
-    goal: int,
-    use_heuristic: bool,
-    g: FloatArray,
-    parent: NDArray[np.int32],
-    stamp: NDArray[np.uint32],
-    gen: int,
-) -> int:
-    """A* (Dijkstra when ``goal < 0`` or not ``use_heuristic``) over a costmap padded with
-    one ring of ``inf`` cells (so no bounds checks); indices are flat in the padded grid.
-
-    ``g``, ``parent`` and ``stamp`` are reused work arrays (padded size) that are never
-    cleared: a cell's ``g`` and ``parent`` count only when ``stamp == gen`` (reached this
-    call, open) or ``gen + 1`` (closed). The open set is an array 4-ary heap with lazy
-    deletion (a cell may be pushed again with a better f; stale entries are skipped when
-    popped). Each entry is one uint64: the float32 bit pattern of f (monotonic for f >= 0)
-    above the 32-bit cell index, so a comparison is one integer compare. g stays float64;
-    only the queue order is rounded to float32 (relative 6e-8).
-
-    Returns the number of cells expanded.
-    """
-    w = padded.shape[1]
-    flat = padded.ravel()
-    closed_mark = np.uint32(gen + 1)
-    open_mark = np.uint32(gen)
-    # 4 orthogonal steps, then 4 diagonal ones with the two orthogonal steps beside them
-    offs = np.array([-w, w, -1, 1, -w - 1, -w + 1, w - 1, w + 1], np.int64)
-    drow = np.array([-1, 1, 0, 0, -1, -1, 1, 1], np.int64)
-    dcol = np.array([0, 0, -1, 1, -1, 1, -1, 1], np.int64)
-    side_a = np.array([0, 0, 0, 0, 0, 0, 1, 1], np.int64)
-    side_b = np.array([0, 0, 0, 0, 2, 3, 2, 3], np.int64)
-    length = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2])
-    ok = np.zeros(4, np.bool_)
-    heur = use_heuristic and goal >= 0
-    gr = goal // w if goal >= 0 else 0
-    gc = goal - gr * w if goal >= 0 else 0
-    rings = _goal_rings(padded, gr, gc) if heur else np.zeros(1)
-    last_ring = rings.size - 1
-    scale = 1.0 + TIE_BREAK
-    low = np.uint64(0xFFFFFFFF)
-    shift = np.uint64(32)
-    f32 = np.zeros(1, np.float32)
-    f32_bits = f32.view(np.uint32)
-    cap = 1 << 16
-    heap = np.empty(cap, np.uint64)
-    g[start] = 0.0
-    parent[start] = -1
-    stamp[start] = open_mark
-    heap[0] = np.uint64(start)
-    size = 1
-    expanded = 0
-    while size > 0:
-        cur = np.int64(heap[0] & low)
-        if stamp[cur] == closed_mark:  # a stale entry: pop it
-            size -= 1
-            _sift_down(heap, size, heap[size])
-            continue
-        stamp[cur] = closed_mark
-        expanded += 1
-        if cur == goal:
-            break
-        # The root stays in place until the first push of this expansion overwrites it
-        # (one sift-down of a key close to the minimum, which stops near the top, instead of
-        # a pop that sifts the last leaf all the way down plus a push).
-        root_free = True
-        gcur = g[cur]
-        rcur = cur // w
-        ccur = cur - rcur * w
-        for k in range(8):
-            nxt = cur + offs[k]
-            cn = flat[nxt]
-            if k < 4:
-                ok[k] = cn != np.inf
-            elif not (ok[side_a[k]] and ok[side_b[k]]):
-                continue  # no corner cutting: both cells beside the diagonal must be free
-            if cn == np.inf:
-                continue
-            sn = stamp[nxt]
-            if sn == closed_mark:
-                continue
-            ng = gcur + length[k] * (1.0 + cn)
-            if sn == open_mark and ng >= g[nxt]:
-                continue
-            g[nxt] = ng
-            parent[nxt] = cur
-            stamp[nxt] = open_mark
-            f = ng
-            if heur:
-                dr = abs(rcur + drow[k] - gr)
-                dc = abs(ccur + dcol[k] - gc)
-                octile = (dr + dc) + (SQRT2 - 2.0) * min(dr, dc)
-                f += (octile + rings[min(max(dr, dc), last_ring)]) * scale
-            f32[0] = f
-            key = (np.uint64(f32_bits[0]) << shift) | np.uint64(nxt)
-            if root_free:
-                root_free = False
-                _sift_down(heap, size, key)
-                continue
-            if size >= cap:
-                cap *= 2
-                grown = np.empty(cap, np.uint64)
-                grown[:size] = heap[:size]
-                heap = grown
-            j = size  # push: sift the hole up
-            size += 1
-            while j > 0:
-                p = (j - 1) >> 2
-                if heap[p] <= key:
-                    break
-                heap[j] = heap[p]
-                j = p
-            heap[j] = key
-        if root_free:  # nothing pushed: pop the expanded cell
-            size -= 1
-            _sift_down(heap, size, heap[size])
-    return expanded
 
 
 class SearchWorkspace:
@@ -262,7 +88,7 @@ class SearchWorkspace:
             self.stamp[:] = 0
             self.gen = 1
         return int(
-            _search(self.padded, start, goal, heur, self.g, self.parent, self.stamp, self.gen)
+            _astar.search(self.padded, start, goal, heur, self.g, self.parent, self.stamp, self.gen)
         )
 
 
@@ -281,8 +107,17 @@ def workspace(shape: tuple[int, int]) -> SearchWorkspace:
 
 def goal_ring_bounds(cost: NDArray[np.float32], goal: tuple[int, int]) -> FloatArray:
     """The heuristic's lower bounds on the extra cost of reaching ``goal`` (row, col) of the
-    cost grid, by Chebyshev ring (see the kernel's docstring): entry ``D`` bounds the cost
-    band a path from ``D`` rings away must cross; cells farther than the last entry use it.
+    cost grid, by Chebyshev ring: entry ``D`` bounds the cost band a path from ``D`` rings
+    away must cross; cells farther than the last entry use it.
+
+    A path from a cell ``D`` rings (Chebyshev distance) from the goal enters a cell of every
+    ring ``D - 1, ..., 0`` with a step at least one cell long, so beyond the octile
+    distance it pays at least ``sum(c_min(k) for k < D)``, with ``c_min(k)`` the smallest
+    cost of a traversable cell on ring ``k``. The entries ``S[D]`` run up to the first ring
+    holding a zero-cost cell (at most :data:`MAX_RINGS`). Adding ``S[D]`` to the octile
+    distance keeps the heuristic admissible and consistent (a step changes ``D`` by at most
+    one and ``S[D] - S[D - 1] = c_min(D - 1)`` is at most the cost of the cell it enters),
+    and lifts it over the goal's cost band. The search computes the same bounds itself.
 
     >>> cost = np.zeros((5, 5), np.float32)
     >>> cost[1:4, 1:4] = 2.0  # a band around the goal, free beyond it
@@ -290,7 +125,7 @@ def goal_ring_bounds(cost: NDArray[np.float32], goal: tuple[int, int]) -> FloatA
     [0.0, 2.0, 4.0]
     """
     padded = np.pad(np.asarray(cost, np.float32), 1, constant_values=np.inf)
-    return np.asarray(_goal_rings(padded, goal[0] + 1, goal[1] + 1), np.float64)
+    return np.frombuffer(_astar.goal_rings(padded, goal[0] + 1, goal[1] + 1), np.float64).copy()
 
 
 def search(
@@ -332,23 +167,8 @@ def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatAr
     return np.where(reached, ws.g.reshape(h + 2, w + 2)[1:-1, 1:-1], np.inf)
 
 
-@numba.njit(cache=True)
-def _chain(parent: NDArray[np.int32], goal: int) -> IntArray:
-    n = 1
-    cur = goal
-    while parent[cur] >= 0:
-        cur = parent[cur]
-        n += 1
-    out = np.empty(n, np.int64)
-    cur = goal
-    for i in range(n - 1, -1, -1):
-        out[i] = cur
-        cur = parent[cur]
-    return out
-
-
 def _backtrack(parent: NDArray[np.int32], goal: int, width: int) -> IntArray:
-    idx = _chain(parent, goal)
+    idx = np.frombuffer(_astar.chain(np.ascontiguousarray(parent, np.int32), goal), np.int64)
     return np.stack([idx // width, idx % width], axis=1)
 
 
@@ -484,56 +304,12 @@ def snap(
     )
 
 
-@numba.njit(cache=True)
-def _segment_cost(cost: NDArray[np.float32], r0: int, c0: int, r1: int, c1: int) -> float:
-    """Cost (cells) of the straight segment between two cell centres, walking every cell it
-    touches (supercover; a pass exactly through a corner touches both side cells); inf when
-    any touched cell is blocked."""
-    dr = r1 - r0
-    dc = c1 - c0
-    nr = abs(dr)
-    nc = abs(dc)
-    sr = 1 if dr > 0 else -1
-    sc = 1 if dc > 0 else -1
-    r = r0
-    c = c0
-    total = 0.0
-    touched = 1
-    acc = float(cost[r, c])
-    if not math.isfinite(acc):
-        return math.inf
-    ir = 0
-    ic = 0
-    while ir < nr or ic < nc:
-        # Compare (0.5 + ir) / nr with (0.5 + ic) / nc without division.
-        decision = (1 + 2 * ir) * nc - (1 + 2 * ic) * nr
-        if decision == 0:
-            if not (math.isfinite(cost[r + sr, c]) and math.isfinite(cost[r, c + sc])):
-                return math.inf
-            r += sr
-            c += sc
-            ir += 1
-            ic += 1
-        elif decision < 0:
-            r += sr
-            ir += 1
-        else:
-            c += sc
-            ic += 1
-        v = float(cost[r, c])
-        if not math.isfinite(v):
-            return math.inf
-        acc += v
-        touched += 1
-    length = math.hypot(dr, dc)
-    total = length * (1.0 + acc / touched)
-    return total
-
-
 def segment_cost(cost: NDArray[np.float32], a: tuple[int, int], b: tuple[int, int]) -> float:
     """Cost in cells of driving straight from cell ``a`` to ``b``: length times one plus the
     mean cost of the cells touched; inf when it crosses a blocked cell."""
-    return float(_segment_cost(np.ascontiguousarray(cost, np.float32), a[0], a[1], b[0], b[1]))
+    return float(
+        _astar.segment_cost(np.ascontiguousarray(cost, np.float32), a[0], a[1], b[0], b[1])
+    )
 
 
 def step_costs(cost: NDArray[np.float32], path: IntArray) -> FloatArray:
@@ -545,26 +321,6 @@ def step_costs(cost: NDArray[np.float32], path: IntArray) -> FloatArray:
     return length * (1.0 + cost[path[1:, 0], path[1:, 1]].astype(np.float64))
 
 
-@numba.njit(cache=True)
-def _shortcut_kernel(cost: NDArray[np.float32], path: IntArray, cum: FloatArray) -> IntArray:
-    n = path.shape[0]
-    keep = np.empty(n, np.int64)
-    keep[0] = 0
-    m = 1
-    i = 0
-    while i < n - 1:
-        j = i + 1
-        while j + 1 < n:
-            seg = _segment_cost(cost, path[i, 0], path[i, 1], path[j + 1, 0], path[j + 1, 1])
-            if seg > cum[j + 1] - cum[i] + 1e-9:
-                break
-            j += 1
-        keep[m] = j
-        m += 1
-        i = j
-    return keep[:m]
-
-
 def shortcut(cost: NDArray[np.float32], path: IntArray) -> IntArray:
     """Greedy line-of-sight shortcutting: from each kept vertex, extend a straight segment
     along the path for as long as it crosses only traversable cells and costs no more than
@@ -573,21 +329,13 @@ def shortcut(cost: NDArray[np.float32], path: IntArray) -> IntArray:
     if len(path) <= 2:
         return path.copy()
     cum = np.concatenate([[0.0], np.cumsum(step_costs(cost, path))])
-    keep = _shortcut_kernel(
+    raw = _astar.shortcut(
         np.ascontiguousarray(cost, np.float32), np.ascontiguousarray(path, np.int64), cum
     )
-    return path[keep]
+    return path[np.frombuffer(raw, np.int64)]
 
 
 # -- the planner ---------------------------------------------------------------------------
-
-
-def warm_up() -> None:
-    """Load (or compile) the numba kernels on a tiny grid, so ``time_s`` measures the
-    algorithm and not numba's one-time start-up (about a second per process)."""
-    tiny = np.zeros((3, 3), np.float32)
-    search(tiny, (0, 0), (2, 2))
-    shortcut(tiny, np.array([[0, 0], [1, 1], [2, 2]], np.int64))
 
 
 @dataclass(frozen=True, slots=True)
@@ -602,8 +350,7 @@ class PlanResult:
     cost : A* cost of the grid path, metres (length weighted by ``1 + cost``).
     start, goal : :class:`Snap` records saying where each end ended up.
     expanded : nodes the search expanded.
-    time_s : wall time of the search (snapping, A*, shortcutting), seconds, after numba's
-        one-time start-up (:func:`warm_up`).
+    time_s : wall time of the search (snapping, A*, shortcutting), seconds.
     """
 
     path: FloatArray
@@ -650,7 +397,6 @@ def plan(
     NoPathError
         when the goal is not reachable from the start.
     """
-    warm_up()
     t0 = time.perf_counter()
     s = snap(costmap, start, what="start", max_snap_m=max_snap_m)
     t = snap(costmap, goal, what="goal", max_snap_m=max_snap_m)

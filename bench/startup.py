@@ -1,0 +1,266 @@
+"""Start-up: wall time of whole commands from a fresh process, beside their in-process time
+and beside the m-explore-style ORB pipeline run the same way.
+
+For each command, ``--repeats`` fresh subprocesses are timed (wall clock from spawn to exit,
+and the child's CPU time, user + system, which a loaded machine inflates less); the
+median is printed. One more run per command is made first with empty bytecode and numba
+caches (``PYTHONPYCACHEPREFIX`` and ``NUMBA_CACHE_DIR`` pointing at fresh folders): the
+"cold" figure, what the first call after an install costs. The in-process figure is the
+same work called in this process after a warm-up (median of ``--repeats``): what the
+command does once its libraries are loaded.
+
+Commands (inputs made from the real maps in ../shared/maps and written to a temporary
+folder; merge pairs as in bench/merge_speed.py, a W x W crop and the plan rotated by 37
+degrees, W = ``--size``):
+
+- ``help``: ``collabslam --help``
+- ``info``: ``collabslam info A.yaml`` (the table), in-process: read + stats
+- ``plan``: ``collabslam plan maps/office.yaml --start 2.5,7.1 --goal 17.5,12``,
+  in-process: costmap + A* (``PlanResult.time_s`` is only the search)
+- ``merge``: ``collabslam merge A.yaml B.yaml --json`` (N = ``--hypotheses``), per pair;
+  in-process: ``merge_maps`` on the grids already read
+- ``merge features``: the same with ``--method features`` (the ORB search plus our evidence
+  of its answer)
+- ``ORB pipeline``: what m-explore's map_merge does for a pair, as a fresh process: read the
+  two maps, ORB features, ratio-test matches, RANSAC
+  (:func:`collabslam.merge.features.estimate_features`), print the transform. The merge
+  target is wall <= 1.25 x this.
+
+Usage (repo root; on a shared machine expect noise, compare CPU columns too)::
+
+    nice python bench/startup.py                       # W = 1000, N = 15, 3 pairs, 7 repeats
+    python bench/startup.py --smoke                    # 1 pair, 2 repeats, no cold runs
+    python bench/startup.py --only help,info,plan --repeats 11
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+WORLDS = ("stage_autolab", "stage_hospital_section", "seed_meeting")
+PLAN_ARGS = ["plan", "maps/office.yaml", "--start", "2.5,7.1", "--goal", "17.5,12"]
+ORB_SCRIPT = """
+import json, sys
+from collabslam.io import mapio
+from collabslam.merge.features import estimate_features
+a, b = mapio.read(sys.argv[1]), mapio.read(sys.argv[2])
+t = estimate_features(a, b).transform
+print(json.dumps({"x": t.x, "y": t.y, "theta": t.theta}))
+"""
+
+
+@dataclass
+class Row:
+    name: str
+    wall: list[float]
+    cpu: list[float]
+    inproc: list[float]
+    cold: float | None
+
+
+def _cli() -> list[str]:
+    """The console script next to this interpreter, else the app's main through -c."""
+    script = Path(sys.executable).with_name("collabslam")
+    if script.exists():
+        return [str(script)]
+    return [sys.executable, "-c", "from collabslam.cli.app import main; main()"]
+
+
+def run_once(argv: Sequence[str], env: dict[str, str] | None = None) -> tuple[float, float, int]:
+    """(wall s, child CPU s, exit code) of one fresh process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    if proc.returncode not in (0, 3):
+        raise SystemExit(f"{' '.join(argv)}: exit {proc.returncode}: {proc.stderr.decode()}")
+    return wall, cpu, proc.returncode
+
+
+def cold_env(tmp: Path) -> dict[str, str]:
+    """An environment with empty bytecode and numba caches (the first run after install)."""
+    folder = Path(tempfile.mkdtemp(dir=tmp, prefix="cold-"))
+    env = dict(os.environ)
+    env["PYTHONPYCACHEPREFIX"] = str(folder / "pyc")
+    env["NUMBA_CACHE_DIR"] = str(folder / "numba")
+    return env
+
+
+def in_process(fn: Callable[[], object], repeats: int) -> list[float]:
+    fn()  # warm-up: imports, kernels
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def make_pairs(maps: Path, size: int, count: int, tmp: Path) -> list[tuple[Path, Path]]:
+    from merge_speed import make_pair
+
+    from collabslam.io import mapio
+
+    pairs = []
+    for world in WORLDS[:count]:
+        a, b, _ = make_pair(mapio.read(maps / f"{world}.yaml"), size)
+        pa, pb = tmp / f"{world}_a.yaml", tmp / f"{world}_b.yaml"
+        mapio.write(pa, a)
+        mapio.write(pb, b)
+        pairs.append((pa, pb))
+    return pairs
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maps", type=Path, default=Path("../shared/maps"))
+    ap.add_argument("--size", type=int, default=1000)
+    ap.add_argument("--hypotheses", type=int, default=15)
+    ap.add_argument("--pairs", type=int, default=3, help=f"merge pairs (worlds {WORLDS})")
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--only", default="help,info,plan,merge,features,orb")
+    ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache runs")
+    ap.add_argument("--smoke", action="store_true", help="1 pair, 2 repeats, no cold runs")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.pairs, args.repeats, args.no_cold = 1, 2, True
+    if not (args.maps / f"{WORLDS[0]}.yaml").exists():
+        print(f"{args.maps}: real maps not found (run from the repo root with ../shared)")
+        return 1
+    only = set(args.only.split(","))
+    cli = _cli()
+    tmp = Path(tempfile.mkdtemp(prefix="collabslam-startup-"))
+    try:
+        pairs = make_pairs(args.maps, args.size, args.pairs, tmp)
+        rows = measure(args, only, cli, pairs, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    report(args, rows)
+    return 0
+
+
+def measure(
+    args: argparse.Namespace,
+    only: set[str],
+    cli: list[str],
+    pairs: list[tuple[Path, Path]],
+    tmp: Path,
+) -> list[Row]:
+    from collabslam.grid import grid_stats
+    from collabslam.io import mapio
+    from collabslam.merge import features, fusion
+    from collabslam.merge.methods import MergeMethod
+    from collabslam.merge.types import SearchConfig
+    from collabslam.nav import astar, costmap
+
+    n = args.hypotheses
+    a0, b0 = pairs[0]
+    commands: list[tuple[str, list[list[str]], Callable[[], object] | None]] = []
+    if "help" in only:
+        commands.append(("help", [[*cli, "--help"]], None))
+    if "info" in only:
+        commands.append(("info", [[*cli, "info", str(a0)]], lambda: grid_stats(mapio.read(a0))))
+    if "plan" in only:
+        office = mapio.read(Path("maps/office.yaml"))
+
+        def plan() -> object:
+            cm = costmap.build(office, costmap.CostmapConfig())
+            return astar.plan(cm, (2.5, 7.1), (17.5, 12.0))
+
+        commands.append(("plan", [[*cli, *PLAN_ARGS]], plan))
+    grids = [(mapio.read(a), mapio.read(b)) for a, b in pairs]
+    search = SearchConfig(hypotheses=n)
+    if "merge" in only:
+        commands.append(
+            (
+                "merge",
+                [
+                    [*cli, "merge", str(a), str(b), "--json", "--hypotheses", str(n)]
+                    for a, b in pairs
+                ],
+                lambda: [fusion.merge_maps([a, b], search=search) for a, b in grids],
+            )
+        )
+    if "features" in only:
+        commands.append(
+            (
+                "merge features",
+                [
+                    [*cli, "merge", str(a), str(b), "--json", "--method", "features"]
+                    for a, b in pairs
+                ],
+                lambda: [fusion.merge_maps([a, b], method=MergeMethod.FEATURES) for a, b in grids],
+            )
+        )
+    if "orb" in only:
+        commands.append(
+            (
+                "ORB pipeline",
+                [[sys.executable, "-c", ORB_SCRIPT, str(a), str(b)] for a, b in pairs],
+                lambda: [features.estimate_features(a, b) for a, b in grids],
+            )
+        )
+    rows = []
+    for name, argvs, fn in commands:
+        cold = None
+        if not args.no_cold:
+            cold = statistics.median(run_once(v, cold_env(tmp))[0] for v in argvs)
+        wall: list[float] = []
+        cpu: list[float] = []
+        for _ in range(args.repeats):
+            for v in argvs:  # interleave the pairs
+                w, c, _ = run_once(v)
+                wall.append(w)
+                cpu.append(c)
+        # per pair in-process: a list over pairs is one call; divide by the pairs
+        per = len(argvs)
+        inproc = [] if fn is None else [t / per for t in in_process(fn, args.repeats)]
+        rows.append(Row(name, wall, cpu, inproc, cold))
+        print(f"  measured {name}", file=sys.stderr, flush=True)
+    return rows
+
+
+def report(args: argparse.Namespace, rows: list[Row]) -> None:
+    load = os.getloadavg()[0]
+    print(
+        f"start-up: {args.size} x {args.size} merge pairs x {args.pairs}, N = {args.hypotheses}; "
+        f"medians of {args.repeats} fresh processes per input; load average {load:.1f} "
+        f"on {os.cpu_count()} cores"
+    )
+    print(
+        f"{'command':<15} {'wall s':>7} {'min s':>6} {'cpu s':>6} {'in-proc s':>9} "
+        f"{'cold s':>7} {'wall/ORB':>8}"
+    )
+    orb = next((r for r in rows if r.name == "ORB pipeline"), None)
+    orb_wall = statistics.median(orb.wall) if orb else None
+    for r in rows:
+        wall = statistics.median(r.wall)
+        inproc = f"{statistics.median(r.inproc):9.3f}" if r.inproc else f"{'-':>9}"
+        cold = f"{r.cold:7.2f}" if r.cold is not None else f"{'-':>7}"
+        ratio = (
+            f"{wall / orb_wall:8.2f}" if orb_wall and r.name.startswith(("merge", "ORB")) else ""
+        )
+        print(
+            f"{r.name:<15} {wall:7.3f} {min(r.wall):6.3f} {statistics.median(r.cpu):6.3f} "
+            f"{inproc} {cold} {ratio:>8}"
+        )
+    print("targets: help < 0.3 s, info and plan < 0.5 s wall; merge wall <= 1.25 x ORB pipeline")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
