@@ -6,7 +6,7 @@ What is read
 - ``header``: the robots (name, team, radius, detector, true start pose), the LIDAR's beam
   angles and range, the scenario map's frame (and the map itself when its file is found).
 - ``tick``: per robot the true pose (world frame), the odometry and SLAM poses (the robot's
-  own frame, which is its start pose: DESIGN.md), and the fields collaborative
+  own frame, which is its start pose: docs/architecture.md), and the fields collaborative
   exploration adds: ``team_pose`` (pose in the team map's frame, or null; absent = null),
   ``goal`` (chosen frontier, [x, y] or null) and ``path`` ([[x, y], ...] or null; both
   absent = unchanged since the last tick that had them).

@@ -11,7 +11,7 @@ Run frames (:class:`RunScene`), bottom to top:
    in its colour. Drawn maps are either rebuilt from the logged scans at the logged poses
    (:mod:`~collabslam.render.raster`), or, where the log has no scans, the final maps
    beside it. A robot's map is placed in the world at the robot's true start pose (its
-   SLAM frame, DESIGN.md); a team map at its frame's estimated world pose
+   SLAM frame, see docs/architecture.md); a team map at its frame's estimated world pose
    (:meth:`Run.team_frame`). So SLAM drift shows as walls off the faint true walls.
 2. LIDAR beams (option) from each robot's true sensor pose, so they end on the true walls;
 3. trails (the last ``trail_s`` seconds of true positions), planned paths and chosen
