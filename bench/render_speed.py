@@ -30,6 +30,7 @@ from collabslam.render.run import read_run
 from collabslam.render.scene import RenderOptions, RunScene, frame_times
 
 TARGET_S = 20.0
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def simulate(scenario: Path, duration: float, folder: Path) -> Path:
@@ -45,7 +46,7 @@ def simulate(scenario: Path, duration: float, folder: Path) -> Path:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", type=Path, default=Path("scenarios/office_4robots.yaml"))
+    parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "office_4robots.yaml")
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
     parser.add_argument("--run", type=Path, help="an existing run folder (no simulation)")
     parser.add_argument("--fps", type=float, default=10.0)
