@@ -1,7 +1,10 @@
 """The ``collabslam`` typer app: registers one module per subcommand.
 
-Subcommand modules import heavy libraries (numpy, OpenCV, pymunk) inside their command
-functions, so ``collabslam --help`` stays instant.
+Start-up matters (docs/architecture.md, start-up): subcommand modules import heavy libraries
+(numpy, OpenCV, pymunk, numba) inside their command functions, so ``collabslam --help``
+loads none of them (tests/cli/test_startup.py checks it), and the help is click's plain
+text (``rich_markup_mode=None``): typer's rich help imports rich's Markdown renderer, which
+doubled the CPU time of ``--help``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ app = typer.Typer(
     "Subcommands read and write ROS map_server maps (YAML + PGM/PNG) and JSON logs.",
     no_args_is_help=True,
     add_completion=False,
+    rich_markup_mode=None,
     pretty_exceptions_show_locals=False,
 )
 

@@ -40,7 +40,6 @@ from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
-from collabslam.merge.evidence import evaluate_transform
 from collabslam.merge.methods import MergeMethod
 from collabslam.merge.types import HypothesisSource, PairResult
 
@@ -228,6 +227,10 @@ def merge_pair_features(
     -------
     PairResult with one hypothesis (source ``features``); ``margin`` is 1 (no runner-up).
     """
+    # the evidence (compiled kernels) is imported here, so that the feature pipeline alone
+    # (estimate_features: OpenCV) starts as fast as map_merge's (bench/startup.py)
+    from collabslam.merge.evidence import evaluate_transform
+
     start = time.perf_counter()
     est = estimate_features(a, b, feature=feature, rng=rng)
     elapsed = time.perf_counter() - start
