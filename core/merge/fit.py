@@ -26,11 +26,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D
+from collabslam.merge import _kernels
 from collabslam.merge.frames import cell_transform, cells_to_world, centre_form
 from collabslam.merge.prepare import Prepared
 from collabslam.merge.types import F32, U8, FloatArray
@@ -92,31 +92,6 @@ class FitResult:
     kept: bool
 
 
-@numba.njit(cache=True)
-def _sample(dt: F32, x: float, y: float) -> tuple[float, float, float, bool]:
-    """Bilinear distance at (x, y) (cell centres at +0.5) and the interpolant's gradient."""
-    h, w = dt.shape
-    u = x - 0.5
-    v = y - 0.5
-    if u < 0.0 or v < 0.0:
-        return 0.0, 0.0, 0.0, False
-    c0 = int(u)
-    r0 = int(v)
-    if c0 >= w - 1 or r0 >= h - 1:
-        return 0.0, 0.0, 0.0, False
-    fx = u - c0
-    fy = v - r0
-    d00 = np.float64(dt[r0, c0])
-    d01 = np.float64(dt[r0, c0 + 1])
-    d10 = np.float64(dt[r0 + 1, c0])
-    d11 = np.float64(dt[r0 + 1, c0 + 1])
-    d = (1.0 - fy) * ((1.0 - fx) * d00 + fx * d01) + fy * ((1.0 - fx) * d10 + fx * d11)
-    gx = (1.0 - fy) * (d01 - d00) + fy * (d11 - d10)
-    gy = (1.0 - fx) * (d10 - d00) + fx * (d11 - d01)
-    return d, gx, gy, True
-
-
-@numba.njit(cache=True)
 def _normal_equations(
     dt: F32,
     cls: U8,
@@ -132,46 +107,23 @@ def _normal_equations(
 ) -> tuple[FloatArray, FloatArray, int, float]:
     """J^T J (3x3), J^T r (3), inlier count and sum of squared residuals for the points
     (xs, ys) sampled in ``dt``. Forward: B's points, ``q = R (p - c) + t``. Inverse: A's
-    points, ``q = R^T (p - t) + c``. Parameters (theta, tx, ty) of the forward transform."""
-    co = math.cos(theta)
-    si = math.sin(theta)
-    hh = np.zeros((3, 3))
-    g = np.zeros(3)
-    n = 0
-    sse = 0.0
-    h, w = cls.shape
-    for k in range(xs.shape[0]):
-        if inverse:
-            ax = xs[k] - tx
-            ay = ys[k] - ty
-            qx = co * ax + si * ay + cx
-            qy = -si * ax + co * ay + cy
-        else:
-            px = xs[k] - cx
-            py = ys[k] - cy
-            qx = co * px - si * py + tx
-            qy = si * px + co * py + ty
-        if qx < 0.0 or qy < 0.0 or qx >= w or qy >= h or cls[int(qy), int(qx)] == 0:
-            continue
-        d, gx, gy, ok = _sample(dt, qx, qy)
-        if not ok or d >= radius:
-            continue
-        if inverse:
-            j0 = gx * (-si * ax + co * ay) + gy * (-co * ax - si * ay)
-            j1 = -(gx * co - gy * si)
-            j2 = -(gx * si + gy * co)
-        else:
-            j0 = gx * (-si * px - co * py) + gy * (co * px - si * py)
-            j1 = gx
-            j2 = gy
-        jac = (j0, j1, j2)
-        for a in range(3):
-            g[a] += jac[a] * d
-            for b in range(3):
-                hh[a, b] += jac[a] * jac[b]
-        n += 1
-        sse += d * d
-    return hh, g, n, sse
+    points, ``q = R^T (p - t) + c``. Parameters (theta, tx, ty) of the forward transform.
+    (Compiled: core/merge/_kernels.c; the distance is sampled bilinearly, cell centres at
+    +0.5, with the interpolant's gradient.)"""
+    hh, g, n, sse = _kernels.normal_equations(
+        np.ascontiguousarray(dt, np.float32),
+        np.ascontiguousarray(cls, np.uint8),
+        np.ascontiguousarray(xs, np.float64),
+        np.ascontiguousarray(ys, np.float64),
+        float(theta),
+        float(tx),
+        float(ty),
+        float(cx),
+        float(cy),
+        float(radius),
+        inverse,
+    )
+    return np.array(hh, np.float64).reshape(3, 3), np.array(g, np.float64), int(n), float(sse)
 
 
 def normal_equations(
@@ -195,7 +147,7 @@ def normal_equations(
         float(radius),
         inverse,
     )
-    return np.asarray(hh), np.asarray(g), int(n), float(sse)
+    return hh, g, n, sse
 
 
 def normal_equations_reference(

@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
+
+from collabslam.merge import _kernels
 
 FloatArray = NDArray[np.float64]
 
@@ -33,23 +34,11 @@ def spectrum_angles(theta_res: float) -> FloatArray:
     return np.arange(n, dtype=np.float64) * (math.pi / n)
 
 
-@numba.njit(cache=True)
 def _spectrum_kernel(xs: FloatArray, ys: FloatArray, angles: FloatArray, rmax: float) -> FloatArray:
-    nrho = int(2.0 * rmax) + 3
-    hist = np.zeros(nrho, dtype=np.float64)
-    out = np.zeros(angles.shape[0], dtype=np.float64)
-    for k in range(angles.shape[0]):
-        c = math.cos(angles[k])
-        s = math.sin(angles[k])
-        hist[:] = 0.0
-        for i in range(xs.shape[0]):
-            # the argument is >= 1 (points are centred, |rho| <= rmax): int() is floor here
-            j = int(xs[i] * c + ys[i] * s + rmax + 1.0)
-            hist[j] += 1.0
-        acc = 0.0
-        for j in range(nrho):
-            acc += hist[j] * hist[j]
-        out[k] = acc
+    """Unnormalised spectrum: per angle, the sum of squared counts of one-cell rho bins of
+    the centred points (compiled: core/merge/_kernels.c)."""
+    out = np.empty(angles.shape[0])
+    _kernels.spectrum(xs, ys, angles, rmax, out)
     return out
 
 

@@ -197,9 +197,12 @@ _KERNELS_LOADED = False
 
 
 def load_kernels() -> None:
-    """Run every compiled kernel of the search once on a tiny input, so that loading them
-    from numba's disk cache (about a second per process; compiling them, the first time
-    after an install, takes longer) is start-up, not part of ``time_s``."""
+    """Run every kernel of the search once on a tiny input, so that start-up is not part of
+    ``time_s``. The search, spectrum and fit kernels are compiled at install
+    (core/merge/_kernels.c) and cost nothing here; the evidence counts are still a numba
+    kernel (collabslam.merge.evidence), loaded from numba's disk cache on the first call of
+    a process (importing numba and initialising its target: about 0.8 s of CPU; compiling
+    it, the first time after an install, takes longer)."""
     global _KERNELS_LOADED
     if _KERNELS_LOADED:
         return

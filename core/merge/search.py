@@ -16,16 +16,14 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
-import numba
 import numpy as np
 
+from collabslam.merge import _kernels
 from collabslam.merge.candidates import Start
 from collabslam.merge.prepare import Prepared, subsample
 from collabslam.merge.types import (
     C_FREE,
     C_OCC,
-    F32,
-    U8,
     FloatArray,
     HypothesisSource,
     Lut,
@@ -51,35 +49,21 @@ STENCIL_XY: Stencil = (
 # ------------------------------------------------------------------------------------------
 # tables
 # ------------------------------------------------------------------------------------------
-@numba.njit(cache=True)
-def _lut_kernel(dt: F32, cls: U8, reach: float, clear: float, scale: float, penalty: int) -> Lut:
-    h, w = dt.shape
-    out = np.zeros((h, w), np.int8)
-    for r in range(h):
-        for c in range(w):
-            d = np.float64(dt[r, c])
-            if cls[r, c] == 1 and d > clear:
-                out[r, c] = penalty
-            elif d < reach:
-                out[r, c] = int(math.floor((1.0 - d / reach) * scale + 0.5))
-    return out
-
-
 def wall_lut(prep: Prepared, search: SearchConfig) -> Lut:
     """A map's table for the other map's walls, in 1/lut_scale units: 1 on its walls
     falling to 0 at score_dist + 1 cells, -refine_penalty on its clear free space, 0
     elsewhere. (Compiled.)"""
-    return np.asarray(
-        _lut_kernel(
-            prep.dt,
-            prep.cls,
-            search.score_dist + 1.0,
-            search.clear_dist,
-            float(search.lut_scale),
-            -round(search.refine_penalty * search.lut_scale),
-        ),
-        dtype=np.int8,
+    out = np.empty(prep.shape, np.int8)
+    _kernels.wall_lut(
+        np.ascontiguousarray(prep.dt, np.float32),
+        np.ascontiguousarray(prep.cls, np.uint8),
+        search.score_dist + 1.0,
+        search.clear_dist,
+        float(search.lut_scale),
+        -round(search.refine_penalty * search.lut_scale),
+        out,
     )
+    return out
 
 
 def wall_lut_reference(prep: Prepared, search: SearchConfig) -> Lut:
@@ -174,9 +158,8 @@ class Scorer:
 
 
 # ------------------------------------------------------------------------------------------
-# kernels (numba) with slow references
+# kernels (compiled: core/merge/_kernels.c) with slow references
 # ------------------------------------------------------------------------------------------
-@numba.njit(cache=True)
 def _score_poses(
     lut: Lut,
     xs: FloatArray,
@@ -190,25 +173,21 @@ def _score_poses(
 ) -> FloatArray:
     """Sum of ``lut`` at the points (xs, ys) moved by each pose of ``p_a = R(theta)(p_b - c)
     + t``: forward, B's points into A's table; ``inverse``, A's points into B's table by
-    ``p_b = R(theta)^T (p_a - t) + c``. Both are ``q = R(phi)(p - u) + v``."""
-    h, w = lut.shape
-    out = np.zeros(thetas.shape[0])
-    for p in range(thetas.shape[0]):
-        c = math.cos(thetas[p])
-        s = math.sin(thetas[p])
-        if inverse:
-            s, ux, uy, vx, vy = -s, txs[p], tys[p], cx, cy
-        else:
-            ux, uy, vx, vy = cx, cy, txs[p], tys[p]
-        acc = 0.0
-        for i in range(xs.shape[0]):
-            dx = xs[i] - ux
-            dy = ys[i] - uy
-            col = int(math.floor(c * dx - s * dy + vx))
-            row = int(math.floor(s * dx + c * dy + vy))
-            if 0 <= row < h and 0 <= col < w:
-                acc += lut[row, col]
-        out[p] = acc
+    ``p_b = R(theta)^T (p_a - t) + c``. Both are ``q = R(phi)(p - u) + v``. (Compiled:
+    core/merge/_kernels.c.)"""
+    out = np.empty(thetas.shape[0])
+    _kernels.score_poses(
+        lut,
+        xs,
+        ys,
+        cx,
+        cy,
+        np.ascontiguousarray(thetas, np.float64),
+        np.ascontiguousarray(txs, np.float64),
+        np.ascontiguousarray(tys, np.float64),
+        inverse,
+        out,
+    )
     return out
 
 
@@ -254,105 +233,6 @@ def score_poses_reference(
     return out
 
 
-@numba.njit(cache=True)
-def _rotate(
-    xs: FloatArray,
-    ys: FloatArray,
-    cx: float,
-    cy: float,
-    theta: float,
-    rx: FloatArray,
-    ry: FloatArray,
-) -> None:
-    """``R(theta)(p - c)`` of every point into (rx, ry)."""
-    c = math.cos(theta)
-    s = math.sin(theta)
-    for i in range(xs.shape[0]):
-        dx = xs[i] - cx
-        dy = ys[i] - cy
-        rx[i] = c * dx - s * dy
-        ry[i] = s * dx + c * dy
-
-
-@numba.njit(cache=True)
-def _score_shifted(lut: Lut, rx: FloatArray, ry: FloatArray, tx: float, ty: float) -> float:
-    """Sum of ``lut`` at the rotated points shifted by t (see :func:`_rotate`)."""
-    h, w = lut.shape
-    acc = 0.0
-    for i in range(rx.shape[0]):
-        col = int(math.floor(rx[i] + tx))
-        row = int(math.floor(ry[i] + ty))
-        if 0 <= row < h and 0 <= col < w:
-            acc += lut[row, col]
-    return acc
-
-
-@numba.njit(cache=True)
-def _pattern_kernel(
-    lut: Lut,
-    xs: FloatArray,
-    ys: FloatArray,
-    cx: float,
-    cy: float,
-    lut_b: Lut,
-    xa: FloatArray,
-    ya: FloatArray,
-    lut_f: Lut,
-    xf: FloatArray,
-    yf: FloatArray,
-    theta: float,
-    tx: float,
-    ty: float,
-    step: float,
-    dtheta: float,
-    min_step: float,
-    moves: int,
-    gt: FloatArray,
-    gx: FloatArray,
-    gy: FloatArray,
-) -> tuple[float, float, float, float]:
-    one = np.empty(1)
-    one[0] = theta
-    onex = np.empty(1)
-    onex[0] = tx
-    oney = np.empty(1)
-    oney[0] = ty
-    best = (
-        _score_poses(lut, xs, ys, cx, cy, one, onex, oney, False)[0]
-        + _score_poses(lut_b, xa, ya, cx, cy, one, onex, oney, True)[0]
-        + _score_poses(lut_f, xf, yf, cx, cy, one, onex, oney, False)[0]
-    )
-    # B's points rotated by the current theta, shared by the translation-only moves (the
-    # same arithmetic as _score_poses, so the scores are bit-identical)
-    rot_theta = np.nan
-    rxs, rys = np.empty(xs.shape[0]), np.empty(xs.shape[0])
-    rxf, ryf = np.empty(xf.shape[0]), np.empty(xf.shape[0])
-    while step >= min_step:
-        for _ in range(moves):
-            pt, px, py = theta + gt * dtheta, tx + gx * step, ty + gy * step
-            if theta != rot_theta:
-                _rotate(xs, ys, cx, cy, theta, rxs, rys)
-                _rotate(xf, yf, cx, cy, theta, rxf, ryf)
-                rot_theta = theta
-            scores = _score_poses(lut_b, xa, ya, cx, cy, pt, px, py, True)
-            for k in range(pt.shape[0]):
-                if pt[k] == theta:
-                    scores[k] += _score_shifted(lut, rxs, rys, px[k], py[k])
-                    scores[k] += _score_shifted(lut_f, rxf, ryf, px[k], py[k])
-                else:
-                    one[0], onex[0], oney[0] = pt[k], px[k], py[k]
-                    scores[k] += _score_poses(lut, xs, ys, cx, cy, one, onex, oney, False)[0]
-                    scores[k] += _score_poses(lut_f, xf, yf, cx, cy, one, onex, oney, False)[0]
-            k = int(np.argmax(scores))
-            if scores[k] <= best + 1e-9:
-                break
-            best = scores[k]
-            theta, tx, ty = theta + gt[k] * dtheta, tx + gx[k] * step, ty + gy[k] * step
-        step /= 2.0
-        dtheta /= 2.0
-    return best, theta, tx, ty
-
-
 # ------------------------------------------------------------------------------------------
 # the pattern search
 # ------------------------------------------------------------------------------------------
@@ -378,9 +258,11 @@ def refine(
     """Pattern search on the centre-form pose (theta, tx, ty) over ``stencil`` (the 8
     translation neighbours and the 2 rotation neighbours), from steps ``step`` cells and
     ``dtheta`` radians, halving both when no neighbour improves (at most ``scorer.moves``
-    moves per step) until the step is below ``min_step``. (Compiled.)"""
+    moves per step) until the step is below ``min_step``. (Compiled: B's points rotated by
+    the current theta are shared by the translation-only moves, with the same arithmetic as
+    :func:`score_poses`, so the scores are bit-identical to it.)"""
     tb = scorer.tables
-    best, th, tx, ty = _pattern_kernel(
+    best, th, tx, ty = _kernels.pattern(
         tb.walls_a,
         scorer.xs,
         scorer.ys,
