@@ -68,6 +68,7 @@ class Row:
     wall: list[float]
     cpu: list[float]
     inproc: list[float]
+    inproc_cpu: list[float]
     cold: float | None
 
 
@@ -101,14 +102,16 @@ def cold_env(tmp: Path) -> dict[str, str]:
     return env
 
 
-def in_process(fn: Callable[[], object], repeats: int) -> list[float]:
+def in_process(fn: Callable[[], object], repeats: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU seconds of ``repeats`` calls after a warm-up call."""
     fn()  # warm-up: imports, kernels
-    out = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        out.append(time.perf_counter() - t0)
-    return out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return wall, cpu
 
 
 def make_pairs(maps: Path, size: int, count: int, tmp: Path) -> list[tuple[Path, Path]]:
@@ -229,8 +232,8 @@ def measure(
                 cpu.append(c)
         # per pair in-process: a list over pairs is one call; divide by the pairs
         per = len(argvs)
-        inproc = [] if fn is None else [t / per for t in in_process(fn, args.repeats)]
-        rows.append(Row(name, wall, cpu, inproc, cold))
+        iw, ic = ([], []) if fn is None else in_process(fn, args.repeats)
+        rows.append(Row(name, wall, cpu, [t / per for t in iw], [t / per for t in ic], cold))
         print(f"  measured {name}", file=sys.stderr, flush=True)
     return rows
 
@@ -244,22 +247,28 @@ def report(args: argparse.Namespace, rows: list[Row]) -> None:
     )
     print(
         f"{'command':<15} {'wall s':>7} {'min s':>6} {'cpu s':>6} {'in-proc s':>9} "
-        f"{'cold s':>7} {'wall/ORB':>8}"
+        f"{'in cpu s':>8} {'cold s':>7} {'wall/ORB':>8} {'cpu/ORB':>7}"
     )
-    orb = next((r for r in rows if r.name == "ORB pipeline"), None)
-    orb_wall = statistics.median(orb.wall) if orb else None
+    orb = next((r for r in rows if r.name == "merge features"), None)
     for r in rows:
-        wall = statistics.median(r.wall)
+        wall, cpu = statistics.median(r.wall), statistics.median(r.cpu)
         inproc = f"{statistics.median(r.inproc):9.3f}" if r.inproc else f"{'-':>9}"
+        in_cpu = f"{statistics.median(r.inproc_cpu):8.3f}" if r.inproc_cpu else f"{'-':>8}"
         cold = f"{r.cold:7.2f}" if r.cold is not None else f"{'-':>7}"
-        ratio = (
-            f"{wall / orb_wall:8.2f}" if orb_wall and r.name.startswith(("merge", "ORB")) else ""
-        )
+        ratios = ""
+        if orb is not None and r.name.startswith(("merge", "ORB")):
+            ratios = (
+                f" {wall / statistics.median(orb.wall):8.2f}"
+                f" {cpu / statistics.median(orb.cpu):7.2f}"
+            )
         print(
-            f"{r.name:<15} {wall:7.3f} {min(r.wall):6.3f} {statistics.median(r.cpu):6.3f} "
-            f"{inproc} {cold} {ratio:>8}"
+            f"{r.name:<15} {wall:7.3f} {min(r.wall):6.3f} {cpu:6.3f} {inproc} {in_cpu} "
+            f"{cold}{ratios}"
         )
-    print("targets: help < 0.3 s, info and plan < 0.5 s wall; merge wall <= 1.25 x ORB pipeline")
+    print(
+        "ratios to `merge --method features` (the ORB pipeline run the same way); targets: "
+        "help < 0.3 s, info and plan < 0.5 s wall, merge wall <= 1.25 x ORB"
+    )
 
 
 if __name__ == "__main__":
