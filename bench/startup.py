@@ -3,9 +3,9 @@ and beside the m-explore-style ORB pipeline run the same way.
 
 For each command, ``--repeats`` fresh subprocesses are timed (wall clock from spawn to exit,
 and the child's CPU time, user + system, which a loaded machine inflates less); the
-median is printed. One more run per command is made first with empty bytecode and numba
-caches (``PYTHONPYCACHEPREFIX`` and ``NUMBA_CACHE_DIR`` pointing at fresh folders): the
-"cold" figure, what the first call after an install costs. The in-process figure is the
+median is printed. One more run per command is made first with an empty numba cache
+(``NUMBA_CACHE_DIR`` pointing at a fresh folder): the "cold" figure, what the first call
+after an install costs. The in-process figure is the
 same work called in this process after a warm-up (median of ``--repeats``): what the
 command does once its libraries are loaded.
 
@@ -19,12 +19,12 @@ degrees, W = ``--size``):
   in-process: costmap + A* (``PlanResult.time_s`` is only the search)
 - ``merge``: ``collabslam merge A.yaml B.yaml --json`` (N = ``--hypotheses``), per pair;
   in-process: ``merge_maps`` on the grids already read
-- ``merge features``: the same with ``--method features`` (the ORB search plus our evidence
-  of its answer)
-- ``ORB pipeline``: what m-explore's map_merge does for a pair, as a fresh process: read the
-  two maps, ORB features, ratio-test matches, RANSAC
-  (:func:`collabslam.merge.features.estimate_features`), print the transform. The merge
-  target is wall <= 1.25 x this.
+- ``merge features``: the same with ``--method features``: the ORB pipeline run the same
+  way (the ORB search plus our evidence of its answer). The ratio columns divide by this
+  row; the merge target is wall <= 1.25 x it.
+- ``ORB pipeline``: only what m-explore's map_merge does for a pair, as a bare fresh
+  process (no CLI): read the two maps, ORB features, ratio-test matches, RANSAC
+  (:func:`collabslam.merge.features.estimate_features`), print the transform.
 
 Usage (repo root; on a shared machine expect noise, compare CPU columns too)::
 
@@ -94,10 +94,11 @@ def run_once(argv: Sequence[str], env: dict[str, str] | None = None) -> tuple[fl
 
 
 def cold_env(tmp: Path) -> dict[str, str]:
-    """An environment with empty bytecode and numba caches (the first run after install)."""
+    """An environment with an empty numba cache: the first run after an install (which
+    moves the package, so numba's cache no longer matches; pip compiles the libraries'
+    bytecode at install, so that stays warm)."""
     folder = Path(tempfile.mkdtemp(dir=tmp, prefix="cold-"))
     env = dict(os.environ)
-    env["PYTHONPYCACHEPREFIX"] = str(folder / "pyc")
     env["NUMBA_CACHE_DIR"] = str(folder / "numba")
     return env
 
