@@ -11,8 +11,8 @@ Three grids, each inflated by the Pioneer's radius plus a 0.3 m cost band (core/
 Both planners get the same grid: ours the costmap (``inf`` lethal), pyastar2d its weights
 ``1 + cost`` (``inf`` lethal, 8-connected). Note pyastar2d charges a diagonal step like a
 straight one (its paths are longer in metres); ours charges sqrt(2). Figures are medians
-over ``--repeat`` runs after one warm-up (numba's compilation is cached on disk; the first
-call of a fresh install compiles for a few seconds).
+over ``--repeat`` runs after one warm-up (the kernel is C compiled at install:
+core/nav/_astar.c).
 
 Usage (repo root; run with ``nice`` on a shared machine)::
 
@@ -134,7 +134,7 @@ def bench(name: str, size: int, repeat: int, seed: int) -> None:
     )
     print(f"costmap build (distance transform + band): {1000 * build_s:.1f} ms median")
     print(
-        f"collabslam A* (numba, 4-ary heap): {1000 * ours_s:.1f} ms median, "
+        f"collabslam A* (C, 4-ary heap): {1000 * ours_s:.1f} ms median, "
         f"{expanded} expanded, path {len(path)} cells, length {path_length(path):.1f} cells, "
         f"cost {cost:.1f}"
     )

@@ -8,10 +8,10 @@ SLAM map of the same size would: a conservative load.
 
 Times are ``PairResult.time_s`` (everything but file I/O: preparation, spectra, coarse
 correlations, refinement, evidence), median and minimum of ``--repeats`` runs after one
-warm-up run (numba compilation is cached on disk and excluded), and the median CPU time of
-the process over the same call (``time.process_time``), which a loaded machine inflates
-less than wall time. Every run's answer is checked against
-the true transform.
+warm-up run (start-up excluded: the evidence kernel is numba-compiled, cached on disk),
+and the median CPU time of the process over the same call (``time.process_time``), which
+a loaded machine inflates less than wall time. Every run's answer is checked against the
+true transform.
 
 Usage (from the repo root; on a shared machine run with nice and expect noise)::
 
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     for size in (int(s) for s in args.sizes.split(",")):
         a, b, true = make_pair(world, size)
         walls = int(np.count_nonzero(b.occupied))
-        merge_pair(a, b)  # warm-up (numba cache, page faults)
+        merge_pair(a, b)  # warm-up (numba cache of the evidence kernel, page faults)
         for eps in (float(e) for e in args.epsilons.split(",")):
             for n in (int(k) for k in args.hypotheses.split(",")):
                 times, cpu, r = [], [], None
