@@ -98,6 +98,8 @@ def _evidence(r: PairResult) -> dict[str, Any]:
         "wall_agreement": r.wall_agreement,
         "contradiction": r.contradiction,
         "margin": r.margin,
+        "quality_margin": r.quality_margin,
+        "overlap_fraction": r.overlap_fraction,
         "score": r.score,
         "reasons": list(r.reasons),
     }
@@ -122,6 +124,7 @@ def run_case(
                     "error_cells": e,
                     "theta_error_deg": dtheta,
                     "success": e <= evaluation.SUCCESS_CELLS,
+                    "rms_to_first": evaluation.rms_error(case.b, h.transform, r.transform),
                 }
             )
     return Outcome(

@@ -635,6 +635,119 @@ def make_pair(
     )
 
 
+def window_view(
+    world: OccupancyGrid,
+    window: tuple[float, float, float, float],
+    frame: Pose2D,
+    rng: np.random.Generator,
+) -> OccupancyGrid:
+    """The part of ``world`` inside the axis-aligned ``window`` (x0, y0, x1, y1, world
+    metres) as a map in the frame ``frame`` (its pose in the world), at the world's
+    resolution: each cell takes the world cell under its centre (nearest neighbour),
+    unknown outside the window; the origin is moved by a random fraction of a cell."""
+    res = world.resolution
+    x0, y0, x1, y1 = window
+    corners = apply(invert(frame), np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]]))
+    lo = np.floor((corners.min(axis=0) - 2 * res) / res) * res - rng.uniform(0.0, res, 2)
+    hi = corners.max(axis=0) + 2 * res
+    h, w = int(math.ceil((hi[1] - lo[1]) / res)), int(math.ceil((hi[0] - lo[0]) / res))
+    grid = OccupancyGrid(
+        np.full((h, w), UNKNOWN, np.int8), res, Pose2D(float(lo[0]), float(lo[1]), 0.0)
+    )
+    rc = np.argwhere(np.ones((h, w), bool))
+    pts = apply(frame, grid.cell_to_world(rc))
+    src = world.world_to_cell(pts)
+    inside = (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+    ok = world.in_bounds(src) & inside
+    data = grid.data.copy()
+    data[rc[ok, 0], rc[ok, 1]] = world.data[src[ok, 0], src[ok, 1]]
+    return grid.with_data(data)
+
+
+def make_window_pair(
+    world: OccupancyGrid,
+    *,
+    overlap: float,
+    rng: np.random.Generator,
+    name: str = "world",
+) -> MergeCase:
+    """Two rectangular windows of ``world`` with about ``overlap`` shared known area (the
+    classic protocol of cropped map pairs), each in its own random frame.
+
+    The windows split the world's known area along a random axis: A from one end, B from
+    the other, the same length, bisected until the measured overlap (known cells of the
+    world in both / the smaller window's known cells) is within OVERLAP_TOLERANCE of the
+    target; across the split axis each window is trimmed by up to 15 % at either side.
+    """
+    if not 0.0 < overlap < 1.0:
+        raise ValueError(f"overlap must be in (0, 1), got {overlap}")
+    bbox = world.known_bbox()
+    if bbox is None:
+        raise MergeError(f"{name}: the world has no known cells")
+    res = world.resolution
+    corners = world.block_corners(*bbox)
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    axis = int(rng.integers(0, 2))
+    other = 1 - axis
+    span = hi[other] - lo[other]
+    trims = rng.uniform(0.0, 0.15, 4) * span
+    known = world.data != UNKNOWN
+    rc = np.argwhere(known)
+    pts = world.cell_to_world(rc)
+
+    Window = tuple[float, float, float, float]
+
+    def windows(length: float) -> tuple[Window, Window]:
+        wa = [0.0, 0.0, 0.0, 0.0]
+        wb = [0.0, 0.0, 0.0, 0.0]
+        wa[axis], wa[axis + 2] = lo[axis], lo[axis] + length
+        wb[axis], wb[axis + 2] = hi[axis] - length, hi[axis]
+        wa[other], wa[other + 2] = lo[other] + trims[0], hi[other] - trims[1]
+        wb[other], wb[other + 2] = lo[other] + trims[2], hi[other] - trims[3]
+        return (wa[0], wa[1], wa[2], wa[3]), (wb[0], wb[1], wb[2], wb[3])
+
+    def measure(length: float) -> float:
+        wa, wb = windows(length)
+        ina = (
+            (pts[:, 0] >= wa[0])
+            & (pts[:, 0] <= wa[2])
+            & (pts[:, 1] >= wa[1])
+            & (pts[:, 1] <= wa[3])
+        )
+        inb = (
+            (pts[:, 0] >= wb[0])
+            & (pts[:, 0] <= wb[2])
+            & (pts[:, 1] >= wb[1])
+            & (pts[:, 1] <= wb[3])
+        )
+        small = min(int(ina.sum()), int(inb.sum()))
+        return float(np.count_nonzero(ina & inb)) / small if small else 0.0
+
+    full = hi[axis] - lo[axis]
+    a, b = 0.5 * full, full  # overlap grows with the length
+    length = 0.5 * (a + b)
+    for _ in range(30):
+        length = 0.5 * (a + b)
+        got = measure(length)
+        if abs(got - overlap) <= OVERLAP_TOLERANCE / 2 or b - a < res:
+            break
+        a, b = (length, b) if got < overlap else (a, length)
+    wa, wb = windows(length)
+    fa, fb = random_frame(rng), random_frame(rng)
+    return MergeCase(
+        a=window_view(world, wa, fa, rng),
+        b=window_view(world, wb, fb, rng),
+        transform=compose(invert(fa), fb),
+        overlap=measure(length),
+        target_overlap=overlap,
+        world=name,
+        path_a=np.zeros((0, 3)),
+        path_b=np.zeros((0, 3)),
+        frame_a=fa,
+        frame_b=fb,
+    )
+
+
 class _ShiftOverlap:
     """Overlap between robot A (poses ``0:n`` of a tour) and robot B (poses
     ``shift:shift + n``), memoised per shift."""

@@ -1,0 +1,489 @@
+"""Merge accuracy on a widened set: maps and worlds the merge was never tuned on.
+
+Families of pairs (every pair in its own random frames, truth known):
+
+- ``plans``: procedural floor plans (:mod:`collabslam.merge.floorplans`): 7 styles (rooms
+  off a corridor, double-line walls, thick walls, a corridor loop, cubicle farms, an open
+  floor of round pillars, a nearly half-turn-symmetric plan), each world written in its
+  storage form (trinary PGM, anti-aliased RGB PNG, Stage-style grey PNG) and read back
+  with ``mapio.read``; LIDAR-along-path pairs (:func:`evaluation.make_pair`) and
+  rectangular window pairs (:func:`evaluation.make_window_pair`) at 30 / 50 / 70 %.
+- ``public``: ``seed_custom_medium`` (../shared/maps; hand-made, 0.15 m cells), path and
+  window pairs; window pairs of the seven worlds ``merge_accuracy.py`` tunes on.
+- ``logs``: the Intel and ACES corrected CARMEN logs (../shared/datasets) split into two
+  overlapping halves (:mod:`collabslam.merge.logpairs`): drawn at the reference poses with
+  seeded SLAM-like distortion, and mapped by our SLAM (:class:`collabslam.slam.mapper.Slam`)
+  from the reference odometry (the issue's "Intel halves mapped with collabslam slam").
+- ``sim``: our simulator's SLAM maps (3 robots exploring, default noise) on several worlds;
+  every pair merged with the run's rendezvous hints; truth from the log header's starts.
+
+Held out, fixed before any tuning and never tuned on (``HELD_OUT``): plan seeds 2-4 of every
+style and every ``cubicles`` plan; ``seed_custom_medium``; the ACES log; simulator runs on
+every world but ``office``, ``rooms_0`` and ``loop_0``. The rest is the tuning part.
+
+Success: RMS displacement of B's occupied cells under the found vs the true transform <= 3
+cells (B's). Overlap bins: measured overlap < 30 %, 30-50 %, >= 50 %.
+
+Usage (from the repo root; sim runs are cached in --cache)::
+
+    nice python bench/merge_wide.py --dump runs/merge_wide.json
+    nice python bench/merge_wide.py --quick            # smoke size
+    python bench/merge_wide.py --from-dump runs/merge_wide.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import math
+import statistics
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+from collabslam.geometry import Pose2D, relative, wrap_angle
+from collabslam.grid import OccupancyGrid
+from collabslam.io import hints as hintsio
+from collabslam.io import mapio
+from collabslam.merge import evaluation, floorplans, logpairs
+from collabslam.merge.evaluation import MergeCase
+from collabslam.merge.pair import merge_pair
+from collabslam.merge.types import PairResult
+
+SHARED = Path("../shared")
+TUNING_WORLDS = (
+    "seed_meeting",
+    "seed_lgfloor",
+    "aws_warehouse_005",
+    "stage_hospital_section",
+    "stage_cave",
+    "stage_autolab",
+    "stage_simple_rooms",
+)
+OVERLAPS = (0.3, 0.5, 0.7)
+PLAN_SEEDS = (0, 1, 2, 3, 4)
+SIM_WORLDS = ("office", "rooms_0", "loop_0", "rooms_2", "loop_2", "cubicles_2", "double_3")
+#: Log splits (where the log is cut, fraction shared) and drawing warps.
+LOG_SPLITS = ((0.5, 0.0), (0.35, 0.1), (0.65, 0.1))
+LOG_WARPS = {
+    "exact": logpairs.Warp(),
+    "slam-like": logpairs.Warp(scale=0.002, bend=0.0003, jitter_xy=0.01, jitter_theta=0.002),
+    "bent": logpairs.Warp(scale=0.004, bend=0.0006, jitter_xy=0.02, jitter_theta=0.004),
+}
+SUCCESS_CELLS = evaluation.SUCCESS_CELLS
+BINS = ((0.0, 0.3, "<30%"), (0.3, 0.5, "30-50%"), (0.5, 1.01, ">=50%"))
+TARGETS = {"30-50%": 0.80, ">=50%": 0.95}
+
+
+def held_out(family: str, world: str) -> bool:
+    """The held-out part of the widened set (fixed before tuning; never tuned on)."""
+    if family == "plans":
+        style, seed = world.rsplit("_", 1)
+        return style == "cubicles" or int(seed) >= 2
+    if family == "public":
+        return world == "seed_custom_medium"
+    if family == "logs":
+        return world.startswith("aces")
+    if family == "sim":
+        return world not in ("office", "rooms_0", "loop_0")
+    raise ValueError(family)
+
+
+@dataclass
+class Outcome:
+    family: str
+    world: str
+    kind: str  # path / window / drawn:<warp> / slam / sim
+    held_out: bool
+    overlap: float
+    error: float  # cells of B
+    success: bool
+    confident: bool
+    time_s: float
+    truth: dict[str, float]
+    evidence: dict[str, Any] = field(default_factory=dict)
+    hypotheses: list[dict[str, Any]] = field(default_factory=list)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def bin(self) -> str:
+        return next(b for lo, hi, b in BINS if lo <= self.overlap < hi)
+
+
+def score_case(
+    family: str,
+    kind: str,
+    case: MergeCase,
+    result: PairResult,
+    *,
+    extra: dict[str, Any] | None = None,
+) -> Outcome:
+    """An Outcome: the answer's error and evidence, and every hypothesis's own error."""
+    err = evaluation.rms_error(case.b, result.transform, case.transform)
+    hyps = []
+    first = result.hypotheses[0].transform if result.hypotheses else result.transform
+    for h in result.hypotheses:
+        e = evaluation.rms_error(case.b, h.transform, case.transform)
+        dth = math.degrees(abs(wrap_angle(h.transform.theta - case.transform.theta)))
+        hyps.append(
+            {
+                **h.to_json(),
+                "error_cells": e,
+                "theta_error_deg": dth,
+                "success": e <= SUCCESS_CELLS,
+                "rms_to_first": evaluation.rms_error(case.b, h.transform, first),
+            }
+        )
+    ev = {
+        k: v for k, v in result.to_json().items() if k not in ("hypotheses", "transform", "time_s")
+    }
+    return Outcome(
+        family=family,
+        world=case.world,
+        kind=kind,
+        held_out=held_out(family, case.world),
+        overlap=float(case.overlap),
+        error=err,
+        success=err <= SUCCESS_CELLS,
+        confident=result.confident,
+        time_s=result.time_s,
+        truth=case.transform.to_json(),
+        evidence=ev,
+        hypotheses=hyps,
+        extra=extra or {},
+    )
+
+
+# -- plans and public maps -----------------------------------------------------------------
+def plan_world(style: floorplans.Style, seed: int, cache: Path) -> tuple[str, OccupancyGrid, Path]:
+    """The plan ``<style>_<seed>`` written in its storage form and read back."""
+    name = f"{style.value}_{seed}"
+    plan = floorplans.make_plan(
+        style, np.random.default_rng([2024, seed, list(floorplans.Style).index(style)]), name=name
+    )
+    img, meta = floorplans.render(plan, np.random.default_rng([2025, seed]))
+    ext = "pgm" if plan.storage is floorplans.Storage.PGM else "png"
+    cache.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(cache / f"{name}.{ext}"), img[..., ::-1] if img.ndim == 3 else img)
+    meta["image"] = f"{name}.{ext}"
+    yml = cache / f"{name}.yaml"
+    yml.write_text(yaml.safe_dump(meta))
+    return name, mapio.read(yml), yml
+
+
+def map_pairs(
+    family: str, name: str, world: OccupancyGrid, kinds: tuple[str, ...], cases: int, seed: int
+) -> Iterator[tuple[str, MergeCase]]:
+    for kind in kinds:
+        for o in OVERLAPS:
+            for i in range(cases):
+                rng = evaluation.case_rng(seed, f"{family}/{name}/{kind}", o, i)
+                if kind == "path":
+                    yield kind, evaluation.make_pair(world, overlap=o, rng=rng, name=name)
+                else:
+                    yield kind, evaluation.make_window_pair(world, overlap=o, rng=rng, name=name)
+
+
+# -- logs ------------------------------------------------------------------------------------
+def slam_half(log: logpairs.LaserLog, half: tuple[int, int]) -> tuple[OccupancyGrid, np.ndarray]:
+    """One half mapped by our SLAM from the log's (corrected) odometry: its map and its
+    trajectory (SLAM frame)."""
+    from collabslam.slam.mapper import Slam, SlamConfig
+
+    slam = Slam(SlamConfig())
+    for k in range(*half):
+        r = log.ranges[k].copy()
+        r[r >= 40.0] = np.inf
+        slam.update(Pose2D(*log.poses[k]), r, log.angles, max_range=40.0)
+    return slam.grid(), slam.trajectory
+
+
+def log_pairs(
+    names: tuple[str, ...], seed: int, with_slam: bool
+) -> Iterator[tuple[str, MergeCase, dict[str, Any]]]:
+    for name in names:
+        path = SHARED / "datasets" / f"{name}-corrected.log.gz"
+        if not path.exists():
+            print(f"{path}: not found, skipped", file=sys.stderr)
+            continue
+        log = logpairs.read_log(path)
+        for (split, shared), (wname, warp) in itertools.product(LOG_SPLITS, LOG_WARPS.items()):
+            rng = np.random.default_rng(
+                [seed, len(name), int(split * 100), int(shared * 100), len(wname)]
+            )
+            lc = logpairs.make_log_pair(log, split=split, shared=shared, warp=warp, rng=rng)
+            yield (
+                f"drawn:{wname}",
+                lc.case,
+                {"split": split, "shared": shared, "distortion": lc.distortion},
+            )
+        if with_slam:
+            for split, shared in LOG_SPLITS:
+                ha, hb = logpairs.halves(log.scans, split, shared)
+                (ga, ta), (gb, tb) = slam_half(log, ha), slam_half(log, hb)
+                lc = logpairs.log_case(log, (ha, hb), (ga, gb), (ta, tb))
+                yield (
+                    "slam",
+                    lc.case,
+                    {"split": split, "shared": shared, "distortion": lc.distortion},
+                )
+
+
+# -- simulator -------------------------------------------------------------------------------
+def sim_run(world: str, map_yaml: Path, seed: int, cache: Path) -> Path:
+    """A 3-robot exploration run on ``map_yaml`` (cached in ``cache/<world>_s<seed>``)."""
+    run_dir = cache / f"{world}_s{seed}"
+    if (run_dir / "metrics.json").exists():
+        return run_dir
+    from collabslam.sim import loop, scenario
+
+    doc = {
+        "map": str(map_yaml.resolve()),
+        "duration": 360.0,
+        "seed": seed,
+        "robots": [{"name": f"robot_{k}", "start": "random"} for k in range(3)],
+        "controller": {"type": "explore"},
+        "slam": {"enabled": True, "every": 0.0},
+    }
+    sc = scenario.parse(doc, base=map_yaml.parent)
+    loop.run(sc, run_dir, overwrite=True)
+    return run_dir
+
+
+def sim_pairs(run_dir: Path, world: str) -> Iterator[tuple[MergeCase, list[Any], list[Any]]]:
+    with (run_dir / "log.jsonl").open() as f:
+        header = json.loads(f.readline())
+    starts = {r["name"]: Pose2D(*r["start"]) for r in header["robots"]}
+    names = sorted(starts)
+    grids = {n: mapio.read(run_dir / f"{n}.yaml") for n in names}
+    detections = hintsio.read_hints(run_dir / "detections.json")
+    for i, j in itertools.combinations(names, 2):
+        ph = hintsio.pair_hints(detections, i, j)
+        overlap = _sim_overlap(grids[i], grids[j], starts[i], starts[j])
+        case = MergeCase(
+            a=grids[i],
+            b=grids[j],
+            transform=relative(starts[i], starts[j]),
+            overlap=overlap,
+            target_overlap=float("nan"),
+            world=world,
+            path_a=np.zeros((0, 3)),
+            path_b=np.zeros((0, 3)),
+        )
+        yield case, list(ph.transforms), list(ph.anchors)
+
+
+def _sim_overlap(a: OccupancyGrid, b: OccupancyGrid, sa: Pose2D, sb: Pose2D) -> float:
+    """Known overlap of two SLAM maps placed by the true transform, on A's lattice."""
+    t = relative(sa, sb)
+    rc = np.argwhere(~b.unknown)
+    pts = b.cell_to_world(rc)
+    c, s = math.cos(t.theta), math.sin(t.theta)
+    q = np.stack([c * pts[:, 0] - s * pts[:, 1] + t.x, s * pts[:, 0] + c * pts[:, 1] + t.y], axis=1)
+    cells = a.world_to_cell(q)
+    ok = a.in_bounds(cells)
+    kb = np.zeros(a.shape, bool)
+    kb[cells[ok, 0], cells[ok, 1]] = True
+    ka = ~a.unknown
+    both = np.count_nonzero(ka & kb)
+    return both / max(1, min(int(ka.sum()), int(kb.sum())))
+
+
+# -- tables ----------------------------------------------------------------------------------
+def _pct(k: int, n: int) -> str:
+    return f"{100.0 * k / n:5.1f}%" if n else "    -"
+
+
+def table(outs: list[Outcome], key: Callable[[Outcome], str], title: str) -> str:
+    groups: dict[str, list[Outcome]] = {}
+    for o in outs:
+        groups.setdefault(key(o), []).append(o)
+    cols = ("success", "confident", "conf-right", "conf-wrong", "right|conf")
+    head = f"{title:38} {'n':>4} " + " ".join(f"{c:>10}" for c in cols) + f" {'t med':>6}"
+    lines = [head]
+    for k in sorted(groups):
+        sel = groups[k]
+        n = len(sel)
+        conf = [o for o in sel if o.confident]
+        right = sum(o.success for o in sel)
+        cr = sum(o.success for o in conf)
+        cw = len(conf) - cr
+        tmed = statistics.median(o.time_s for o in sel)
+        lines.append(
+            f"{k:38} {n:>4} {_pct(right, n):>10} {_pct(len(conf), n):>10} {_pct(cr, n):>10} "
+            f"{_pct(cw, n):>10} {_pct(cr, len(conf)):>10} {tmed:6.3f}"
+        )
+    return "\n".join(lines)
+
+
+def report(outs: list[Outcome]) -> str:
+    split = lambda o: "held-out" if o.held_out else "tuned"  # noqa: E731
+    parts = [
+        table(outs, lambda o: f"{split(o)} {o.bin}", "split, overlap bin"),
+        table(outs, lambda o: f"{split(o)} {o.family}", "split, family"),
+        table(
+            outs,
+            lambda o: f"{split(o)} {o.family} {o.kind.split(':')[0]} {o.bin}",
+            "split, family, kind, bin",
+        ),
+        table(outs, lambda o: f"{split(o)[:4]} {o.world}", "split, world"),
+    ]
+    lines = []
+    ok = True
+    for part in ("held-out", "tuned"):
+        sel = [o for o in outs if split(o) == part]
+        for b, target in TARGETS.items():
+            binned = [o for o in sel if o.bin == b]
+            if binned:
+                rate = sum(o.success for o in binned) / len(binned)
+                met = rate >= target
+                ok &= met or part == "tuned"
+                verdict = "met" if met else "NOT met"
+                lines.append(
+                    f"{part:8} success {b:>6}: {100 * rate:5.1f}% "
+                    f"(target {100 * target:.0f}%) {verdict}"
+                )
+        if sel:
+            cw = sum(o.confident and not o.success for o in sel)
+            lines.append(
+                f"{part:8} confident-but-wrong: {cw} of {len(sel)} "
+                f"({100 * cw / len(sel):.2f}%, target <= 1%)"
+            )
+            ok &= cw / len(sel) <= 0.01 or part == "tuned"
+    intel = [
+        o for o in outs if o.family == "logs" and o.world.startswith("intel") and o.kind == "slam"
+    ]
+    for o in intel:
+        t = o.hypotheses[0] if o.hypotheses else {}
+        lines.append(
+            f"intel halves (our SLAM, split {o.extra.get('split')}): error {o.error * 0.05:.3f} m, "
+            f"theta error {t.get('theta_error_deg', float('nan')):.2f} deg, confident {o.confident}"
+            f" {'; '.join(o.evidence.get('reasons', []))}"
+        )
+    return (
+        "\n\n".join(parts)
+        + "\n\n"
+        + "\n".join(lines)
+        + f"\n\nheld-out targets {'met' if ok else 'NOT met'}"
+    )
+
+
+def merge_code_sha1() -> str:
+    h = hashlib.sha1()
+    for path in sorted(Path(evaluation.__file__).parent.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:10]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--families", default="plans,public,logs,sim")
+    ap.add_argument("--cases", type=int, default=2, help="pairs per world, kind and overlap")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="smoke size: a few plans, no sim/SLAM")
+    ap.add_argument("--cache", type=Path, default=Path("runs/merge_wide"))
+    ap.add_argument("--dump", type=Path)
+    ap.add_argument("--from-dump", type=Path)
+    ap.add_argument("--only", choices=("tuned", "held-out"), help="run one part only")
+    args = ap.parse_args(argv)
+    if args.from_dump:
+        doc = json.loads(args.from_dump.read_text())
+        outs = [Outcome(**c) for c in doc["cases"]]
+        print(report(outs))
+        return 0
+    families = [f for f in args.families.split(",") if f]
+    if not SHARED.is_dir():
+        print(f"{SHARED}: not found (run from the repo root with ../shared present)")
+        return 1
+    outs: list[Outcome] = []
+    t_start = time.perf_counter()
+
+    def keep(family: str, world: str) -> bool:
+        if args.only is None:
+            return True
+        return held_out(family, world) == (args.only == "held-out")
+
+    def run(
+        family: str, kind: str, case: MergeCase, extra: dict[str, Any] | None = None, **kw: Any
+    ) -> None:
+        r = merge_pair(case.a, case.b, **kw)
+        o = score_case(family, kind, case, r, extra=extra)
+        outs.append(o)
+        mark = ("ok " if o.success else "XX ") + ("C" if o.confident else "-")
+        print(
+            f"{family:6} {o.world:22} {kind:16} ov {o.overlap:.2f} err {o.error:8.2f} {mark}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    plan_cache = args.cache / "plans"
+    seeds = PLAN_SEEDS[:1] + PLAN_SEEDS[2:3] if args.quick else PLAN_SEEDS
+    cases = 1 if args.quick else args.cases
+    plan_files: dict[str, Path] = {}
+    if "plans" in families or "sim" in families:
+        for style in floorplans.Style:
+            for s in seeds:
+                name, world, yml = plan_world(style, s, plan_cache)
+                plan_files[name] = yml
+                if "plans" in families and keep("plans", name):
+                    for kind, case in map_pairs(
+                        "plans", name, world, ("path", "window"), cases, args.seed
+                    ):
+                        run("plans", kind, case)
+    if "public" in families and not args.quick:
+        for name in ("seed_custom_medium", *TUNING_WORLDS):
+            if not keep("public", name):
+                continue
+            world = mapio.read(SHARED / "maps" / f"{name}.yaml")
+            kinds = ("path", "window") if name == "seed_custom_medium" else ("window",)
+            for kind, case in map_pairs("public", name, world, kinds, cases, args.seed):
+                run("public", kind, case)
+    if "logs" in families and not args.quick:
+        names = tuple(n for n in ("intel", "aces") if keep("logs", n))
+        for kind, case, extra in log_pairs(names, args.seed, with_slam=True):
+            run("logs", kind, case, extra)
+    if "sim" in families and not args.quick:
+        for world in SIM_WORLDS:
+            if not keep("sim", world):
+                continue
+            yml = Path("maps/office.yaml") if world == "office" else plan_files.get(world)
+            if yml is None:
+                continue
+            for s in (1, 2):
+                run_dir = sim_run(world, yml, s, args.cache / "sim")
+                for case, hints, anchors in sim_pairs(run_dir, world):
+                    run("sim", "sim", case, {"run": run_dir.name}, hints=hints, anchors=anchors)
+    elapsed = time.perf_counter() - t_start
+    print(
+        f"merge code sha1 {merge_code_sha1()}; {len(outs)} pairs; {elapsed:.0f} s (shared machine)"
+    )
+    print(report(outs))
+    if args.dump:
+        args.dump.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.dump.with_suffix(".tmp")
+        tmp.write_text(
+            json.dumps(
+                {
+                    "format": "collabslam-merge-wide",
+                    "version": 1,
+                    "merge_sha1": merge_code_sha1(),
+                    "cases": [o.__dict__ for o in outs],
+                }
+            )
+        )
+        tmp.replace(args.dump)
+        print(f"dump: {args.dump}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
