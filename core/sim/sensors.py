@@ -13,7 +13,7 @@ robot is seen at its true surface.
 
 Odometry: the model of :class:`collabslam.sim.scenario.OdometryNoise`; each robot integrates
 noisy measurements of its true motion increments, starting at the identity (every robot's
-odometry frame is its own start pose, DESIGN.md).
+odometry frame is its own start pose, docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D, compose, relative
 from collabslam.raycast import traversal_start
-from collabslam.sim.scenario import LidarConfig, OdometryNoise
+from collabslam.robot import LidarConfig
+from collabslam.sim.scenario import OdometryNoise
 from collabslam.sim.world import MapInfo
 
 FloatArray = NDArray[np.float64]
