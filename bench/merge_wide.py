@@ -28,7 +28,7 @@ Usage (from the repo root; sim runs are cached in --cache)::
 
     nice python bench/merge_wide.py --dump runs/merge_wide.json
     nice python bench/merge_wide.py --quick            # smoke size
-    python bench/merge_wide.py --from-dump runs/merge_wide.json
+    python bench/merge_wide.py --from-dump runs/merge_wide.json [more dumps, pooled]
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ import cv2
 import numpy as np
 import yaml
 
-from collabslam.geometry import Pose2D, relative, wrap_angle
+from collabslam.geometry import Pose2D, compose, relative, wrap_angle
 from collabslam.grid import OccupancyGrid
 from collabslam.io import hints as hintsio
 from collabslam.io import mapio
@@ -194,16 +194,47 @@ def map_pairs(
 
 
 # -- logs ------------------------------------------------------------------------------------
-def slam_half(log: logpairs.LaserLog, half: tuple[int, int]) -> tuple[OccupancyGrid, np.ndarray]:
-    """One half mapped by our SLAM from the log's (corrected) odometry: its map and its
-    trajectory (SLAM frame)."""
+#: Seeded odometry drift of the "slam-drift" pairs: a scale error of the distance driven
+#: (std), a heading drift per metre driven (std, rad/m; drawn once per half) and per-scan
+#: noise of the increments (m, rad).
+DRIFT_SCALE, DRIFT_TURN, DRIFT_XY, DRIFT_THETA = 0.02, 0.01, 0.01, 0.005
+
+
+def drifted_odometry(poses: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(N, 3) odometry that drifts away from ``poses``: each increment between consecutive
+    poses scaled by one drawn scale error, turned by a drawn heading drift per metre, plus
+    per-scan Gaussian noise, integrated from the first pose."""
+    scale = 1.0 + rng.normal(0.0, DRIFT_SCALE)
+    turn = rng.normal(0.0, DRIFT_TURN)
+    out = [Pose2D(*poses[0])]
+    for k in range(1, poses.shape[0]):
+        d = relative(Pose2D(*poses[k - 1]), Pose2D(*poses[k]))
+        dist = math.hypot(d.x, d.y)
+        nx, ny = rng.normal(0.0, DRIFT_XY, 2)
+        noisy = Pose2D(
+            d.x * scale + nx,
+            d.y * scale + ny,
+            d.theta + turn * dist + rng.normal(0.0, DRIFT_THETA),
+        )
+        out.append(compose(out[-1], noisy))
+    return np.array([p.as_array() for p in out])
+
+
+def slam_half(
+    log: logpairs.LaserLog, half: tuple[int, int], rng: np.random.Generator | None = None
+) -> tuple[OccupancyGrid, np.ndarray]:
+    """One half mapped by our SLAM (:class:`collabslam.slam.mapper.Slam`, default settings)
+    from the log's corrected odometry, or from :func:`drifted_odometry` given ``rng``: its
+    map and its trajectory (SLAM frame). Returns at 40 m or beyond are no-returns."""
     from collabslam.slam.mapper import Slam, SlamConfig
 
+    poses = log.poses[half[0] : half[1]]
+    odom = poses if rng is None else drifted_odometry(poses, rng)
     slam = Slam(SlamConfig())
-    for k in range(*half):
-        r = log.ranges[k].copy()
+    for k in range(half[1] - half[0]):
+        r = log.ranges[half[0] + k].copy()
         r[r >= 40.0] = np.inf
-        slam.update(Pose2D(*log.poses[k]), r, log.angles, max_range=40.0)
+        slam.update(Pose2D(*odom[k]), r, log.angles, max_range=40.0)
     return slam.grid(), slam.trajectory
 
 
@@ -227,12 +258,13 @@ def log_pairs(
                 {"split": split, "shared": shared, "distortion": lc.distortion},
             )
         if with_slam:
-            for split, shared in LOG_SPLITS:
+            for (split, shared), drift in itertools.product(LOG_SPLITS, (False, True)):
                 ha, hb = logpairs.halves(log.scans, split, shared)
-                (ga, ta), (gb, tb) = slam_half(log, ha), slam_half(log, hb)
+                rng = np.random.default_rng([seed, len(name), int(split * 100), 7])
+                (ga, ta), (gb, tb) = (slam_half(log, h, rng if drift else None) for h in (ha, hb))
                 lc = logpairs.log_case(log, (ha, hb), (ga, gb), (ta, tb))
                 yield (
-                    "slam",
+                    "slam-drift" if drift else "slam",
                     lc.case,
                     {"split": split, "shared": shared, "distortion": lc.distortion},
                 )
@@ -325,6 +357,44 @@ def table(outs: list[Outcome], key: Callable[[Outcome], str], title: str) -> str
     return "\n".join(lines)
 
 
+#: Bins of the omega x walls lead (quality margin) for the calibration table.
+QM_BINS = (-1.0, 0.02, 0.06, 0.2, 0.5, 2.0)
+
+
+def tier(o: Outcome) -> str:
+    """Which tier accepted a confident answer (the distortion-tolerant one reads the wide
+    evidence, which the merge computes only when the other two decline)."""
+    if not o.confident:
+        return "declined"
+    return "distortion-tolerant" if o.evidence.get("distorted") else "strict or tolerant"
+
+
+def calibration(outs: list[Outcome], part: str) -> str:
+    """Precision of 'confident' (confident and right / confident) per bin of the omega x
+    walls lead and per accepting tier; success of all answers in the bin."""
+    lines = [
+        f"calibration, {part}: {'bin':>22} {'n':>4} {'success':>8} {'confident':>9} "
+        f"{'precision':>9}"
+    ]
+
+    def row(label: str, sel: list[Outcome]) -> str:
+        conf = [o for o in sel if o.confident]
+        right = sum(o.success for o in conf)
+        return (
+            f"{'':{len(part) + 14}}{label:>22} {len(sel):>4} "
+            f"{_pct(sum(o.success for o in sel), len(sel)):>8} {_pct(len(conf), len(sel)):>9} "
+            f"{_pct(right, len(conf)):>9}"
+        )
+
+    for lo, hi in zip(QM_BINS, QM_BINS[1:], strict=False):
+        sel = [o for o in outs if lo <= o.evidence.get("quality_margin", 0.0) < hi]
+        lab = f"lead {max(lo, 0.0) if lo > -1 else '<0':}-{hi if hi < 2 else ''}"
+        lines.append(row(lab if lo > -1 else f"lead < {hi}", sel))
+    for t in ("strict or tolerant", "distortion-tolerant"):
+        lines.append(row(t, [o for o in outs if tier(o) == t]))
+    return "\n".join(lines)
+
+
 def report(outs: list[Outcome]) -> str:
     split = lambda o: "held-out" if o.held_out else "tuned"  # noqa: E731
     parts = [
@@ -353,19 +423,29 @@ def report(outs: list[Outcome]) -> str:
                     f"(target {100 * target:.0f}%) {verdict}"
                 )
         if sel:
+            right = sum(o.success for o in sel)
+            lines.append(
+                f"{part:8} success overall: {right} of {len(sel)} ({_pct(right, len(sel))})"
+            )
             cw = sum(o.confident and not o.success for o in sel)
             lines.append(
                 f"{part:8} confident-but-wrong: {cw} of {len(sel)} "
                 f"({100 * cw / len(sel):.2f}%, target <= 1%)"
             )
             ok &= cw / len(sel) <= 0.01 or part == "tuned"
+    for part in ("held-out", "tuned"):
+        sel = [o for o in outs if split(o) == part]
+        if sel:
+            parts.append(calibration(sel, part))
     intel = [
-        o for o in outs if o.family == "logs" and o.world.startswith("intel") and o.kind == "slam"
+        o
+        for o in outs
+        if o.family == "logs" and o.world.startswith("intel") and o.kind.startswith("slam")
     ]
     for o in intel:
         t = o.hypotheses[0] if o.hypotheses else {}
         lines.append(
-            f"intel halves (our SLAM, split {o.extra.get('split')}): error {o.error * 0.05:.3f} m, "
+            f"intel halves ({o.kind}, split {o.extra.get('split')}): error {o.error * 0.05:.3f} m, "
             f"theta error {t.get('theta_error_deg', float('nan')):.2f} deg, confident {o.confident}"
             f" {'; '.join(o.evidence.get('reasons', []))}"
         )
@@ -392,12 +472,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="smoke size: a few plans, no sim/SLAM")
     ap.add_argument("--cache", type=Path, default=Path("runs/merge_wide"))
     ap.add_argument("--dump", type=Path)
-    ap.add_argument("--from-dump", type=Path)
+    ap.add_argument("--from-dump", type=Path, nargs="+", help="report of these dumps, pooled")
+    ap.add_argument("--sim-seeds", type=lambda v: tuple(int(x) for x in v.split(",")), default=(1,))
     ap.add_argument("--only", choices=("tuned", "held-out"), help="run one part only")
     args = ap.parse_args(argv)
     if args.from_dump:
-        doc = json.loads(args.from_dump.read_text())
-        outs = [Outcome(**c) for c in doc["cases"]]
+        outs = [
+            Outcome(**c) for path in args.from_dump for c in json.loads(path.read_text())["cases"]
+        ]
         print(report(outs))
         return 0
     families = [f for f in args.families.split(",") if f]
@@ -458,7 +540,7 @@ def main(argv: list[str] | None = None) -> int:
             yml = Path("maps/office.yaml") if world == "office" else plan_files.get(world)
             if yml is None:
                 continue
-            for s in (1, 2):
+            for s in args.sim_seeds:
                 run_dir = sim_run(world, yml, s, args.cache / "sim")
                 for case, hints, anchors in sim_pairs(run_dir, world):
                     run("sim", "sim", case, {"run": run_dir.name}, hints=hints, anchors=anchors)

@@ -5,9 +5,10 @@ confident rank first, by score (a tiny overlap can outscore the truth of a wall-
 and could never be confident); a clearly different rival that agrees clearly better
 (omega x walls) with fewer contradictions overtakes the first. The margins compare the
 first with the best *clearly different* hypothesis, which is what catches self-similar
-buildings whose wrong answers score almost as well. The decision is in two tiers, strict
-for crisp maps and tolerant (with clear leads) for blurred ones; the reasons say which
-evidence failed.
+buildings whose wrong answers score almost as well. The decision is in tiers, strict for
+crisp maps and tolerant (with clear leads) for blurred ones; the reasons say which evidence
+failed. A third, distortion-tolerant tier (for real SLAM maps bent as a whole) reads
+the wide wall evidence of :mod:`collabslam.merge.distortion`.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 
 from collabslam.geometry import Pose2D
 from collabslam.merge.evidence import quality, wall_rms
-from collabslam.merge.types import FloatArray, Hypothesis, SearchConfig, Thresholds
+from collabslam.merge.types import Distorted, FloatArray, Hypothesis, SearchConfig, Thresholds
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,7 +56,9 @@ def rank_order(hyps: Sequence[Hypothesis], thr: Thresholds) -> list[int]:
     return sorted(range(len(hyps)), key=lambda i: (not eligible(hyps[i], thr), -hyps[i].score))
 
 
-def _distinct(a: Scored, b: Scored, pts: FloatArray, search: SearchConfig) -> bool:
+def distinct(a: Scored, b: Scored, pts: FloatArray, search: SearchConfig) -> bool:
+    """Whether two hypotheses are clearly different: the RMS displacement of ``pts``
+    between them exceeds ``search.distinct_cells``."""
     return wall_rms(pts, a.cell, b.cell) > search.distinct_cells
 
 
@@ -78,7 +81,7 @@ def overtake_by_quality(
             q > best_q
             and h.contradiction < first.contradiction
             and eligible(h, thr)
-            and _distinct(out[0], out[k], pts, search)
+            and distinct(out[0], out[k], pts, search)
         ):
             pick, best_q = k, q
     if pick > 0:
@@ -94,7 +97,7 @@ def score_margin(ranked: Sequence[Scored], pts: FloatArray, search: SearchConfig
     best = ranked[0].hypothesis.score
     if best <= 0:
         return 0.0
-    rivals = [s.hypothesis.score for s in ranked[1:] if _distinct(ranked[0], s, pts, search)]
+    rivals = [s.hypothesis.score for s in ranked[1:] if distinct(ranked[0], s, pts, search)]
     return min(1.0, max(0.0, (best - max(rivals)) / best)) if rivals else 1.0
 
 
@@ -111,7 +114,7 @@ def quality_margin(
     others = [
         quality(s.hypothesis)
         for s in ranked[1:]
-        if eligible(s.hypothesis, thr) and _distinct(ranked[0], s, pts, search)
+        if eligible(s.hypothesis, thr) and distinct(ranked[0], s, pts, search)
     ]
     return quality(ranked[0].hypothesis) - max(others, default=0.0)
 
@@ -157,19 +160,9 @@ def _tier(
     return out
 
 
-def confidence_reasons(
-    best: Hypothesis, margin: float, qmargin: float, thr: Thresholds
-) -> tuple[str, ...]:
-    """Why ``best`` is not confident (empty when it is), given its score margin and omega x
-    walls lead.
-
-    Overlap (absolute and relative), omega >= ``min_acceptance`` and score are always
-    required. Then one of two tiers must pass: the strict one, for crisp maps (omega >=
-    ``strict_min_acceptance``, ``min_wall_agreement``, ``max_contradiction``,
-    ``min_margin``, ``min_quality_margin``), or the tolerant one for maps with blurred
-    walls (SLAM or noisy mappers: right answers reach 3-6 % contradiction), which asks for
-    clear leads over every other alignment instead (``tolerant_*``). When both fail, the
-    strict tier's reasons come first, then the tolerant tier's."""
+def base_reasons(best: Hypothesis, thr: Thresholds) -> list[str]:
+    """What every tier requires and ``best`` lacks: overlap (absolute and relative) and
+    omega >= ``min_acceptance``."""
     out = []
     if best.overlap < thr.min_overlap:
         out.append(f"overlap {best.overlap} < {thr.min_overlap} cells")
@@ -180,8 +173,59 @@ def confidence_reasons(
         )
     if best.acceptance < thr.min_acceptance:
         out.append(f"acceptance {best.acceptance:.3f} < {thr.min_acceptance:.3f}")
-    if best.score < thr.min_score:
-        out.append(f"score {best.score:.3f} < {thr.min_score:.3f}")
+    return out
+
+
+def distorted_reasons(d: Distorted, qmargin: float, thr: Thresholds) -> list[str]:
+    """Why the distortion-tolerant tier declines (empty when it accepts): its wide wall
+    agreement, deep contradictions, wide score and wide score lead, and the omega x walls
+    lead (:mod:`collabslam.merge.distortion`)."""
+    out = []
+    if d.score < thr.min_score:
+        out.append(f"wide score {d.score:.3f} < {thr.min_score:.3f}")
+    if d.wall_agreement < thr.distorted_min_wall_agreement:
+        out.append(
+            f"wide wall agreement {d.wall_agreement:.2f} < {thr.distorted_min_wall_agreement:.2f}"
+        )
+    if d.contradiction > thr.distorted_max_contradiction:
+        out.append(
+            f"deep contradiction {d.contradiction:.3f} > {thr.distorted_max_contradiction:.3f}"
+        )
+    if d.margin < thr.distorted_min_margin:
+        out.append(
+            f"wide margin {d.margin:.2f} < {thr.distorted_min_margin:.2f} over a different "
+            "alignment"
+        )
+    if qmargin < thr.distorted_min_quality_margin:
+        out.append(
+            f"omega x walls lead {qmargin:.3f} < {thr.distorted_min_quality_margin:.3f} over a "
+            "different alignment"
+        )
+    return out
+
+
+def confidence_reasons(
+    best: Hypothesis,
+    margin: float,
+    qmargin: float,
+    thr: Thresholds,
+    distorted: Distorted | None = None,
+) -> tuple[str, ...]:
+    """Why ``best`` is not confident (empty when it is), given its score margin and omega x
+    walls lead, and (when known) its distortion-tolerant evidence.
+
+    Overlap (absolute and relative) and omega >= ``min_acceptance`` are always required.
+    Then one of three tiers must pass: the strict one, for crisp maps (score >=
+    ``min_score``, omega >= ``strict_min_acceptance``, ``min_wall_agreement``,
+    ``max_contradiction``, ``min_margin``, ``min_quality_margin``); the tolerant one for
+    maps with blurred walls (SLAM or noisy mappers: right answers reach 3-6 %
+    contradiction), which asks for the score and clear leads over every other alignment
+    instead (``tolerant_*``); or, given ``distorted``, the distortion-tolerant one for
+    real SLAM maps that are bent as a whole (:func:`distorted_reasons`, ``distorted_*``).
+    When all fail, the reasons are the score's and strict tier's, then the tolerant
+    tier's, then the distortion-tolerant tier's (when it was evaluated)."""
+    base = base_reasons(best, thr)
+    score = [f"score {best.score:.3f} < {thr.min_score:.3f}"] if best.score < thr.min_score else []
     strict = _tier(
         best,
         margin,
@@ -202,7 +246,14 @@ def confidence_reasons(
         thr.tolerant_min_margin,
         thr.tolerant_min_quality_margin,
     )
+    wide = distorted_reasons(distorted, qmargin, thr) if distorted is not None else []
+    accepted = (not score and not (strict and tolerant)) or (distorted is not None and not wide)
+    if not base and accepted:
+        return ()
+    out = base + score
     if strict and tolerant:
         out.extend(strict)
         out.append("tolerant tier: " + ", ".join(tolerant))
+    if wide:
+        out.append("distortion-tolerant tier: " + ", ".join(wide))
     return tuple(out)

@@ -366,12 +366,12 @@ def render(plan: Plan, rng: np.random.Generator) -> tuple[U8, dict[str, Any]]:
         return img, meta
     if plan.storage is Storage.STAGE:
         grey = np.where(lab == _WALL, 0.0, 255.0).astype(np.float32)
-        img = cv2.resize(grey, (w, h), interpolation=cv2.INTER_AREA)
-        return np.rint(img).astype(np.uint8), meta
+        small = cv2.resize(grey, (w, h), interpolation=cv2.INTER_AREA)
+        return np.rint(small).astype(np.uint8), meta
     floor = rng.uniform(228.0, 248.0, 3) - np.array([0.0, 4.0, 14.0])
     wall = rng.uniform(20.0, 80.0, 3)
     unknown = np.full(3, float(rng.uniform(150.0, 190.0)))
     colours = np.stack([unknown, floor, wall]).astype(np.float32)
     rgb = colours[lab]
-    img = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8), meta
+    small = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+    return np.clip(np.rint(small), 0, 255).astype(np.uint8), meta

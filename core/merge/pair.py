@@ -15,7 +15,8 @@ in B's cells resampled to A's resolution):
 3. refinement: a compiled pattern search on (theta, x, y) (:mod:`.search`);
 4. evidence: omega, overlap, wall agreement, contradictions, score (:mod:`.evidence`);
 5. the best polished and swept in rotation (:mod:`.search`), ranking, margins and the
-   confidence decision (:mod:`.decision`);
+   confidence decision (:mod:`.decision`; its distortion-tolerant tier reads
+   :mod:`.distortion`);
 6. the winner's least-squares fit (:mod:`.fit`); its evidence stays the search pose's, on
    which the confidence thresholds are calibrated.
 """
@@ -41,7 +42,14 @@ from collabslam.merge.candidates import (
     spread,
     starts,
 )
-from collabslam.merge.decision import Scored, confidence_reasons, rank, rank_order
+from collabslam.merge.decision import (
+    Scored,
+    base_reasons,
+    confidence_reasons,
+    rank,
+    rank_order,
+)
+from collabslam.merge.distortion import distorted
 from collabslam.merge.evidence import OmegaSample, evaluate, light, omega_sample, quality
 from collabslam.merge.fit import FitSide, fit, fit_answer
 from collabslam.merge.frames import cell_transform
@@ -121,9 +129,15 @@ def merge_pair(
     scored = _polish_best(
         pa, pb, cands, scored, fine, tables, sample, dtheta / 2.0, search, thresholds, area
     )
-    ranking = rank(scored, subsample(pb.walls, search.margin_points), thresholds, search)
+    margin_pts = subsample(pb.walls, search.margin_points)
+    ranking = rank(scored, margin_pts, thresholds, search)
     best = ranking.best.hypothesis
     reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds)
+    wide = None
+    if reasons and not base_reasons(best, thresholds):
+        # declined by the strict and tolerant tiers: the distortion-tolerant one
+        wide = distorted(pa, pb, ranking, margin_pts, search)
+        reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds, wide)
     # 6. the winner's transform fitted (sub-cell, sub-degree); the evidence stays
     fitted = fit_answer(pa, pb, ranking.best.cell)
     if fitted is not None:
@@ -142,6 +156,7 @@ def merge_pair(
         quality_margin=ranking.quality_margin,
         overlap_fraction=best.overlap_fraction,
         reasons=reasons,
+        distorted=wide,
     )
 
 

@@ -145,6 +145,13 @@ class SearchConfig:
     #: Weight of the agreeing known cells (fraction of the smaller map's known cells) in
     #: the ranking score, so a large consistent overlap beats a few walls back to back.
     free_score: float = 0.1
+    #: The distortion-tolerant counterparts of match_dist and clear_dist, metres, for the
+    #: confidence decision's third tier (:mod:`collabslam.merge.distortion`): a wall agrees
+    #: *widely* within wide_match_m of the other map's walls and contradicts *deeply* on its
+    #: free cells farther than deep_clear_m from them. A real SLAM map's distortion
+    #: (0.05-0.2 m) moves walls past match_dist and clear_dist, not past these.
+    wide_match_m: float = 0.25
+    deep_clear_m: float = 0.6
     #: Known cells of B used for omega (a stride sample beyond this; counts are rescaled).
     omega_cells: int = 50_000
     #: Wall cells of each map used for the evidence counts (stride sample; rescaled).
@@ -199,6 +206,11 @@ class Thresholds:
     tolerant_max_contradiction: float = 0.05
     tolerant_min_margin: float = 0.3
     tolerant_min_quality_margin: float = 0.06
+    # distortion-tolerant tier (wide agreement, deep contradictions, their score's lead)
+    distorted_min_wall_agreement: float = 0.90
+    distorted_max_contradiction: float = 0.02
+    distorted_min_margin: float = 0.5
+    distorted_min_quality_margin: float = 0.2
 
 
 @dataclass(frozen=True, slots=True)
@@ -236,6 +248,29 @@ class Hypothesis:
 
 
 @dataclass(frozen=True, slots=True)
+class Distorted:
+    """The answer's distortion-tolerant evidence (:mod:`collabslam.merge.distortion`)."""
+
+    #: Fraction of overlapping wall cells (both ways) within wide_match_m of a wall.
+    wall_agreement: float
+    #: Fraction of overlapping wall cells (both ways) on the other map's free space farther
+    #: than deep_clear_m from its walls.
+    contradiction: float
+    #: The ranking score with those counts (:func:`wide_score`).
+    score: float
+    #: (score - best clearly different hypothesis's) / score, in [0, 1]; 1 when none.
+    margin: float
+
+    def to_json(self) -> dict[str, float]:
+        return {
+            "wall_agreement": self.wall_agreement,
+            "contradiction": self.contradiction,
+            "score": self.score,
+            "margin": self.margin,
+        }
+
+
+@dataclass(frozen=True, slots=True)
 class PairResult:
     """The best ``T_ab`` for two maps, its evidence and the hypotheses behind it."""
 
@@ -258,6 +293,9 @@ class PairResult:
     #: Why not confident (empty when confident).
     reasons: tuple[str, ...] = ()
     method: MergeMethod = MergeMethod.HOUGH
+    #: The distortion-tolerant evidence, when the decision needed it (the strict and
+    #: tolerant tiers declined an answer whose overlap and omega could be confident).
+    distorted: Distorted | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -273,6 +311,7 @@ class PairResult:
             "overlap_fraction": self.overlap_fraction,
             "reasons": list(self.reasons),
             "method": self.method.value,
+            "distorted": None if self.distorted is None else self.distorted.to_json(),
             "hypotheses": [h.to_json() for h in self.hypotheses],
             "time_s": self.time_s,
         }

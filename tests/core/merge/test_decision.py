@@ -1,4 +1,4 @@
-"""Tests of collabslam.merge.decision: ranking rules, margins and the two confidence tiers."""
+"""Tests of collabslam.merge.decision: ranking rules, margins and the confidence tiers."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 from collabslam.geometry import Pose2D
 from collabslam.merge import decision as md
-from collabslam.merge.types import Hypothesis, SearchConfig, Thresholds
+from collabslam.merge.types import Distorted, Hypothesis, SearchConfig, Thresholds
 
 CFG = SearchConfig()
 THR = Thresholds()
@@ -106,3 +106,26 @@ def test_margins_compare_only_clearly_different_rivals() -> None:
     assert ranking.margin == 0.5
     assert ranking.quality_margin == pytest.approx(0.995 * (0.98 - 0.9))
     assert md.rank([best], PTS, THR, CFG).margin == 1.0
+
+
+def test_distortion_tolerant_tier_accepts_a_bent_map_with_clear_leads() -> None:
+    # a real SLAM pair: its walls miss by more than match_dist, the score goes negative
+    bent = evidence(acceptance=0.975, score=-1.1, wall_agreement=0.78, contradiction=0.15)
+    clear = Distorted(wall_agreement=0.96, contradiction=0.004, score=0.45, margin=0.9)
+    reasons = md.confidence_reasons(bent, 0.0, 0.5, THR)
+    assert reasons and "score -1.100" in reasons[0]
+    assert md.confidence_reasons(bent, 0.0, 0.5, THR, clear) == ()
+    # each requirement of the tier is needed
+    for worse, qmargin, what in (
+        (replace(clear, margin=0.1), 0.5, "wide margin"),
+        (replace(clear, contradiction=0.05), 0.5, "deep contradiction"),
+        (replace(clear, wall_agreement=0.8), 0.5, "wide wall agreement"),
+        (replace(clear, score=0.05), 0.5, "wide score"),
+        (clear, 0.03, "omega x walls lead"),  # a self-similar near-tie
+    ):
+        reasons = md.confidence_reasons(bent, 0.0, qmargin, THR, worse)
+        assert reasons and reasons[-1].startswith("distortion-tolerant tier: ")
+        assert what in reasons[-1]
+    # the overlap and omega floors hold for every tier
+    assert md.confidence_reasons(replace(bent, acceptance=0.85), 0.0, 0.5, THR, clear)
+    assert md.confidence_reasons(replace(bent, overlap=100), 0.0, 0.5, THR, clear)
