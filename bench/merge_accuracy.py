@@ -102,6 +102,7 @@ def _evidence(r: PairResult) -> dict[str, Any]:
         "overlap_fraction": r.overlap_fraction,
         "score": r.score,
         "reasons": list(r.reasons),
+        "distorted": None if r.distorted is None else r.distorted.to_json(),
     }
 
 

@@ -14,8 +14,11 @@ Families of pairs (every pair in its own random frames, truth known):
   overlapping halves (:mod:`collabslam.merge.logpairs`): drawn at the reference poses with
   seeded SLAM-like distortion, and mapped by our SLAM (:class:`collabslam.slam.mapper.Slam`)
   from the reference odometry (the issue's "Intel halves mapped with collabslam slam").
-- ``sim``: our simulator's SLAM maps (3 robots exploring, default noise) on several worlds;
-  every pair merged with the run's rendezvous hints; truth from the log header's starts.
+- ``sim``: our simulator's SLAM maps (3 robots exploring 360 s, default noise) on several
+  worlds; every pair merged with the run's rendezvous hints; truth: each map placed by the
+  rigid fit of its SLAM trajectory onto its true one (from the log's ticks), as for the
+  log halves (the relative start poses would charge a map's drift, up to 0.3 m, to the
+  merge).
 
 Held out, fixed before any tuning and never tuned on (``HELD_OUT``): plan seeds 2-4 of every
 style and every ``cubicles`` plan; ``seed_custom_medium``; the ACES log; simulator runs on
@@ -42,7 +45,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,14 +53,16 @@ import cv2
 import numpy as np
 import yaml
 
+from collabslam.errors import MergeError
 from collabslam.geometry import Pose2D, compose, relative, wrap_angle
 from collabslam.grid import OccupancyGrid
 from collabslam.io import hints as hintsio
 from collabslam.io import mapio
 from collabslam.merge import evaluation, floorplans, logpairs
+from collabslam.merge.decision import distorted_reasons
 from collabslam.merge.evaluation import MergeCase
 from collabslam.merge.pair import merge_pair
-from collabslam.merge.types import PairResult
+from collabslam.merge.types import Distorted, PairResult, Thresholds
 
 SHARED = Path("../shared")
 TUNING_WORLDS = (
@@ -291,32 +296,63 @@ def sim_run(world: str, map_yaml: Path, seed: int, cache: Path) -> Path:
     return run_dir
 
 
-def sim_pairs(run_dir: Path, world: str) -> Iterator[tuple[MergeCase, list[Any], list[Any]]]:
+def sim_placements(run_dir: Path, every: int = 10) -> dict[str, tuple[Pose2D, float]]:
+    """Where each robot's SLAM map lies in the world: the rigid fit of its SLAM trajectory
+    onto its true one (:func:`logpairs.placement`, every ``every``-th tick), and the fit's
+    RMS residual (m), as for the log halves: a SLAM map that drifted is not a rigid copy of
+    the world, and the relative start poses place its late parts up to its drift off."""
+    true: dict[str, list[list[float]]] = {}
+    slam: dict[str, list[list[float]]] = {}
+    with (run_dir / "log.jsonl").open() as f:
+        ticks = 0
+        for line in f:
+            if '"type":"tick"' not in line[:20]:
+                continue
+            ticks += 1
+            if (ticks - 1) % every:
+                continue
+            rec = json.loads(line)
+            for name, r in rec["robots"].items():
+                true.setdefault(name, []).append(r["true"])
+                slam.setdefault(name, []).append(r["slam"])
+    return {n: logpairs.placement(np.array(slam[n]), np.array(true[n])) for n in true}
+
+
+def sim_pairs(
+    run_dir: Path, world: str
+) -> Iterator[tuple[MergeCase, list[Any], list[Any], dict[str, Any]]]:
+    """Every pair of a run's SLAM maps with the run's hints between the two robots; truth
+    from :func:`sim_placements` (the relative start poses are recorded too)."""
     with (run_dir / "log.jsonl").open() as f:
         header = json.loads(f.readline())
     starts = {r["name"]: Pose2D(*r["start"]) for r in header["robots"]}
     names = sorted(starts)
     grids = {n: mapio.read(run_dir / f"{n}.yaml") for n in names}
     detections = hintsio.read_hints(run_dir / "detections.json")
+    placed = sim_placements(run_dir)
     for i, j in itertools.combinations(names, 2):
         ph = hintsio.pair_hints(detections, i, j)
-        overlap = _sim_overlap(grids[i], grids[j], starts[i], starts[j])
+        truth = relative(placed[i][0], placed[j][0])
+        overlap = _sim_overlap(grids[i], grids[j], truth)
         case = MergeCase(
             a=grids[i],
             b=grids[j],
-            transform=relative(starts[i], starts[j]),
+            transform=truth,
             overlap=overlap,
             target_overlap=float("nan"),
             world=world,
             path_a=np.zeros((0, 3)),
             path_b=np.zeros((0, 3)),
         )
-        yield case, list(ph.transforms), list(ph.anchors)
+        extra = {
+            "distortion": (placed[i][1], placed[j][1]),
+            "starts_truth": relative(starts[i], starts[j]).to_json(),
+        }
+        yield case, list(ph.transforms), list(ph.anchors), extra
 
 
-def _sim_overlap(a: OccupancyGrid, b: OccupancyGrid, sa: Pose2D, sb: Pose2D) -> float:
-    """Known overlap of two SLAM maps placed by the true transform, on A's lattice."""
-    t = relative(sa, sb)
+def _sim_overlap(a: OccupancyGrid, b: OccupancyGrid, t: Pose2D) -> float:
+    """Known overlap of two SLAM maps placed by the true transform ``t``, on A's lattice."""
     rc = np.argwhere(~b.unknown)
     pts = b.cell_to_world(rc)
     c, s = math.cos(t.theta), math.sin(t.theta)
@@ -457,6 +493,54 @@ def report(outs: list[Outcome]) -> str:
     )
 
 
+#: The grid searched by --tune for the distortion-tolerant tier's thresholds.
+TUNE_GRID = {
+    "distorted_min_wall_agreement": (0.85, 0.9, 0.93, 0.95),
+    "distorted_max_contradiction": (0.01, 0.02, 0.03, 0.05),
+    "distorted_min_margin": (0.3, 0.5, 0.7),
+    "distorted_min_quality_margin": (0.06, 0.1, 0.2, 0.3),
+}
+
+
+def redecide(o: Outcome, thr: Thresholds) -> bool:
+    """``o``'s confidence under the distortion-tolerant thresholds of ``thr`` (exact: the
+    merge records the wide evidence whenever the strict and tolerant tiers declined and
+    the overlap and omega floors passed, which is the only case the tier decides)."""
+    d = o.evidence.get("distorted")
+    if not d:
+        return o.confident
+    return not distorted_reasons(Distorted(**d), o.evidence["quality_margin"], thr)
+
+
+def tune(outs: list[Outcome]) -> str:
+    """The distortion-tolerant tier's thresholds searched over TUNE_GRID on the *tuning*
+    part only: fewest confident-but-wrong, then most confident-right; ties go to the
+    strictest setting (the held-out part is never read here)."""
+    sel = [o for o in outs if not o.held_out]
+    rows = []
+    for values in itertools.product(*TUNE_GRID.values()):
+        thr = replace(Thresholds(), **dict(zip(TUNE_GRID, values, strict=True)))
+        conf = [redecide(o, thr) for o in sel]
+        right = sum(c and o.success for c, o in zip(conf, sel, strict=True))
+        wrong = sum(c and not o.success for c, o in zip(conf, sel, strict=True))
+        intel = sum(
+            c and o.success
+            for c, o in zip(conf, sel, strict=True)
+            if o.family == "logs" and o.world.startswith("intel") and o.kind.startswith("slam")
+        )
+        wa, dc, mg, qm = values
+        rows.append(((wrong, -right, -intel, -wa, dc, -mg, -qm), values, wrong, right, intel))
+    rows.sort(key=lambda r: r[0])
+    lines = [
+        f"tuning part: {len(sel)} pairs; {sum(o.success for o in sel)} right; "
+        f"{sum(bool(o.evidence.get('distorted')) for o in sel)} reach the distortion tier",
+        "conf-wrong conf-right intel-slam-right  " + " ".join(k[10:] for k in TUNE_GRID),
+    ]
+    for _, values, wrong, right, intel in rows[:15]:
+        lines.append(f"{wrong:10} {right:10} {intel:16}  " + " ".join(f"{v:g}" for v in values))
+    return "\n".join(lines)
+
+
 def merge_code_sha1() -> str:
     h = hashlib.sha1()
     for path in sorted(Path(evaluation.__file__).parent.glob("*.py")):
@@ -467,6 +551,7 @@ def merge_code_sha1() -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--families", default="plans,public,logs,sim")
+    ap.add_argument("--styles", help="comma-separated floor-plan styles (default: all)")
     ap.add_argument("--cases", type=int, default=2, help="pairs per world, kind and overlap")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="smoke size: a few plans, no sim/SLAM")
@@ -474,13 +559,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dump", type=Path)
     ap.add_argument("--from-dump", type=Path, nargs="+", help="report of these dumps, pooled")
     ap.add_argument("--sim-seeds", type=lambda v: tuple(int(x) for x in v.split(",")), default=(1,))
+    ap.add_argument(
+        "--tune", action="store_true", help="with --from-dump: search the tier's thresholds"
+    )
     ap.add_argument("--only", choices=("tuned", "held-out"), help="run one part only")
     args = ap.parse_args(argv)
     if args.from_dump:
         outs = [
             Outcome(**c) for path in args.from_dump for c in json.loads(path.read_text())["cases"]
         ]
-        print(report(outs))
+        for o in outs:  # the decisions under the current thresholds (exact: see redecide)
+            o.confident = redecide(o, Thresholds())
+        print(tune(outs) if args.tune else report(outs))
         return 0
     families = [f for f in args.families.split(",") if f]
     if not SHARED.is_dir():
@@ -497,7 +587,13 @@ def main(argv: list[str] | None = None) -> int:
     def run(
         family: str, kind: str, case: MergeCase, extra: dict[str, Any] | None = None, **kw: Any
     ) -> None:
-        r = merge_pair(case.a, case.b, **kw)
+        if not (case.a.occupied.any() and case.b.occupied.any()):
+            print(f"{family} {case.world} {kind}: a map without walls, skipped", file=sys.stderr)
+            return
+        try:
+            r = merge_pair(case.a, case.b, **kw)
+        except MergeError as exc:  # e.g. no candidate at all: a failed, declined merge
+            r = PairResult(Pose2D(), 0.0, False, (), 0.0, reasons=(str(exc),))
         o = score_case(family, kind, case, r, extra=extra)
         outs.append(o)
         mark = ("ok " if o.success else "XX ") + ("C" if o.confident else "-")
@@ -513,6 +609,8 @@ def main(argv: list[str] | None = None) -> int:
     plan_files: dict[str, Path] = {}
     if "plans" in families or "sim" in families:
         for style in floorplans.Style:
+            if args.styles and style.value not in args.styles.split(","):
+                continue
             for s in seeds:
                 name, world, yml = plan_world(style, s, plan_cache)
                 plan_files[name] = yml
@@ -542,8 +640,9 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             for s in args.sim_seeds:
                 run_dir = sim_run(world, yml, s, args.cache / "sim")
-                for case, hints, anchors in sim_pairs(run_dir, world):
-                    run("sim", "sim", case, {"run": run_dir.name}, hints=hints, anchors=anchors)
+                for case, hints, anchors, extra in sim_pairs(run_dir, world):
+                    extra["run"] = run_dir.name
+                    run("sim", "sim", case, extra, hints=hints, anchors=anchors)
     elapsed = time.perf_counter() - t_start
     print(
         f"merge code sha1 {merge_code_sha1()}; {len(outs)} pairs; {elapsed:.0f} s (shared machine)"

@@ -206,8 +206,9 @@ class Thresholds:
     tolerant_max_contradiction: float = 0.05
     tolerant_min_margin: float = 0.3
     tolerant_min_quality_margin: float = 0.06
-    # distortion-tolerant tier (wide agreement, deep contradictions, their score's lead)
-    distorted_min_wall_agreement: float = 0.90
+    # distortion-tolerant tier (wide agreement, deep contradictions, their score's lead);
+    # searched on the tuning part of bench/merge_wide.py (docs/merge.md)
+    distorted_min_wall_agreement: float = 0.93
     distorted_max_contradiction: float = 0.02
     distorted_min_margin: float = 0.5
     distorted_min_quality_margin: float = 0.2
