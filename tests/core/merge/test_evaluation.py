@@ -244,3 +244,22 @@ def test_group_of_three_robots() -> None:
         assert near(world.occupied, world, world.world_to_cell(walls)).mean() > 0.99
     with pytest.raises(ValueError, match="2 robots"):
         ev.make_group(world, robots=1, overlap=0.5, rng=np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("target", [0.3, 0.7])
+def test_window_pair_overlaps_as_asked_and_keeps_the_world(target: float) -> None:
+    world = room(120, 200)
+    case = ev.make_window_pair(world, overlap=target, rng=np.random.default_rng(5), name="room")
+    assert abs(case.overlap - target) <= ev.OVERLAP_TOLERANCE
+    assert np.allclose(
+        compose(invert(case.frame_a), case.frame_b).as_array(), case.transform.as_array()
+    )
+    # every known cell of B is the world's cell under it (nearest neighbour)
+    rc = np.argwhere(case.b.data != UNKNOWN)
+    src = world.world_to_cell(apply(case.frame_b, case.b.cell_to_world(rc)))
+    assert world.in_bounds(src).all()
+    same = world.data[src[:, 0], src[:, 1]] == case.b.data[rc[:, 0], rc[:, 1]]
+    assert same.mean() > 0.97  # cells on a window's edge may sample a neighbour
+    assert case.a.occupied.any() and case.b.occupied.any()
+    with pytest.raises(ValueError):
+        ev.make_window_pair(world, overlap=1.0, rng=np.random.default_rng(0))
