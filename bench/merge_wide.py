@@ -30,7 +30,10 @@ cells (B's). Overlap bins: measured overlap < 30 %, 30-50 %, >= 50 %.
 Usage (from the repo root; sim runs are cached in --cache)::
 
     nice python bench/merge_wide.py --dump runs/merge_wide.json
+    nice python bench/merge_wide.py --families plans --styles rooms,double --cases 1 \
+        --dump runs/wide_p1a.json                      # one part (docs/merge.md runs five)
     nice python bench/merge_wide.py --quick            # smoke size
+    python bench/merge_wide.py --from-dump runs/wide_*.json --tune   # threshold search
     python bench/merge_wide.py --from-dump runs/merge_wide.json [more dumps, pooled]
 """
 
@@ -554,7 +557,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--styles", help="comma-separated floor-plan styles (default: all)")
     ap.add_argument("--cases", type=int, default=2, help="pairs per world, kind and overlap")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--quick", action="store_true", help="smoke size: a few plans, no sim/SLAM")
+    ap.add_argument(
+        "--quick", action="store_true", help="smoke size: window pairs of 14 plans only"
+    )
     ap.add_argument("--cache", type=Path, default=Path("runs/merge_wide"))
     ap.add_argument("--dump", type=Path)
     ap.add_argument("--from-dump", type=Path, nargs="+", help="report of these dumps, pooled")
@@ -604,7 +609,9 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     plan_cache = args.cache / "plans"
+    # smoke size: seed 0 (tuning) and 2 (held out) of every style, window pairs only
     seeds = PLAN_SEEDS[:1] + PLAN_SEEDS[2:3] if args.quick else PLAN_SEEDS
+    kinds = ("window",) if args.quick else ("path", "window")
     cases = 1 if args.quick else args.cases
     plan_files: dict[str, Path] = {}
     if "plans" in families or "sim" in families:
@@ -615,9 +622,7 @@ def main(argv: list[str] | None = None) -> int:
                 name, world, yml = plan_world(style, s, plan_cache)
                 plan_files[name] = yml
                 if "plans" in families and keep("plans", name):
-                    for kind, case in map_pairs(
-                        "plans", name, world, ("path", "window"), cases, args.seed
-                    ):
+                    for kind, case in map_pairs("plans", name, world, kinds, cases, args.seed):
                         run("plans", kind, case)
     if "public" in families and not args.quick:
         for name in ("seed_custom_medium", *TUNING_WORLDS):
