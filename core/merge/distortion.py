@@ -16,8 +16,9 @@ any of its walls -- what a distorted but right alignment does not do, and a wron
 does. From those counts it recomputes the ranking score of the answer and of every
 clearly different hypothesis, and the answer's relative lead (:class:`Distorted`), which
 the third, distortion-tolerant tier of :func:`collabslam.merge.decision.confidence_reasons`
-reads. Plain numpy over the evidence's wall samples (a fraction of a millisecond per
-hypothesis); the merge computes it only when the other tiers decline.
+reads. Plain numpy over the evidence's wall samples (about 2 ms per hypothesis for 2 x 4000
+walls on the loaded shared machine); the merge computes it only when the other tiers
+decline.
 """
 
 from __future__ import annotations
