@@ -17,12 +17,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D, invert
 from collabslam.grid import OccupancyGrid
+from collabslam.merge import _kernels
 from collabslam.merge.frames import apply_cells, cells_to_world, world_to_cells
 from collabslam.merge.prepare import Prepared, prepare, working_resolution
 from collabslam.merge.types import (
@@ -40,7 +40,6 @@ from collabslam.merge.types import (
 Counts = NDArray[np.int64]
 
 
-@numba.njit(cache=True)
 def _cross_counts(
     cls_a: U8,
     dt_a: F32,
@@ -54,31 +53,13 @@ def _cross_counts(
     match: float,
     clear: float,
 ) -> Counts:
-    # [overlap, agr, dis, walls_in_overlap, walls_matched, walls_contradicting]
-    h, w = cls_a.shape
-    out = np.zeros(6, dtype=np.int64)
-    for i in range(xs.shape[0]):
-        col = int(math.floor(c * xs[i] - s * ys[i] + tx))
-        row = int(math.floor(s * xs[i] + c * ys[i] + ty))
-        if row < 0 or row >= h or col < 0 or col >= w:
-            continue
-        ca = cls_a[row, col]
-        if ca == 0:
-            continue
-        cb = cls_pts[i]
-        out[0] += 1
-        if ca == cb:
-            out[1] += 1
-        else:
-            out[2] += 1
-        if cb == 2:
-            out[3] += 1
-            d = dt_a[row, col]
-            if d <= match:
-                out[4] += 1
-            elif ca == 1 and d > clear:
-                out[5] += 1
-    return out
+    """[overlap, agr, dis, walls_in_overlap, walls_matched, walls_contradicting] of the
+    points (xs, ys) mapped by (c, s, tx, ty) into A (compiled: core/merge/_kernels.c; a
+    point counts in the cell floor(x), floor(y) it lands in, unknown cells of A skipped)."""
+    return np.array(
+        _kernels.cross_counts(cls_a, dt_a, xs, ys, cls_pts, c, s, tx, ty, match, clear),
+        np.int64,
+    )
 
 
 def cross_counts(

@@ -213,11 +213,9 @@ _KERNELS_LOADED = False
 
 def load_kernels() -> None:
     """Run every kernel of the search once on a tiny input, so that start-up is not part of
-    ``time_s``. The search, spectrum and fit kernels are compiled at install
-    (core/merge/_kernels.c) and cost nothing here; the evidence counts are still a numba
-    kernel (collabslam.merge.evidence), loaded from numba's disk cache on the first call of
-    a process (importing numba and initialising its target: about 0.8 s of CPU; compiling
-    it, the first time after an install, takes longer)."""
+    ``time_s``. Every kernel of the merge (search, spectrum, fit, evidence counts) is
+    compiled at install (core/merge/_kernels.c), so this costs microseconds; it is kept so
+    that a kernel that needs a warm-up again has one place to get it."""
     global _KERNELS_LOADED
     if _KERNELS_LOADED:
         return

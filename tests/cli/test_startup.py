@@ -53,8 +53,9 @@ def loaded_by(args: list[str], *, code: str = PROBE) -> tuple[int, set[str]]:
         ["info", "maps/office.yaml"],
         ["info", "maps/office.yaml", "--json"],
         ["plan", "maps/office.yaml", "--start", "2.5,7.1", "--goal", "17.5,12", "--smooth"],
+        ["merge", "maps/office.yaml", "maps/office.yaml", "--json"],
     ],
-    ids=["help", "merge-help", "info", "info-json", "plan"],
+    ids=["help", "merge-help", "info", "info-json", "plan", "merge"],
 )
 def test_quick_commands_load_no_heavy_library(args: list[str]) -> None:
     _, loaded = loaded_by(args)
