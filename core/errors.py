@@ -69,3 +69,7 @@ class OutputExistsError(CollabslamError):
 
 class RenderError(CollabslamError):
     """A picture, video or bag export that cannot be made (bad options, unwritable output)."""
+
+
+class SweepError(CollabslamError):
+    """A sweep specification, results folder or executor that cannot be used."""
