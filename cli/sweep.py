@@ -356,43 +356,56 @@ def _report(result: SweepResult, spec: Spec, *, json_out: bool, quiet: bool) -> 
         err.print(f"collabslam: {note}", soft_wrap=True)
     if quiet:
         return
+    from rich import box
     from rich.table import Table
 
     con = console()
+    if not con.is_terminal:  # a pipe or file gets whole tables, not 80-column ones
+        con.width = 160
     if merge:
-        t = Table(title="merge study: best omega so far over N, runtime per hypothesis")
-        for c in (
-            "pair stage",
-            "θr",
+        theta = sorted({m["theta_res_deg"] for m in merge})
+        t = Table(
+            title="merge study: best omega so far over N; runtime per hypothesis (ms)",
+            box=box.SIMPLE_HEAD,
+            padding=(0, 1),
+        )
+        cols = [
+            "pair",
+            "stage",
+            *(["θr"] if len(theta) > 1 else []),
             "ε",
             "N",
             "ω@Nmax",
             "ω best",
             "N flat",
             "ms/hyp",
-            "success",
+            "±",
+            "ok",
             "err",
-        ):
-            t.add_column(c, justify="left" if c == "pair stage" else "right", no_wrap=True)
+        ]
+        for c in cols:
+            t.add_column(c, justify="left" if c in ("pair", "stage") else "right", no_wrap=True)
         for m in merge:
-            ms = 1000 * (m["time_per_hypothesis_mean_s"] or 0.0)
-            sd = 1000 * (m["time_per_hypothesis_std_s"] or 0.0)
-            t.add_row(
-                f"{m['pair']} {m['stage']}",
-                f"{m['theta_res_deg']:g}",
-                str(m["epsilon"]),
+            cells = [str(m["pair"]), str(m["stage"])]
+            if len(theta) > 1:
+                cells.append(f"{m['theta_res_deg']:g}")
+            eps = str(m["epsilon"]).replace("theta_r", "θr")
+            cells += [
+                eps,
                 f"{m['n'][0]}..{m['n'][-1]}",
                 _fmt(m["omega_at_n_max"]),
                 _fmt(m["omega_so_far"][-1]),
                 str(m["n_flat"]),
-                f"{ms:.1f}±{sd:.1f}",
+                _fmt(1000 * (m["time_per_hypothesis_mean_s"] or 0.0), 1),
+                _fmt(1000 * (m["time_per_hypothesis_std_s"] or 0.0), 1),
                 _fmt(m.get("success_rate"), 2),
-                _fmt(m.get("error_cells_median"), 2),
-            )
+                _fmt(m.get("error_cells_median"), 1),
+            ]
+            t.add_row(*cells)
         con.print(t)
     if sim:
         keys = [k for k in grid_keys if k != "seed"]
-        t = Table(title="simulation study (mean over seeds)")
+        t = Table(title="simulation study (mean over seeds)", box=box.SIMPLE_HEAD, padding=(0, 1))
         for c in [*keys, "runs", "t90 s", "std", "t95 s", "coverage", "x real time"]:
             t.add_column(c, justify="right")
         for s in sim:

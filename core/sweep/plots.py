@@ -36,7 +36,7 @@ PLOTS_MISSING = (
 
 def _save(fig: Any, path: Path) -> Path:
     with mapio.atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+        fig.savefig(tmp, format="png", dpi=110)
     return path
 
 
@@ -45,7 +45,9 @@ def _figure(n: int) -> tuple[Any, list[Any]]:
 
     cols = min(n, 3)
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.3 * rows), squeeze=False)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.2 * cols, 3.3 * rows), squeeze=False, layout="constrained"
+    )
     flat = list(axes.ravel())
     for ax in flat[n:]:
         ax.set_visible(False)
@@ -176,7 +178,7 @@ def _sim_plots(
     has_cov = any(summary.coverage_teams(r) for r in sim)
     groups = summary.sim_groups(sim, [k for k in grid_keys if k != "seed"])
     if has_cov:
-        fig, axes = plt.subplots(figsize=(6.5, 4.2))
+        fig, axes = plt.subplots(figsize=(6.5, 4.2), layout="constrained")
         for key, group in groups.items():
             got = [c for c in (_slowest_curve(r) for r in group) if c is not None]
             if not got:
@@ -203,7 +205,7 @@ def _sim_plots(
     if has_cov:
         metrics.insert(0, ("t90", "time to 90 % coverage (s)", "sim_t90.png"))
     for metric, ylabel, name in metrics:
-        fig, ax = plt.subplots(figsize=(5.5, 3.8))
+        fig, ax = plt.subplots(figsize=(5.5, 3.8), layout="constrained")
         lines: dict[tuple[Any, ...], dict[int, list[float]]] = {}
         for r in sim:
             value = summary.slowest(r, "t90_s") if metric == "t90" else r.get(metric)

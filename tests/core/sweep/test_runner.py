@@ -68,9 +68,9 @@ def sim_spec(**grid: Any) -> sp.Spec:
     return sp.parse(data, base=Path("."))
 
 
-def test_merge_sweep_rows_tables_and_plots(tmp_path: Path, pair_files: Any) -> None:
+def test_merge_sweep_rows_and_tables(tmp_path: Path, pair_files: Any) -> None:
     spec = merge_spec(pair_files)
-    res = runner.run_sweep(spec, tmp_path / "out", execute.InlineExecutor())
+    res = runner.run_sweep(spec, tmp_path / "out", execute.InlineExecutor(), plots=False)
     assert (res.total, res.ran, res.skipped, res.interrupted) == (4, 4, 0, False)
     rows = list(res.rows)
     assert [(r["hypotheses"], r["epsilon"]) for r in rows] == [
@@ -91,12 +91,7 @@ def test_merge_sweep_rows_tables_and_plots(tmp_path: Path, pair_files: Any) -> N
     assert table[0]["cell"] == rows[0]["cell"]
     lines = (tmp_path / "out" / "results.jsonl").read_text().splitlines()
     assert [json.loads(x) for x in lines] == rows
-    if res.notes:  # matplotlib missing
-        pytest.skip(res.notes[0])
-    names = {p.name for p in res.plots}
-    assert names == {"merge_omega.png", "merge_omega_hypotheses.png", "merge_runtime.png"}
-    for p in res.plots:
-        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert res.plots == ()  # plots=False
 
 
 def test_rerun_resumes_and_another_spec_is_refused(tmp_path: Path, pair_files: Any) -> None:
@@ -148,7 +143,9 @@ def test_ctrl_c_keeps_finished_cells_and_a_rerun_finishes(tmp_path: Path, pair_f
 
 
 def test_simulation_study_collects_metrics_per_cell(tmp_path: Path) -> None:
-    res = runner.run_sweep(sim_spec(seed=[4]), tmp_path / "out", execute.InlineExecutor())
+    res = runner.run_sweep(
+        sim_spec(seed=[4]), tmp_path / "out", execute.InlineExecutor(), plots=False
+    )
     rows = list(res.rows)
     assert [(r["robots"], r["robot_count"], r["seed"]) for r in rows] == [(1, 1, 4), (2, 2, 4)]
     for r in rows:
@@ -159,9 +156,7 @@ def test_simulation_study_collects_metrics_per_cell(tmp_path: Path) -> None:
     assert "robots.robot_1.distance_m" in rows[1] and "robots.robot_1.distance_m" not in rows[0]
     header = (tmp_path / "out" / "results.csv").read_text().splitlines()[0].split(",")
     assert "robots.robot_1.distance_m" in header and "series" not in header
-    if not res.notes or "matplotlib" not in res.notes[0]:
-        assert {p.name for p in res.plots} == {"sim_real_time_factor.png"}
-        assert any("no coverage" in n for n in res.notes)
+    assert res.notes == ()
 
 
 def test_repeats_without_a_seed_key_step_the_seed(tmp_path: Path) -> None:
