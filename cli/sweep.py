@@ -365,7 +365,7 @@ def _report(result: SweepResult, spec: Spec, *, json_out: bool, quiet: bool) -> 
     if merge:
         theta = sorted({m["theta_res_deg"] for m in merge})
         t = Table(
-            title="merge study: best omega so far over N; runtime per hypothesis (ms)",
+            title="merge study: best omega so far over N; CPU time per hypothesis (ms)",
             box=box.SIMPLE_HEAD,
             padding=(0, 1),
         )
@@ -396,8 +396,8 @@ def _report(result: SweepResult, spec: Spec, *, json_out: bool, quiet: bool) -> 
                 _fmt(m["omega_at_n_max"]),
                 _fmt(m["omega_so_far"][-1]),
                 str(m["n_flat"]),
-                _fmt(1000 * (m["time_per_hypothesis_mean_s"] or 0.0), 1),
-                _fmt(1000 * (m["time_per_hypothesis_std_s"] or 0.0), 1),
+                _fmt(1000 * (m["cpu_time_per_hypothesis_mean_s"] or 0.0), 1),
+                _fmt(1000 * (m["cpu_time_per_hypothesis_std_s"] or 0.0), 1),
                 _fmt(m.get("success_rate"), 2),
                 _fmt(m.get("error_cells_median"), 1),
             ]

@@ -4,7 +4,8 @@
   (pair, stage), one line per epsilon (and theta_r);
 - ``merge_omega_hypotheses.png``: the same against the hypotheses evaluated (2N, or 6N
   with epsilon), where epsilon != 0 and epsilon = 0 compare at equal work;
-- ``merge_runtime.png``: runtime per hypothesis against N, mean +- std over repeats;
+- ``merge_runtime.png``: runtime per hypothesis against N, mean +- std over repeats (the
+  merge's process CPU time: wall time on a shared machine measures the other jobs);
 - ``sim_coverage.png``: coverage against time, mean over seeds with the min-max band
   (the slowest team of each run), when the runs' metrics have coverage;
 - ``sim_t90.png``: time to 90 % coverage against robot count, mean +- std over seeds;
@@ -85,6 +86,11 @@ def _merge_plots(out: Path, rows: Sequence[dict[str, Any]]) -> list[Path]:
         return []
     panels = list(dict.fromkeys((k[0], k[1]) for k in curves))
     theta_rs = sorted({k[2] for k in curves})
+    # one omega scale for every panel (the paper's axes), at least 0.1 tall
+    lowest = min(
+        float(r["omega_best"]) for by_n in curves.values() for g in by_n.values() for r in g
+    )
+    low = min(0.9, lowest - 0.01)
     made = []
     for name, xkey, xlabel in (
         ("merge_omega.png", "hypotheses", "N_iter (rotation peaks)"),
@@ -109,17 +115,22 @@ def _merge_plots(out: Path, rows: Sequence[dict[str, Any]]) -> list[Path]:
             ax.set_title(f"{pair} {stage}")
             ax.set_xlabel(xlabel)
             ax.set_ylabel("best omega so far")
+            ax.set_ylim(low, 1.002)
+            ax.xaxis.get_major_locator().set_params(integer=True)
             ax.legend(fontsize=7)
         fig.suptitle("Acceptance index against search effort (cf. paper Fig. 3)")
         made.append(_save(fig, out / name))
         plt.close(fig)
+    have_cpu = all("cpu_time_per_hypothesis_s" in r for r in rows if r.get("study") == "merge")
+    col = "cpu_time_per_hypothesis_s" if have_cpu else "time_per_hypothesis_s"
+    what = "CPU time" if have_cpu else "time"
     fig, axes = _figure(len(panels))
     for ax, (pair, stage) in zip(axes, panels, strict=True):
         for key, by_n in curves.items():
             if (key[0], key[1]) != (pair, stage):
                 continue
             ns = sorted(by_n)
-            stats = [summary._mean_std(r["time_per_hypothesis_s"] for r in by_n[n]) for n in ns]
+            stats = [summary.mean_std(r.get(col) for r in by_n[n]) for n in ns]
             mean = np.array([1000.0 * (m or 0.0) for m, _ in stats])
             std = np.array([1000.0 * (s or 0.0) for _, s in stats])
             ax.errorbar(
@@ -133,10 +144,10 @@ def _merge_plots(out: Path, rows: Sequence[dict[str, Any]]) -> list[Path]:
             )
         ax.set_title(f"{pair} {stage}")
         ax.set_xlabel("N_iter (rotation peaks)")
-        ax.set_ylabel("time per hypothesis (ms)")
+        ax.set_ylabel(f"{what} per hypothesis (ms)")
         ax.set_ylim(bottom=0)
         ax.legend(fontsize=7)
-    fig.suptitle("Runtime per hypothesis, mean +- std over repeats (eq. 5)")
+    fig.suptitle(f"Runtime ({what}) per hypothesis, mean +- std over repeats (eq. 5)")
     made.append(_save(fig, out / "merge_runtime.png"))
     plt.close(fig)
     return made

@@ -5,7 +5,8 @@ The results folder ``OUT``:
 - ``sweep.json``: the specification (canonical form) and the package version; a rerun
   with the same specification resumes, a different one is refused unless overwriting;
 - ``pairs/<pair>/<stage>/a.yaml, b.yaml, truth.json``: the maps of scenario pairs, taken
-  once from their simulation;
+  once from their simulation (``truth.json`` records the pair's source too: they are
+  reused, also by another specification in the same folder, while it is unchanged);
 - ``cells/<cell>.json``: one finished cell (all its repeats are separate cells), written
   atomically the moment it comes back from a worker, so Ctrl-C or a crash loses only the
   cells in flight and a rerun skips the finished ones;
@@ -32,7 +33,14 @@ from collabslam.geometry import Pose2D
 from collabslam.io import mapio
 from collabslam.sweep import tasks
 from collabslam.sweep.execute import Executor, Task
-from collabslam.sweep.spec import Cell, PairSpec, Spec, base_scenario, check_sim_cells
+from collabslam.sweep.spec import (
+    Cell,
+    PairSpec,
+    Spec,
+    base_scenario,
+    check_sim_cells,
+    pair_json,
+)
 from collabslam.sweep.spec import merge_cells as _merge_cells
 from collabslam.sweep.spec import sim_cells as _sim_cells
 
@@ -99,8 +107,7 @@ def prepare_folder(out: Path, spec: Spec, *, overwrite: bool) -> None:
                     "holds the results of another sweep specification", path=target
                 )
         if overwrite:
-            for sub in ("cells", "pairs"):
-                shutil.rmtree(out / sub, ignore_errors=True)
+            shutil.rmtree(out / "cells", ignore_errors=True)
         (out / "cells").mkdir(exist_ok=True)
         _write_json(target, {**record, "package_version": __version__})
     except PermissionError as exc:
@@ -178,19 +185,24 @@ def _stage_dir(out: Path, pair: str, stage: str) -> Path:
     return out / "pairs" / pair / stage
 
 
-def _load_stage(d: Path) -> tasks.PairData | None:
+def _load_stage(d: Path, p: PairSpec) -> tasks.PairData | None:
+    """A stored stage of pair ``p``, or None if missing or made from another source."""
     try:
-        truth = json.loads((d / "truth.json").read_text())
+        record = json.loads((d / "truth.json").read_text())
     except (OSError, ValueError):
         return None
-    return tasks.PairData(mapio.read(d / "a.yaml"), mapio.read(d / "b.yaml"), Pose2D(**truth))
+    if not isinstance(record, dict) or record.get("pair") != pair_json(p):
+        return None
+    truth = Pose2D(record["x"], record["y"], record["theta"])
+    return tasks.PairData(mapio.read(d / "a.yaml"), mapio.read(d / "b.yaml"), truth)
 
 
-def _save_stage(d: Path, data: tasks.PairData) -> None:
+def _save_stage(d: Path, data: tasks.PairData, p: PairSpec) -> None:
     mapio.write(d / "a.yaml", data.a)
     mapio.write(d / "b.yaml", data.b)
     assert data.truth is not None
-    _write_json(d / "truth.json", data.truth.to_json())  # last: marks the stage complete
+    # last: marks the stage complete, with the source it was made from
+    _write_json(d / "truth.json", {**data.truth.to_json(), "pair": pair_json(p)})
 
 
 def _pair_scenario(p: PairSpec, spec: Spec) -> Any:
@@ -216,7 +228,7 @@ def load_pairs(
             pairs[(p.name, FILE_STAGE)] = _read_run(p)
         else:
             labels = [tasks.stage_label(s) for s in p.stages]
-            stored = {s: _load_stage(_stage_dir(out, p.name, s)) for s in labels}
+            stored = {s: _load_stage(_stage_dir(out, p.name, s), p) for s in labels}
             if all(v is not None for v in stored.values()):
                 for label, data in stored.items():
                     assert data is not None
@@ -231,7 +243,7 @@ def load_pairs(
             p = todo[i][0]
             for label, (a, b) in res["stages"].items():
                 data = tasks.PairData(a, b, res["truth"])
-                _save_stage(_stage_dir(out, p.name, label), data)
+                _save_stage(_stage_dir(out, p.name, label), data, p)
                 pairs[(p.name, label)] = data
             if progress:
                 progress("pairs", done, len(jobs))

@@ -152,7 +152,7 @@ class Spec:
             "name": self.name,
             "seed": self.seed,
             "repeats": self.repeats,
-            "pairs": [_pair_json(p) for p in self.pairs],
+            "pairs": [pair_json(p) for p in self.pairs],
             "hypotheses": list(self.hypotheses),
             "epsilon": [label for label, _, _ in self.epsilon],
             "theta_res": list(self.theta_res),
@@ -166,7 +166,8 @@ class Spec:
         }
 
 
-def _pair_json(p: PairSpec) -> dict[str, Any]:
+def pair_json(p: PairSpec) -> dict[str, Any]:
+    """A pair source in canonical form (what its stored maps were made from)."""
     return {
         "name": p.name,
         "a": p.a,

@@ -30,7 +30,7 @@ MERGE_KEYS = ("pair", "stage", "theta_res_deg", "epsilon")
 FLAT_TOLERANCE = 0.005
 
 
-def _mean_std(values: Iterable[Any]) -> tuple[float | None, float | None]:
+def mean_std(values: Iterable[Any]) -> tuple[float | None, float | None]:
     xs = [float(v) for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
     xs = [x for x in xs if math.isfinite(x)]
     if not xs:
@@ -61,7 +61,8 @@ def merge_summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         final = so_far[-1]
         n_flat = next(n for n, v in zip(ns, so_far, strict=True) if v >= final - FLAT_TOLERANCE)
         every = [r for n in ns for r in by_n[n]]
-        t_mean, t_std = _mean_std(r.get("time_per_hypothesis_s") for r in every)
+        t_mean, t_std = mean_std(r.get("time_per_hypothesis_s") for r in every)
+        c_mean, c_std = mean_std(r.get("cpu_time_per_hypothesis_s") for r in every)
         rec: dict[str, Any] = dict(zip(MERGE_KEYS, key, strict=True))
         rec.update(
             n=ns,
@@ -70,6 +71,8 @@ def merge_summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             omega_at_n_max=round(statistics.fmean(float(r["omega"]) for r in by_n[ns[-1]]), 6),
             time_per_hypothesis_mean_s=t_mean,
             time_per_hypothesis_std_s=t_std,
+            cpu_time_per_hypothesis_mean_s=c_mean,
+            cpu_time_per_hypothesis_std_s=c_std,
             cells=len(every),
         )
         truth = [r for r in every if "success" in r]
@@ -120,7 +123,7 @@ def sim_summary(rows: Sequence[dict[str, Any]], grid_keys: Sequence[str]) -> lis
         rec["runs"] = len(group)
         for leaf in ("t90_s", "t95_s"):
             vals = [slowest(r, leaf) for r in group]
-            m, s = _mean_std(v for v in vals if v is not None)
+            m, s = mean_std(v for v in vals if v is not None)
             rec[f"{leaf}_mean"], rec[f"{leaf}_std"] = m, s
             rec[f"{leaf}_reached"] = sum(v is not None for v in vals)
         finals = []
@@ -128,8 +131,8 @@ def sim_summary(rows: Sequence[dict[str, Any]], grid_keys: Sequence[str]) -> lis
             teams = coverage_teams(r)
             if teams:
                 finals.append(min(float(r.get(f"coverage.{t}.final") or 0.0) for t in teams))
-        rec["coverage_final_mean"] = _mean_std(finals)[0]
-        rec["real_time_factor_mean"] = _mean_std(r.get("real_time_factor") for r in group)[0]
+        rec["coverage_final_mean"] = mean_std(finals)[0]
+        rec["real_time_factor_mean"] = mean_std(r.get("real_time_factor") for r in group)[0]
         rec["has_coverage"] = any(coverage_teams(r) for r in group)
         out.append(rec)
     return out

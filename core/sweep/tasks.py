@@ -15,6 +15,7 @@ import copy
 import json
 import math
 import tempfile
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -57,12 +58,13 @@ def run_merge_cell(cell: Cell, pair: PairData) -> dict[str, Any]:
 
     ``omega`` is the answer's acceptance index (equation 1), ``omega_best`` the highest
     omega among the evaluated candidates; ``time_s`` the merge's own time and
-    ``time_per_hypothesis_s`` that over :func:`hypotheses_evaluated` (equation 5). With a
+    ``time_per_hypothesis_s`` that over :func:`hypotheses_evaluated` (equation 5), and the
+    same in process CPU time (``cpu_time_*``: what a loaded machine inflates least). With a
     truth: ``error_cells`` (RMS displacement of B's walls, the evaluation's metric),
     ``error_m``/``error_deg`` of the transform and ``success`` (error <= 3 cells).
     """
     from collabslam.merge.evaluation import SUCCESS_CELLS, rms_error
-    from collabslam.merge.pair import merge_pair
+    from collabslam.merge.pair import load_kernels, merge_pair
     from collabslam.merge.types import SearchConfig
 
     p = cell.params
@@ -71,7 +73,10 @@ def run_merge_cell(cell: Cell, pair: PairData) -> dict[str, Any]:
         epsilon_deg=float(p["epsilon_deg"]),
         theta_res_deg=float(p["theta_res_deg"]),
     )
+    load_kernels()  # loading the compiled kernels is start-up, not the cell's CPU time
+    cpu0 = time.process_time()
     res = merge_pair(pair.a, pair.b, search=search, labels=(f"{p['pair']} a", f"{p['pair']} b"))
+    cpu = time.process_time() - cpu0
     evaluated = hypotheses_evaluated(search.hypotheses, search.epsilon_deg)
     row: dict[str, Any] = {
         "omega": round(res.acceptance, 6),
@@ -86,12 +91,15 @@ def run_merge_cell(cell: Cell, pair: PairData) -> dict[str, Any]:
         "known_b": int((~pair.b.unknown).sum()),
         "time_s": res.time_s,
         "time_per_hypothesis_s": res.time_s / evaluated,
+        "cpu_time_s": cpu,
+        "cpu_time_per_hypothesis_s": cpu / evaluated,
     }
     if pair.truth is not None:
         t = pair.truth
         err = rms_error(pair.b, res.transform, t)
         row.update(
             error_cells=round(err, 4),
+            error_rms_m=round(err * pair.b.resolution, 4),
             error_m=round(math.hypot(res.transform.x - t.x, res.transform.y - t.y), 4),
             error_deg=round(abs(math.degrees(wrap_angle(res.transform.theta - t.theta))), 4),
             success=bool(err <= SUCCESS_CELLS),
