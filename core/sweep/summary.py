@@ -78,7 +78,8 @@ def merge_summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         truth = [r for r in every if "success" in r]
         if truth:
             rec["success_rate"] = sum(bool(r["success"]) for r in truth) / len(truth)
-            rec["error_cells_median"] = statistics.median(float(r["error_cells"]) for r in truth)
+            errs = [float(r["error_cells"]) for r in truth if "error_cells" in r]
+            rec["error_cells_median"] = statistics.median(errs) if errs else None
         out.append(rec)
     return out
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from collabslam.errors import SweepError
+from collabslam.errors import MergeError, SweepError
 from collabslam.geometry import Pose2D, relative, wrap_angle
 from collabslam.grid import OccupancyGrid
 from collabslam.sweep.spec import Cell, Spec
@@ -61,7 +61,9 @@ def run_merge_cell(cell: Cell, pair: PairData) -> dict[str, Any]:
     ``time_per_hypothesis_s`` that over :func:`hypotheses_evaluated` (equation 5), and the
     same in process CPU time (``cpu_time_*``: what a loaded machine inflates least). With a
     truth: ``error_cells`` (RMS displacement of B's walls, the evaluation's metric),
-    ``error_m``/``error_deg`` of the transform and ``success`` (error <= 3 cells).
+    ``error_m``/``error_deg`` of the transform and ``success`` (error <= 3 cells). A pair
+    that cannot be merged at all (a map with no known or no occupied cell) is a failed
+    cell: omega 0, ``merge_error`` says why.
     """
     from collabslam.merge.evaluation import SUCCESS_CELLS, rms_error
     from collabslam.merge.pair import load_kernels, merge_pair
@@ -74,11 +76,23 @@ def run_merge_cell(cell: Cell, pair: PairData) -> dict[str, Any]:
         theta_res_deg=float(p["theta_res_deg"]),
     )
     load_kernels()  # loading the compiled kernels is start-up, not the cell's CPU time
-    cpu0 = time.process_time()
-    res = merge_pair(pair.a, pair.b, search=search, labels=(f"{p['pair']} a", f"{p['pair']} b"))
-    cpu = time.process_time() - cpu0
     evaluated = hypotheses_evaluated(search.hypotheses, search.epsilon_deg)
-    row: dict[str, Any] = {
+    cpu0 = time.process_time()
+    try:
+        res = merge_pair(pair.a, pair.b, search=search, labels=(f"{p['pair']} a", f"{p['pair']} b"))
+    except MergeError as exc:  # e.g. a map still empty at an early stage: a failed cell
+        row: dict[str, Any] = {
+            "omega": 0.0,
+            "omega_best": 0.0,
+            "confident": False,
+            "hypotheses_evaluated": evaluated,
+            "merge_error": exc.message,
+        }
+        if pair.truth is not None:
+            row["success"] = False
+        return row
+    cpu = time.process_time() - cpu0
+    row = {
         "omega": round(res.acceptance, 6),
         "omega_best": round(max(h.acceptance for h in res.hypotheses), 6),
         "confident": res.confident,

@@ -253,6 +253,7 @@ def test_an_unwritable_results_folder_is_one_error(tmp_path: Path, pair_files: A
             locked.chmod(0o700)
 
 
+@pytest.mark.slow
 def test_scenario_pairs_take_both_slam_maps_at_each_stage_with_the_true_transform() -> None:
     from collabslam.geometry import relative
     from collabslam.sim import scenario
@@ -277,3 +278,54 @@ def test_flatten_keeps_lists_apart() -> None:
     )
     assert scalars == {"a": 1, "coverage.blue.t90_s": None}
     assert series == {"coverage.blue.curve": [[0, 0.1]], "maps": ["x"]}
+
+
+class _Counting:
+    """The inline executor, counting the tasks of each function."""
+
+    name = "counting"
+    workers = 1
+
+    def __init__(self) -> None:
+        self.calls: dict[str, int] = {}
+
+    def run(self, jobs: Sequence[execute.Task]) -> Iterator[tuple[int, Any]]:
+        for fn, _ in jobs:
+            self.calls[fn.__name__] = self.calls.get(fn.__name__, 0) + 1
+        yield from execute.InlineExecutor().run(jobs)
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.slow
+def test_scenario_pairs_are_simulated_once_and_reused(tmp_path: Path) -> None:
+    def spec(n: str) -> sp.Spec:
+        pairs = [{"name": "office", "scenario": SIM, "stages": [2.0]}]
+        return sp.parse({"merge": {"pairs": pairs, "grid": {"hypotheses": n}}}, base=Path("."))
+
+    out = tmp_path / "out"
+    first = _Counting()
+    a = runner.run_sweep(spec("1"), out, first, plots=False)
+    assert first.calls == {"run_pair_stages": 1, "run_merge_cell": 1}
+    assert a.rows[0]["stage"] == "t=2s" and a.rows[0]["truth_known"]
+    assert "error_rms_m" in a.rows[0] and (out / "pairs/office/t=2s/a.yaml").exists()
+    second = _Counting()
+    b = runner.run_sweep(spec("1..2"), out, second, plots=False, overwrite=True)
+    assert second.calls == {"run_merge_cell": 2}  # the stored maps, not a new simulation
+    assert untimed(b.rows[:1]) == untimed(a.rows)
+
+
+def test_a_pair_that_cannot_be_merged_is_a_failed_cell() -> None:
+    import numpy as np
+
+    from collabslam.grid import OccupancyGrid
+
+    a, b, truth = pair(mapio.read(OFFICE), 30.0)
+    empty = OccupancyGrid(np.full((20, 20), -1, np.int8), 0.05)
+    cell = sp.Cell(
+        "merge", {"pair": "p", "hypotheses": 2, "epsilon_deg": 0.0, "theta_res_deg": 1.0}, 0
+    )
+    row = tasks.run_merge_cell(cell, tasks.PairData(a, empty, truth))
+    assert row["omega"] == 0.0 and row["success"] is False and not row["confident"]
+    assert "every cell is unknown" in row["merge_error"]
