@@ -90,11 +90,6 @@ def fail(message: str, code: int = EXIT_FAILURE) -> None:
     raise typer.Exit(code)
 
 
-def not_built(command: str) -> None:
-    """Refuse plainly for a subcommand that is registered but not built yet."""
-    fail(f"'{command}' is not built yet; no output was written")
-
-
 def emit_json(obj: Any) -> None:
     """One JSON object on stdout."""
     sys.stdout.write(json.dumps(obj, separators=(", ", ": ")) + "\n")

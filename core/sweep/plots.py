@@ -144,6 +144,7 @@ def _merge_plots(out: Path, rows: Sequence[dict[str, Any]]) -> list[Path]:
             )
         ax.set_title(f"{pair} {stage}")
         ax.set_xlabel("N_iter (rotation peaks)")
+        ax.xaxis.get_major_locator().set_params(integer=True)
         ax.set_ylabel(f"{what} per hypothesis (ms)")
         ax.set_ylim(bottom=0)
         ax.legend(fontsize=7)

@@ -89,10 +89,3 @@ def test_console_script_error_path(tmp_path: Path) -> None:
         proc.stderr.strip() == f"collabslam: error: {y}: map YAML must be a mapping "
         "with image/resolution/origin, got list"
     )
-
-
-@pytest.mark.parametrize("command", ["sweep"])
-def test_unbuilt_commands_say_so_and_exit_1(command: str) -> None:
-    result = runner.invoke(app, [command])
-    assert result.exit_code == 1
-    assert "not built yet" in result.stderr and not result.stdout
