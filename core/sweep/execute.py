@@ -135,13 +135,28 @@ class DaskExecutor:
         if local is not None:
             if local < 1:
                 raise SweepError(f"Dask workers must be >= 1, got {local}", key="dask_local")
-            self._cluster = distributed.LocalCluster(
-                n_workers=local,
-                threads_per_worker=1,
-                processes=processes,
-                dashboard_address=None,
-                silence_logs=50,
-            )
+            import dask
+
+            # the workers' statistical profiler samples every thread's stack every 10 ms
+            # and takes the GIL to do it: it more than doubled the merges' CPU time here
+            # and Dask's default MALLOC_TRIM_THRESHOLD_ for workers fixes glibc's mmap
+            # threshold, so every large numpy array is a fresh mmap (page faults)
+            settings = {
+                "distributed.worker.profile.enabled": False,
+                "distributed.nanny.pre-spawn-environ": {
+                    "OMP_NUM_THREADS": 1,
+                    "MKL_NUM_THREADS": 1,
+                    "OPENBLAS_NUM_THREADS": 1,
+                },
+            }
+            with dask.config.set(settings):
+                self._cluster = distributed.LocalCluster(
+                    n_workers=local,
+                    threads_per_worker=1,
+                    processes=processes,
+                    dashboard_address=None,
+                    silence_logs=50,
+                )
             self.name = f"dask-local:{local}"
             target: Any = self._cluster
         else:

@@ -118,3 +118,18 @@ def test_load_reads_paths_relative_to_the_file(tmp_path: Path) -> None:
     assert sp.load(f).pairs[0].b == str(tmp_path / "m/b.yaml")
     with pytest.raises(SweepError, match="missing.yaml"):
         sp.load(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize("name", ["sweep_smoke.yaml", "sweep_fig3.yaml", "sweep_collab.yaml"])
+def test_shipped_sweeps_load_and_name_existing_scenarios(name: str) -> None:
+    s = sp.load(Path("scenarios") / name)
+    for p in s.pairs:
+        assert p.scenario is not None and Path(p.scenario).exists() and p.stages
+    if s.sim_scenario is not None:
+        assert s.sim_scenario.exists()
+    if name == "sweep_smoke.yaml":
+        assert s.has_merge and s.has_simulate
+        sp.check_sim_cells(s, sp.sim_cells(s))
+    if name == "sweep_fig3.yaml":
+        assert s.hypotheses == tuple(range(1, 22)) and len(s.epsilon) == 3
+        assert [p.stages for p in s.pairs] == [(120.0, 240.0, 420.0)]
