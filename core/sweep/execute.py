@@ -168,6 +168,7 @@ class DaskExecutor:
                 )
             self.name = f"dask:{address}"
             target = address
+            _reachable(address, timeout_s)
         try:
             self.client = distributed.Client(target, timeout=f"{timeout_s}s")
         except (OSError, TimeoutError) as exc:
@@ -175,6 +176,13 @@ class DaskExecutor:
             raise SweepError(
                 f"cannot reach the Dask scheduler within {timeout_s:g} s "
                 f"({type(exc).__name__}: {exc})",
+                key="scheduler",
+            ) from None
+        except Exception as exc:  # something answered, but not a Dask scheduler
+            self.close()
+            raise SweepError(
+                f"{address or 'the local cluster'} did not answer as a Dask scheduler "
+                f"({type(exc).__name__}: {str(exc)[:120]})",
                 key="scheduler",
             ) from None
         info = self.client.scheduler_info()
@@ -211,6 +219,34 @@ class DaskExecutor:
         if self._cluster is not None:
             self._cluster.close()
             self._cluster = None
+
+
+def _reachable(address: str, timeout_s: float) -> None:
+    """Refuse a ``tcp://HOST:PORT`` nobody listens on before a Dask client is made for it
+    (a client that failed to connect keeps its event loop thread alive for a while)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not address.startswith("tcp://"):
+        return
+    parts = urlsplit(address)
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = None, None
+    if not host or port is None:
+        raise SweepError(
+            f"scheduler address {address!r} must look like tcp://HOST:PORT", key="scheduler"
+        )
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise SweepError(
+            f"cannot reach the Dask scheduler within {timeout_s:g} s ({type(exc).__name__}: "
+            f"{exc.strerror or exc})",
+            key="scheduler",
+        ) from None
 
 
 def make_executor(

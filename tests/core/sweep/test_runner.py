@@ -329,3 +329,36 @@ def test_a_pair_that_cannot_be_merged_is_a_failed_cell() -> None:
     row = tasks.run_merge_cell(cell, tasks.PairData(a, empty, truth))
     assert row["omega"] == 0.0 and row["success"] is False and not row["confident"]
     assert "every cell is unknown" in row["merge_error"]
+
+
+def test_something_that_is_not_a_scheduler_is_one_error() -> None:
+    pytest.importorskip(
+        "distributed", reason="dask[distributed] not installed (extra 'distributed')"
+    )
+    import socket
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+
+    def answer() -> None:  # an HTTP server, say: reads a little, answers, hangs up
+        for _ in range(2):
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            with conn:
+                conn.settimeout(2.0)
+                try:
+                    conn.recv(4096)
+                    conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n" + b"x" * 64)
+                except OSError:
+                    pass
+
+    t = threading.Thread(target=answer, daemon=True)
+    t.start()
+    try:
+        with pytest.raises(SweepError, match=rf"tcp://127.0.0.1:{port}"):
+            execute.DaskExecutor(address=f"tcp://127.0.0.1:{port}", timeout_s=2.0)
+    finally:
+        server.close()
