@@ -19,6 +19,20 @@ from __future__ import annotations
 from pathlib import Path
 
 
+def shown(value: object, limit: int = 60) -> str:
+    """``repr(value)`` for a message, cut to ``limit`` characters (a 5000-digit number or a
+    long list stays one readable line).
+
+    >>> print(shown("x" * 100, limit=10))
+    'xxxxxx...
+    """
+    try:
+        text = repr(value)
+    except ValueError:  # an int above Python's digit limit for str()
+        text = f"<an integer of about {value.bit_length() * 0.30103:.0f} digits>"  # type: ignore[attr-defined]
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 class CollabslamError(Exception):
     """Base of every error core raises on purpose."""
 
@@ -47,6 +61,12 @@ class ScenarioError(CollabslamError):
     """A scenario file with unknown keys or impossible values."""
 
 
+class ImportNotAllowedError(ScenarioError):
+    """A scenario names a plug-in by import path (``module:factory``) where import paths were
+    not allowed (a scenario file is data: it runs built-in and installed plug-ins only, unless
+    the caller opts in; the CLI adds the flag that does)."""
+
+
 class LogFormatError(CollabslamError):
     """A JSON Lines log that is truncated, malformed or not a collabslam log."""
 
@@ -63,7 +83,12 @@ class BagError(CollabslamError):
     """A ROS bag without the topics, frames or messages a command needs."""
 
 
-class OutputExistsError(CollabslamError):
+class OutputError(CollabslamError):
+    """An output that cannot be written: read-only, a directory, under a regular file, the
+    disk full. Nothing of the command's outputs is left half-written (collabslam.io.outputs)."""
+
+
+class OutputExistsError(OutputError):
     """An output file that exists where the command was not allowed to overwrite it."""
 
 

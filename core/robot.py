@@ -35,6 +35,12 @@ FloatArray = NDArray[np.float64]
 #: that diameter (detection and LIDAR treat robots as discs).
 PIONEER_SIZE_M = 0.45
 
+#: Most beams a scan may have (a real planar LIDAR has a few thousand): beyond this a
+#: scenario or a log would need absurd memory per scan.
+MAX_BEAMS = 100_000
+#: Longest LIDAR range, metres.
+MAX_RANGE_M = 1000.0
+
 # Field metadata (gt/ge/le bounds, none_if, theta_optional, read) is the vocabulary of the
 # configuration reader, collabslam.io.config, which reads these records from scenarios.
 
@@ -48,12 +54,14 @@ class LidarConfig:
     Beams that hit nothing within ``max_range`` report ``inf`` (REP 117).
     """
 
-    beams: int = field(default=500, metadata={"ge": 1})
+    beams: int = field(default=500, metadata={"ge": 1, "le": MAX_BEAMS})
     fov_deg: float = field(default=180.0, metadata={"gt": 0.0, "le": 360.0})
-    max_range: float = field(default=5.6, metadata={"gt": 0.0})  # metres
-    rate_hz: float = field(default=10.0, metadata={"gt": 0.0})  # scans per simulated second
-    range_std: float = field(default=0.01, metadata={"ge": 0.0})  # metres, Gaussian noise
-    mount_x: float = 0.0  # metres ahead of the robot centre
+    max_range: float = field(default=5.6, metadata={"gt": 0.0, "le": MAX_RANGE_M})  # metres
+    #: scans per simulated second
+    rate_hz: float = field(default=10.0, metadata={"gt": 0.0, "le": 1000.0})
+    range_std: float = field(default=0.01, metadata={"ge": 0.0, "le": 10.0})  # metres, noise
+    #: metres ahead of the robot centre
+    mount_x: float = field(default=0.0, metadata={"ge": -10.0, "le": 10.0})
 
     @property
     def fov(self) -> float:
@@ -109,11 +117,11 @@ class RobotSpec:
     start: Pose2D | None = field(
         default=None, metadata={"none_if": "random", "theta_optional": True}
     )
-    size: float = field(default=PIONEER_SIZE_M, metadata={"gt": 0.0})  # m, disc diameter
-    max_speed: float = field(default=0.5, metadata={"gt": 0.0})  # m/s, |v|
-    max_omega: float = field(default=1.5, metadata={"gt": 0.0})  # rad/s, |omega|
-    max_accel: float = field(default=1.0, metadata={"gt": 0.0})  # m/s^2
-    max_alpha: float = field(default=3.0, metadata={"gt": 0.0})  # rad/s^2
+    size: float = field(default=PIONEER_SIZE_M, metadata={"gt": 0.0, "le": 100.0})  # m, disc
+    max_speed: float = field(default=0.5, metadata={"gt": 0.0, "le": 100.0})  # m/s, |v|
+    max_omega: float = field(default=1.5, metadata={"gt": 0.0, "le": 100.0})  # rad/s, |omega|
+    max_accel: float = field(default=1.0, metadata={"gt": 0.0, "le": 1000.0})  # m/s^2
+    max_alpha: float = field(default=3.0, metadata={"gt": 0.0, "le": 1000.0})  # rad/s^2
     detector: bool = field(default=True, metadata={"read": False})
 
     @property

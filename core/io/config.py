@@ -61,13 +61,18 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
-from collabslam.errors import CollabslamError, ScenarioError
+from collabslam.errors import CollabslamError, ScenarioError, shown
 from collabslam.geometry import Pose2D
 
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
 T = TypeVar("T", bound="DataclassInstance")
+
+#: Integers read must lie strictly within +-2**63 (they go to numpy, JSON logs, seeds).
+INT_LIMIT = 2**63
+#: Deepest nesting of a free-form mapping (plug-in params).
+MAX_DEPTH = 32
 
 #: The field-metadata keys this reader understands (module docstring).
 METADATA_KEYS = frozenset({"gt", "ge", "lt", "le", "none_if", "theta_optional", "read"})
@@ -76,9 +81,12 @@ METADATA_KEYS = frozenset({"gt", "ge", "lt", "le", "none_if", "theta_optional", 
 class _Reader:
     """Where a value sits (file, key path) and which error family reports it."""
 
-    def __init__(self, source: Path | None, error: type[CollabslamError]) -> None:
+    def __init__(
+        self, source: Path | None, error: type[CollabslamError], ignore_unknown: bool = False
+    ) -> None:
         self.source = source
         self.error = error
+        self.ignore_unknown = ignore_unknown
 
     def fail(self, where: str, problem: str) -> CollabslamError:
         return self.error(problem, path=self.source, key=where or "top level")
@@ -89,7 +97,8 @@ class _Reader:
         if not isinstance(data, Mapping):
             raise self.fail(where, f"must be a mapping, got {type(data).__name__}")
         fields = [f for f in dataclasses.fields(cls) if f.init]
-        self.known_keys(data, [f.name for f in fields if f.metadata.get("read", True)], where)
+        if not self.ignore_unknown:
+            self.known_keys(data, [f.name for f in fields if f.metadata.get("read", True)], where)
         hints = _type_hints(cls)
         values: dict[str, Any] = {}
         for f in fields:
@@ -135,31 +144,36 @@ class _Reader:
             return value
         if kind is bool:
             if not isinstance(value, bool):
-                raise self.fail(where, f"must be true or false, got {value!r}")
+                raise self.fail(where, f"must be true or false, got {shown(value)}")
             return value
         if kind is int:
             if isinstance(value, bool) or not isinstance(value, int):
-                raise self.fail(where, f"must be an integer, got {value!r}")
+                raise self.fail(where, f"must be an integer, got {shown(value)}")
+            if not -INT_LIMIT < value < INT_LIMIT:
+                raise self.fail(where, f"must be a 64-bit integer, got {shown(value)}")
             self.bounds(where, value, meta)
             return int(value)
         if kind is float:
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise self.fail(where, f"must be a number, got {value!r}")
-            number = float(value)
+                raise self.fail(where, f"must be a number, got {shown(value)}")
+            try:
+                number = float(value)
+            except OverflowError:
+                raise self.fail(where, f"must be finite, got {shown(value)}") from None
             if not math.isfinite(number):
                 raise self.fail(where, f"must be finite, got {number}")
             self.bounds(where, number, meta)
             return number
         if kind is str:
             if isinstance(value, bool) or not isinstance(value, str | int):
-                raise self.fail(where, f"must be a string, got {value!r}")
+                raise self.fail(where, f"must be a string, got {shown(value)}")
             return str(value)
         if isinstance(kind, type) and issubclass(kind, enum.Enum):
             try:
                 return kind(value)
             except ValueError:
                 choices = ", ".join(str(m.value) for m in kind)
-                raise self.fail(where, f"must be one of {choices}, got {value!r}") from None
+                raise self.fail(where, f"must be one of {choices}, got {shown(value)}") from None
         if kind is Pose2D:
             return self.pose(value, where, bool(meta.get("theta_optional", False)))
         if isinstance(kind, type) and dataclasses.is_dataclass(kind):
@@ -168,19 +182,20 @@ class _Reader:
             return self.items(args, value, where, meta)
         if origin in (Mapping, dict):
             if not isinstance(value, Mapping):
-                raise self.fail(where, f"must be a mapping, got {value!r}")
+                raise self.fail(where, f"must be a mapping, got {shown(value)}")
+            self.plain(value, where, 0)
             return dict(value)
         raise TypeError(f"{where}: the reader has no rule for {kind!r}")
 
     def items(self, args: tuple[Any, ...], value: Any, where: str, meta: Mapping[str, Any]) -> Any:
         if not isinstance(value, list | tuple):
-            raise self.fail(where, f"must be a list, got {value!r}")
+            raise self.fail(where, f"must be a list, got {shown(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             kinds = [args[0]] * len(value)
         else:
             kinds = list(args)
             if len(value) != len(kinds):
-                raise self.fail(where, f"must be a list of {len(kinds)} items, got {value!r}")
+                raise self.fail(where, f"must be a list of {len(kinds)} items, got {shown(value)}")
         item_meta = {k: v for k, v in meta.items() if k in ("gt", "ge", "lt", "le")}
         return tuple(
             self.value(k, v, f"{where}[{i}]", item_meta, None)
@@ -203,7 +218,32 @@ class _Reader:
         if isinstance(value, list | tuple) and len(value) in lengths:
             nums = [self.value(float, v, f"{where}[{i}]", {}, None) for i, v in enumerate(value)]
             return Pose2D(nums[0], nums[1], nums[2] if len(nums) == 3 else 0.0)
-        raise self.fail(where, f"must be [x, y, theta] or {{x, y, theta}}, got {value!r}")
+        raise self.fail(where, f"must be [x, y, theta] or {{x, y, theta}}, got {shown(value)}")
+
+    def plain(self, value: Any, where: str, depth: int) -> None:
+        """A free-form section (a plug-in's ``params``) holds only what JSON can record in a
+        log header: string keys, finite numbers, 64-bit integers, strings, booleans, null,
+        lists and mappings, nested at most :data:`MAX_DEPTH` deep."""
+        if depth > MAX_DEPTH:
+            raise self.fail(where, f"nested more than {MAX_DEPTH} levels deep")
+        if isinstance(value, Mapping):
+            for key, item in value.items():
+                if not isinstance(key, str):
+                    raise self.fail(where, f"keys must be strings, got {shown(key)}")
+                self.plain(item, _join(where, key), depth + 1)
+        elif isinstance(value, list | tuple):
+            for i, item in enumerate(value):
+                self.plain(item, f"{where}[{i}]", depth + 1)
+        elif isinstance(value, bool) or value is None or isinstance(value, str):
+            return
+        elif isinstance(value, int):
+            if not -INT_LIMIT < value < INT_LIMIT:
+                raise self.fail(where, f"must be a 64-bit integer, got {shown(value)}")
+        elif isinstance(value, float):
+            if not math.isfinite(value):
+                raise self.fail(where, f"must be finite, got {value}")
+        else:
+            raise self.fail(where, f"must be a number, string, list or mapping, got {shown(value)}")
 
     def bounds(self, where: str, value: float, meta: Mapping[str, Any]) -> None:
         problem = bounds_problem(value, meta)
@@ -267,6 +307,7 @@ def read_config(
     source: str | Path | None = None,
     error: type[CollabslamError] = ScenarioError,
     base: T | None = None,
+    ignore_unknown: bool = False,
 ) -> T:
     """Build the frozen dataclass ``cls`` from the mapping ``data`` (module docstring).
 
@@ -278,6 +319,9 @@ def read_config(
     source : the file, for messages.
     error : the error family of the file (ScenarioError for scenarios, MergeError for hints).
     base : an instance whose values are the defaults (instead of the field defaults).
+    ignore_unknown : skip keys the schema does not have (for files written by a program,
+        such as log headers, where a later version may add keys); people's files keep the
+        default, every key checked.
 
     Raises
     ------
@@ -287,7 +331,7 @@ def read_config(
         across fields that the dataclass's ``__post_init__`` makes.
     """
     path = None if source is None else Path(source)
-    return _Reader(path, error).section(cls, data, where, base)
+    return _Reader(path, error, ignore_unknown).section(cls, data, where, base)
 
 
 def check_bounds(obj: Any, *, what: str) -> None:

@@ -35,9 +35,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from collabslam.errors import MergeError
+from collabslam.errors import MergeError, shown
 from collabslam.geometry import Pose2D, compose, invert, wrap_angle
 from collabslam.io.config import read_config
+from collabslam.io.textio import json_loads, read_text
 
 HINTS_FORMAT = "collabslam-hints"
 HINTS_VERSION = 1
@@ -117,7 +118,7 @@ def parse_hints(doc: Any, *, path: Path | None = None) -> tuple[Detection, ...]:
         raise MergeError(f'not a hints file (expected "format": "{HINTS_FORMAT}")', path=path)
     if doc.get("version") != HINTS_VERSION:
         raise MergeError(
-            f"unsupported hints version {doc.get('version')!r} (this reads {HINTS_VERSION})",
+            f"unsupported hints version {shown(doc.get('version'))} (this reads {HINTS_VERSION})",
             path=path,
         )
     dets = doc.get("detections")
@@ -141,16 +142,13 @@ def parse_hints(doc: Any, *, path: Path | None = None) -> tuple[Detection, ...]:
 def read_hints(path: str | Path) -> tuple[Detection, ...]:
     """Read and validate a hints JSON file (format above)."""
     p = Path(path)
+    text = read_text(p, error=MergeError, what="hints file")
     try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MergeError("hints file not found", path=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MergeError(f"cannot read hints file ({exc})", path=p) from None
-    try:
-        doc = json.loads(text)
+        doc = json_loads(text)
     except json.JSONDecodeError as exc:
         raise MergeError(f"not valid JSON (line {exc.lineno}: {exc.msg})", path=p) from None
+    except (ValueError, RecursionError) as exc:
+        raise MergeError(f"not valid JSON ({str(exc)[:80]})", path=p) from None
     return parse_hints(doc, path=p)
 
 
