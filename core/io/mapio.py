@@ -20,10 +20,9 @@ Writing emits PGM P5 with 0 (occupied), 205 (unknown), 254 (free) and a YAML wit
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import math
-import os
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -33,15 +32,38 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from collabslam.errors import MapFormatError, OutputExistsError
+from collabslam.errors import MapFormatError, shown
 from collabslam.geometry import Pose2D
 from collabslam.grid import FREE_MAX, OCCUPIED_MIN, OccupancyGrid
-from collabslam.io.textio import load_yaml
+from collabslam.io.outputs import OutputSet, write_bytes
+from collabslam.io.textio import load_yaml, printable
 
 #: Pixel values written for each class (map_saver's trinary encoding).
 PIXEL_OCCUPIED = 0
 PIXEL_UNKNOWN = 205
 PIXEL_FREE = 254
+
+
+#: Bounds on what a map's YAML may say (a robot map, from a lab to a city in UTM
+#: coordinates): cell size in metres, origin x/y and yaw magnitudes.
+MIN_RESOLUTION = 1e-4
+MAX_RESOLUTION = 1e3
+MAX_ORIGIN_M = 1e8
+MAX_YAW_RAD = 1e3
+#: Most cells a map may have (16384 x 16384): reading costs a few bytes per cell and every
+#: command holds several grids of this size, so a bigger map is refused with its size.
+MAX_CELLS = 2**28
+
+
+def check_size(width: int, height: int, path: Path) -> None:
+    """Refuse an image too big to hold as a map (:data:`MAX_CELLS`), naming its size."""
+    if width * height > MAX_CELLS:
+        need = width * height * 4 / 2**30  # image + cells + a working copy, bytes per cell
+        raise MapFormatError(
+            f"image is {width} x {height} pixels ({width * height:.3g} cells, about "
+            f"{need:.3g} GiB to read); at most {MAX_CELLS:.3g} cells are supported",
+            path=path,
+        )
 
 
 class MapMode(str, enum.Enum):
@@ -76,14 +98,12 @@ def _as_float(value: object) -> float | None:
     """
     if isinstance(value, bool):
         return None
-    if isinstance(value, int | float):
-        number = float(value)
-    elif isinstance(value, str):
-        try:
+    try:
+        if isinstance(value, int | float | str):
             number = float(value)
-        except ValueError:
+        else:
             return None
-    else:
+    except (ValueError, OverflowError):
         return None
     return number if math.isfinite(number) else None
 
@@ -91,7 +111,7 @@ def _as_float(value: object) -> float | None:
 def _number(doc: dict[str, Any], key: str, path: Path) -> float:
     number = _as_float(doc[key])
     if number is None:
-        raise MapFormatError(f"'{key}' must be a finite number, got {doc[key]!r}", path=path)
+        raise MapFormatError(f"'{key}' must be a finite number, got {shown(doc[key])}", path=path)
     return number
 
 
@@ -108,17 +128,34 @@ def read_metadata(yaml_path: str | Path) -> MapMetadata:
         if key not in doc:
             raise MapFormatError(f"missing required key '{key}'", path=path)
     if not isinstance(doc["image"], str) or not doc["image"].strip():
-        raise MapFormatError(f"'image' must be a file name, got {doc['image']!r}", path=path)
+        raise MapFormatError(f"'image' must be a file name, got {shown(doc['image'])}", path=path)
+    if "\0" in doc["image"]:
+        raise MapFormatError(
+            f"'image' contains a NUL byte ({printable(doc['image'])!r})", path=path
+        )
     resolution = _number(doc, "resolution", path)
-    if resolution <= 0:
-        raise MapFormatError(f"'resolution' must be positive, got {resolution}", path=path)
+    if not MIN_RESOLUTION <= resolution <= MAX_RESOLUTION:
+        raise MapFormatError(
+            f"'resolution' must be {MIN_RESOLUTION:g} to {MAX_RESOLUTION:g} m per cell, "
+            f"got {resolution:g}",
+            path=path,
+        )
     origin_raw = doc["origin"]
     origin = [_as_float(v) for v in origin_raw] if isinstance(origin_raw, list) else []
     if len(origin) != 3 or any(v is None for v in origin):
-        raise MapFormatError(f"'origin' must be [x, y, yaw] numbers, got {origin_raw!r}", path=path)
+        raise MapFormatError(
+            f"'origin' must be [x, y, yaw] numbers, got {shown(origin_raw)}", path=path
+        )
+    ox, oy, oyaw = (float(v) for v in origin if v is not None)
+    if max(abs(ox), abs(oy)) > MAX_ORIGIN_M or abs(oyaw) > MAX_YAW_RAD:
+        raise MapFormatError(
+            f"'origin' must have |x|, |y| <= {MAX_ORIGIN_M:g} m and |yaw| <= "
+            f"{MAX_YAW_RAD:g} rad, got {shown(origin_raw)}",
+            path=path,
+        )
     negate_raw = doc.get("negate", 0)
     if negate_raw not in (0, 1, True, False):
-        raise MapFormatError(f"'negate' must be 0 or 1, got {negate_raw!r}", path=path)
+        raise MapFormatError(f"'negate' must be 0 or 1, got {shown(negate_raw)}", path=path)
     occ = _number(doc, "occupied_thresh", path) if "occupied_thresh" in doc else 0.65
     free = _number(doc, "free_thresh", path) if "free_thresh" in doc else 0.196
     for key, value in (("occupied_thresh", occ), ("free_thresh", free)):
@@ -133,15 +170,17 @@ def read_metadata(yaml_path: str | Path) -> MapMetadata:
         mode = MapMode(str(mode_raw).lower())
     except ValueError:
         raise MapFormatError(
-            f"'mode' must be trinary, scale or raw, got {mode_raw!r}", path=path
+            f"'mode' must be trinary, scale or raw, got {shown(mode_raw)}", path=path
         ) from None
-    image = Path(doc["image"]).expanduser()
+    image = Path(doc["image"])
+    with contextlib.suppress(RuntimeError):  # ~user of an unknown user: kept as written
+        image = image.expanduser()
     if not image.is_absolute():
         image = path.parent / image
     return MapMetadata(
         image=image,
         resolution=resolution,
-        origin=Pose2D(*(float(v) for v in origin if v is not None)),
+        origin=Pose2D(ox, oy, oyaw),
         negate=bool(negate_raw),
         occupied_thresh=occ,
         free_thresh=free,
@@ -169,6 +208,10 @@ def _pgm_tokens(buf: bytes, path: Path) -> tuple[str, int, int, int, int]:
             pos += 1
         if start == pos:
             raise MapFormatError("truncated or malformed PGM header", path=path)
+        if pos - start > 12:
+            raise MapFormatError(
+                f"PGM header number with {pos - start} digits is out of range", path=path
+            )
         tokens.append(int(buf[start:pos]))
     if pos >= n or not buf[pos : pos + 1].isspace():
         raise MapFormatError("truncated or malformed PGM header", path=path)
@@ -177,6 +220,7 @@ def _pgm_tokens(buf: bytes, path: Path) -> tuple[str, int, int, int, int]:
         raise MapFormatError(f"PGM size {width}x{height} is empty", path=path)
     if not 0 < maxval < 65536:
         raise MapFormatError(f"PGM maxval must be 1..65535, got {maxval}", path=path)
+    check_size(width, height, path)
     return buf[:2].decode(), width, height, maxval, pos + 1
 
 
@@ -226,15 +270,18 @@ def _read_pgm(buf: bytes, path: Path) -> RawImage:
         if itemsize == 2:
             pix = pix.astype(np.uint16)
     else:
-        try:
-            values = [int(t) for t in buf[offset:].split()]
-        except ValueError:
-            raise MapFormatError("P2 PGM pixel data is not all integers", path=path) from None
-        if len(values) != count:
+        tokens_p2 = buf[offset:].split()
+        if len(tokens_p2) != count:
             raise MapFormatError(
-                f"P2 PGM header says {width}x{height} ({count} pixels), file has {len(values)}",
+                f"P2 PGM header says {width}x{height} ({count} pixels), file has {len(tokens_p2)}",
                 path=path,
             )
+        if any(len(t) > 6 for t in tokens_p2):  # 65535 has 5 digits; leave room for a sign
+            raise MapFormatError(f"PGM pixel value exceeds maxval {maxval}", path=path)
+        try:
+            values = [int(t) for t in tokens_p2]
+        except ValueError:
+            raise MapFormatError("P2 PGM pixel data is not all integers", path=path) from None
         pix = np.asarray(values, dtype=np.int64)
         if pix.min(initial=0) < 0:
             raise MapFormatError("P2 PGM has negative pixel values", path=path)
@@ -246,10 +293,17 @@ def _read_pgm(buf: bytes, path: Path) -> RawImage:
 def _read_other(buf: bytes, path: Path) -> RawImage:
     import cv2
 
-    decoded = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED)
+    if buf[:8] == b"\x89PNG\r\n\x1a\n" and len(buf) >= 24 and buf[12:16] == b"IHDR":
+        check_size(int.from_bytes(buf[16:20], "big"), int.from_bytes(buf[20:24], "big"), path)
+    try:
+        decoded = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:  # OpenCV's own limits (pixel count, corrupt data)
+        reason = str(exc).strip().splitlines()[-1][:120]
+        raise MapFormatError(f"cannot decode image ({reason})", path=path) from None
     if decoded is None:
         raise MapFormatError("not a readable image (PGM, PNG or another OpenCV format)", path=path)
     img: NDArray[Any] = decoded
+    check_size(int(img.shape[1]), int(img.shape[0]), path)
     if img.dtype == np.uint8:
         maxval = 255
     elif img.dtype == np.uint16:
@@ -271,6 +325,8 @@ def _read_other(buf: bytes, path: Path) -> RawImage:
 def read_image(image_path: str | Path) -> RawImage:
     """Read an image's pixel levels (see :class:`RawImage`); image row 0 at the top."""
     path = Path(image_path)
+    if "\0" in str(path):
+        raise MapFormatError("image path contains a NUL byte", path=printable(path))
     try:
         buf = path.read_bytes()
     except FileNotFoundError:
@@ -382,58 +438,59 @@ def yaml_text(grid: OccupancyGrid, image_name: str) -> str:
     )
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def map_files(yaml_path: str | Path, image_suffix: str = ".pgm") -> tuple[Path, Path]:
+    """The two files of a map output: the YAML and its image beside it (same stem).
+
+    Raises
+    ------
+    MapFormatError
+        For a name that does not end in .yaml or .yml.
+    """
+    ypath = Path(yaml_path)
+    if ypath.suffix.lower() not in (".yaml", ".yml"):
+        raise MapFormatError("map output must end in .yaml or .yml", path=ypath)
+    return ypath, ypath.with_suffix(image_suffix)
+
+
+def stage(out: OutputSet, yaml_path: str | Path, grid: OccupancyGrid) -> Path:
+    """Stage ``grid`` as ``<stem>.pgm`` + ``yaml_path`` in the output set ``out`` (image
+    first); they appear together at ``out.commit()``. Returns the image path."""
+    ypath, image = map_files(yaml_path)
+    out.stage_bytes(image, encode_pgm(grid))
+    out.stage_bytes(ypath, yaml_text(grid, image.name).encode("utf-8"))
+    return image
 
 
 @contextmanager
 def atomic_path(target: str | Path, *, overwrite: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; rename it onto ``target`` on success.
 
-    Nothing is left behind if the body raises. With ``overwrite=False`` an existing target
-    raises :class:`OutputExistsError` before anything is written.
+    Nothing is left behind if the body raises. ``target`` is checked first
+    (:func:`collabslam.io.outputs.check_target`): with ``overwrite=False`` an existing
+    target raises :class:`OutputExistsError` before anything is written; a target that
+    cannot be written raises :class:`~collabslam.errors.OutputError`.
     """
-    target = Path(target)
-    if not overwrite and target.exists():
-        raise OutputExistsError("exists", path=target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    # mkstemp creates 0600; give the file the mode a plain open() would (0666 less umask).
-    tmp.chmod(0o666 & ~_umask())
-    try:
-        yield tmp
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with OutputSet([target], overwrite=overwrite) as out:
+        with out.staged_path(target) as tmp:
+            yield tmp
+        out.commit()
 
 
 def write_bytes_atomic(target: str | Path, payload: bytes, *, overwrite: bool = True) -> None:
     """Write ``payload`` to ``target`` via a temporary file and a rename."""
-    with atomic_path(target, overwrite=overwrite) as tmp:
-        tmp.write_bytes(payload)
+    write_bytes(target, payload, overwrite=overwrite)
 
 
 def write(yaml_path: str | Path, grid: OccupancyGrid, *, overwrite: bool = True) -> Path:
     """Write ``grid`` as ``<stem>.pgm`` + ``yaml_path``; returns the image path.
 
-    Both files are written to temporaries and renamed into place (image first), so a reader
-    never sees a YAML pointing at a half-written image. Round trip: ``read(write(g))`` equals
-    ``g`` for trinary grids (values -1, 0, 100); other values collapse to those classes by
-    map_saver's thresholds (>= 65 occupied, <= 19 free, else unknown).
+    Both files are checked first, written to temporaries and renamed into place together
+    (:class:`~collabslam.io.outputs.OutputSet`): a failure leaves neither (nor an orphan
+    image). Round trip: ``read(write(g))`` equals ``g`` for trinary grids (values -1, 0,
+    100); other values collapse to those classes by map_saver's thresholds (>= 65 occupied,
+    <= 19 free, else unknown).
     """
-    ypath = Path(yaml_path)
-    if ypath.suffix.lower() not in (".yaml", ".yml"):
-        raise MapFormatError("map output must end in .yaml or .yml", path=ypath)
-    image = ypath.with_suffix(".pgm")
-    if not overwrite:
-        for p in (ypath, image):
-            if p.exists():
-                raise OutputExistsError("exists", path=p)
-    write_bytes_atomic(image, encode_pgm(grid))
-    write_bytes_atomic(ypath, yaml_text(grid, image.name).encode("utf-8"))
+    with OutputSet(map_files(yaml_path), overwrite=overwrite) as out:
+        image = stage(out, yaml_path, grid)
+        out.commit()
     return image

@@ -36,6 +36,7 @@ world frame). Grids are in nav layout (row 0 = lowest y, :mod:`collabslam.grid`)
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,10 +46,11 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from collabslam.errors import MapFormatError, OutputExistsError
+from collabslam.errors import MapFormatError
 from collabslam.geometry import Pose2D, apply, compose, relative, wrap_angle
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from collabslam.io.mapio import write_bytes_atomic
+from collabslam.io.mapio import map_files
+from collabslam.io.outputs import OutputSet
 from collabslam.raycast import traversal_start
 
 FloatArray = NDArray[np.float64]
@@ -161,23 +163,21 @@ class ProbabilityGrid:
 
 
 def write_probabilities(
-    yaml_path: str | Path, probs: ProbabilityGrid, *, overwrite: bool = True
+    yaml_path: str | Path,
+    probs: ProbabilityGrid,
+    *,
+    overwrite: bool = True,
+    out: OutputSet | None = None,
 ) -> Path:
     """Write occupancy probabilities as a map_server ``mode: scale`` map; returns the image.
 
     The image is ``<stem>.png`` beside the YAML: grey ``round(255 * (1 - p))`` (dark is
     occupied, as map_server reads it), alpha 0 on never-observed cells (p exactly 0.5), so
     map_server's scale mode reads them as unknown and every other cell as 0..100. Both files
-    are written atomically.
+    are written atomically, together; with ``out`` they are only staged in that output set
+    (committed with the command's other outputs).
     """
-    ypath = Path(yaml_path)
-    if ypath.suffix.lower() not in (".yaml", ".yml"):
-        raise MapFormatError("map output must end in .yaml or .yml", path=ypath)
-    image = ypath.with_suffix(".png")
-    if not overwrite:
-        for target in (ypath, image):
-            if target.exists():
-                raise OutputExistsError("exists", path=target)
+    ypath, image = map_files(yaml_path, ".png")
     grey = np.rint(255.0 * (1.0 - probs.data)).astype(np.uint8)
     alpha = np.where(probs.data == 0.5, 0, 255).astype(np.uint8)
     bgra = np.flipud(np.stack((grey, grey, grey, alpha), axis=-1))  # image row 0 is the top
@@ -190,8 +190,16 @@ def write_probabilities(
         f"origin: [{o.x:.6f}, {o.y:.6f}, {o.theta:.6f}]\nnegate: 0\n"
         f"occupied_thresh: 0.65\nfree_thresh: 0.196\n"
     )
-    write_bytes_atomic(image, png.tobytes())
-    write_bytes_atomic(ypath, text.encode("utf-8"))
+    with contextlib.ExitStack() as stack:
+        if out is None:
+            out = stack.enter_context(OutputSet([image, ypath], overwrite=overwrite))
+            commit = True
+        else:
+            commit = False
+        out.stage_bytes(image, png.tobytes())
+        out.stage_bytes(ypath, text.encode("utf-8"))
+        if commit:
+            out.commit()
     return image
 
 
