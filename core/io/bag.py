@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from collabslam.errors import BagError
 from collabslam.geometry import Pose2D, compose
+from collabslam.io.textio import printable
 
 FloatArray = NDArray[np.float64]
 
@@ -98,14 +99,33 @@ def _open(path: Path) -> Any:
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.typesys import Stores, get_typestore
 
+    if "\0" in str(path):
+        raise BagError("bag path contains a NUL byte", path=printable(path))
     if not path.exists():
         raise BagError("no such bag file or directory", path=path)
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise BagError(
+            "is a folder without metadata.yaml (a ROS 2 bag folder has one; a ROS 1 bag is "
+            "a .bag file)",
+            path=path,
+        )
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except AnyReaderError as exc:
-        raise BagError(f"not a readable ROS 1 or ROS 2 bag ({exc})", path=path) from None
+        raise BagError(f"not a readable ROS 1 or ROS 2 bag ({_one_line(exc)})", path=path) from None
+    except Exception as exc:  # noqa: BLE001 - rosbags' parsers raise anything on a corrupt file
+        raise BagError(
+            f"not a readable ROS 1 or ROS 2 bag ({type(exc).__name__}: {_one_line(exc)})",
+            path=path,
+        ) from None
     return reader
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message as one short line."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 160 else text[:157] + "..."
 
 
 def _scan_topic(reader: Any, scan_topic: str | None, path: Path) -> str:

@@ -230,6 +230,10 @@ class LogDetectionResult:
     config: DetectorConfig
     detectors: tuple[str, ...]
     scan_steps: int
+    #: The log ends with a summary line (the run finished or was stopped cleanly).
+    finished: bool = True
+    #: What the caller should tell the user (an unfinished or interrupted log).
+    warnings: tuple[str, ...] = ()
 
     def summary(self) -> str:
         """One line: how many detections, in how many scan steps, per detector/target pair."""
@@ -261,21 +265,17 @@ def detect_log(
     LogFormatError
         For a malformed log (with the line number). ScenarioError for impossible settings.
     """
-    header = runlog.read_header(path)
-    try:
-        lidar = header["lidar"]
-        robots = header["robots"]
-        names = [str(r["name"]) for r in robots]
-        radii = np.array([float(r["radius"]) for r in robots])
-        beams, angle_min = int(lidar["beams"]), float(lidar["angle_min"])
-        increment, logged_range = float(lidar["angle_increment"]), float(lidar["max_range"])
-        logged_fov, range_std = float(lidar["fov_deg"]), float(lidar["range_std"])
-        mount_x = float(lidar.get("mount_x", 0.0))
-        resolution = float(header["map"]["resolution"])
-        noise = header.get("scenario", {}).get("detection", {})
-        default_detectors = [str(r["name"]) for r in robots if r.get("detector", True)]
-    except (KeyError, TypeError, ValueError):
-        raise LogFormatError("line 1: header lacks robots or lidar settings", path=path) from None
+    header = runlog.read_log_header(path)
+    lidar = header.lidar
+    names = [r.name for r in header.robots]
+    radii = np.array([r.radius for r in header.robots])
+    beams, angle_min, increment = lidar.beams, lidar.angle_min, lidar.angle_increment
+    logged_range, logged_fov, range_std = lidar.max_range, lidar.fov_deg, lidar.range_std
+    mount_x = lidar.mount_x
+    resolution = header.map.resolution
+    noise = header.detection
+    default_detectors = [r.name for r in header.robots if r.detector]
+    end = runlog.log_end(path)
     fov = logged_fov if fov_deg is None else fov_deg
     rng_max = logged_range if max_range is None else max_range
     if not 0 < fov <= logged_fov + 1e-9:
@@ -300,8 +300,8 @@ def detect_log(
         fov=math.radians(fov),
         max_range=rng_max,
         tolerance=max(3.0 * range_std, resolution),
-        range_std=float(noise.get("range_std", 0.02)),
-        bearing_std=float(noise.get("bearing_std", 0.01)),
+        range_std=noise.range_std,
+        bearing_std=noise.bearing_std,
     )
     angles = angle_min + increment * np.arange(beams, dtype=np.float64)
     mask = [n in chosen for n in names]
@@ -337,4 +337,15 @@ def detect_log(
             "scenario's scans_every: K)",
             path=path,
         )
-    return LogDetectionResult(tuple(found), config, tuple(chosen), steps)
+    warnings: list[str] = []
+    if end is None:
+        warnings.append(
+            "unfinished log (no summary line: the run was killed, crashed or is still "
+            f"running); detections cover its {steps} complete scan steps"
+        )
+    elif end.get("interrupted") is True:
+        warnings.append(f"the run was interrupted at t = {end.get('t')} s")
+    return LogDetectionResult(
+        tuple(found), config, tuple(chosen), steps, finished=end is not None,
+        warnings=tuple(warnings),
+    )  # fmt: skip
