@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from collabslam.errors import OutputExistsError
+from collabslam.errors import CollabslamError, OutputError
 from collabslam.geometry import Pose2D, relative
 from collabslam.io import log as runlog
-from collabslam.io import mapio
+from collabslam.io import mapio, outputs
 from collabslam.io.hints import Detection, hints_json
 from collabslam.robot import (
     Controller,
@@ -79,6 +79,9 @@ class SimHooks:
     controller: ControllerFactory | None = None
     slam: SlamFactory | None = None
     on_tick: Callable[[TickState], None] | None = None
+    #: Let the scenario's ``controller.type`` / ``slam.type`` be an import path
+    #: ("module:factory"); off by default, as a scenario file is data (sim.plugins).
+    allow_imports: bool = False
 
 
 # --------------------------------------------------------------------------------------
@@ -166,6 +169,28 @@ def output_paths(run_dir: Path, scenario: Scenario) -> list[Path]:
     return paths
 
 
+def stale_outputs(run_dir: Path, scenario: Scenario) -> list[Path]:
+    """Files an earlier run left in ``run_dir`` that a run of ``scenario`` would not write:
+    the robot maps its metrics.json lists and those of its log's robots (so an overwritten
+    SLAM run does not leave old maps beside a new run without SLAM)."""
+    keep = set(output_paths(run_dir, scenario))
+    names: set[str] = set()
+    with contextlib.suppress(OSError, ValueError, CollabslamError):
+        old = json.loads((run_dir / METRICS_NAME).read_text(encoding="utf-8"))
+        names |= {Path(str(m)).stem for m in old.get("maps", [])}
+    with contextlib.suppress(OSError, ValueError, CollabslamError, TypeError, KeyError):
+        names |= {str(r["name"]) for r in runlog.read_header(run_dir / LOG_NAME)["robots"]}
+    stale = []
+    for name in sorted(names):
+        if not name or Path(name).name != name:
+            continue
+        for suffix in (".yaml", ".pgm"):
+            path = run_dir / f"{name}{suffix}"
+            if path not in keep and path.is_file():
+                stale.append(path)
+    return stale
+
+
 def _header(scenario: Scenario, info: MapInfo, starts: list[Pose2D]) -> dict[str, Any]:
     g = info.grid
     return {
@@ -216,7 +241,9 @@ class _Run:
         self.names = [r.name for r in scenario.robots]
         self.radii = np.array([r.radius for r in scenario.robots], dtype=np.float64)
         self.odoms = [Odometry(scenario.odometry, rngs[3 + 3 * i]) for i in range(n)]
-        make_ctrl = hooks.controller or controller_factory(scenario.controller, source=source)
+        make_ctrl = hooks.controller or controller_factory(
+            scenario.controller, source=source, allow_imports=hooks.allow_imports
+        )
         self.controllers: list[Controller] = [
             make_ctrl(
                 ControllerContext(
@@ -232,7 +259,9 @@ class _Run:
         ]
         self.slams: list[SlamLike | None] = [None] * n
         if scenario.slam.enabled:
-            make_slam = hooks.slam or slam_factory(scenario.slam, source=source)
+            make_slam = hooks.slam or slam_factory(
+                scenario.slam, source=source, allow_imports=hooks.allow_imports
+            )
             self.slams = [
                 make_slam(
                     SlamContext(spec, scenario.lidar, scenario.slam.params, rngs[5 + 3 * i], source)
@@ -376,8 +405,9 @@ class _Run:
 
 
 class _StopRequest:
-    """SIGINT handler: the first Ctrl-C asks the loop to stop after the current tick (so the
-    log ends at a full tick); a second one interrupts at once."""
+    """SIGINT and SIGTERM handler: the first Ctrl-C (or the SIGTERM that timeout and job
+    schedulers send) asks the loop to stop after the current tick (so the log ends at a full
+    tick, with its summary, and metrics.json is written); a second one interrupts at once."""
 
     def __init__(self) -> None:
         self.requested = False
@@ -390,20 +420,19 @@ class _StopRequest:
 
 @contextlib.contextmanager
 def _deferred_ctrl_c() -> Iterator[_StopRequest]:
-    """Install :class:`_StopRequest` for SIGINT while the loop runs (main thread only, and
-    not where SIGINT is ignored); restore the previous handler afterwards."""
+    """Install :class:`_StopRequest` for SIGINT and SIGTERM while the loop runs (main thread
+    only, and not for a signal that is ignored); restore the previous handlers afterwards."""
     stop = _StopRequest()
-    previous = signal.getsignal(signal.SIGINT)
-    install = (
-        threading.current_thread() is threading.main_thread() and previous is not signal.SIG_IGN
-    )
-    if install:
-        signal.signal(signal.SIGINT, stop)
+    main = threading.current_thread() is threading.main_thread()
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    installed = [sig for sig, old in previous.items() if main and old is not signal.SIG_IGN]
+    for sig in installed:
+        signal.signal(sig, stop)
     try:
         yield stop
     finally:
-        if install:
-            signal.signal(signal.SIGINT, previous)
+        for sig in installed:
+            signal.signal(sig, previous[sig])
 
 
 def run(
@@ -418,8 +447,8 @@ def run(
     ``<robot>.yaml/.pgm`` when SLAM runs, at the end and every ``slam.every`` seconds).
 
     Everything is checked (outputs, map, starts, plug-ins) before the first file is
-    written. Ctrl-C (SIGINT) stops the run after the tick in progress (a second Ctrl-C at
-    once): the log gets a summary line,
+    written. Ctrl-C (SIGINT) or SIGTERM stops the run after the tick in progress (a second
+    one at once): the log gets a summary line,
     metrics.json says ``"interrupted": true``, and the result has ``interrupted`` set. Any
     other exception is recorded the same way and re-raised.
 
@@ -429,11 +458,12 @@ def run(
     """
     run_dir = Path(run_dir)
     hooks = hooks or SimHooks()
-    if not overwrite:
-        for path in output_paths(run_dir, scenario):
-            if path.exists():
-                raise OutputExistsError("exists", path=path)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise OutputError("is not a folder (the run folder to write)", path=run_dir)
+    outputs.check_outputs(output_paths(run_dir, scenario), overwrite=overwrite)
     state = _Run(scenario, hooks)
+    if overwrite:  # an earlier run's files that this run does not replace go first
+        outputs.remove_stale(stale_outputs(run_dir, scenario))
     dt, ticks = scenario.dt, scenario.ticks
     map_every = scenario.slam.every if scenario.slam.enabled else 0.0
     next_map = map_every
@@ -493,20 +523,23 @@ def run(
             interrupted, failure = True, exc
         del state.detections[committed:]  # a tick cut short never reached the log
         last_t = max(written, 0) * dt
-        writer.write_block(
-            [
-                {
-                    "type": "summary",
-                    "t": round(last_t, 6),
-                    "ticks": max(written, 0),
-                    "interrupted": interrupted,
-                    "detections": committed,
-                }
-            ]
-        )
+        summary = {
+            "type": "summary",
+            "t": round(last_t, 6),
+            "ticks": max(written, 0),
+            "interrupted": interrupted,
+            "detections": committed,
+        }
+        try:
+            writer.write_block([summary])
+        except CollabslamError as exc:  # a full disk: the log stays valid, unfinished
+            failure = failure or exc
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     if failure is None:
-        state.write_maps(run_dir)
+        try:
+            state.write_maps(run_dir)
+        except CollabslamError as exc:
+            failure = exc
     result = RunResult(
         run_dir=run_dir,
         ticks=max(written, 0),
@@ -518,16 +551,17 @@ def run(
         cpu_s=cpu,
         maps=tuple(state.maps_written),
     )
-    mapio.write_bytes_atomic(
-        run_dir / DETECTIONS_NAME,
-        (json.dumps(hints_json(list(state.detections)), indent=1) + "\n").encode(),
-    )
     metrics = result.to_json()
     if failure is not None:
         metrics["error"] = f"{type(failure).__name__}: {failure}"
-    mapio.write_bytes_atomic(
-        run_dir / METRICS_NAME, (json.dumps(metrics, indent=1) + "\n").encode()
-    )
+    try:
+        outputs.write_bytes(
+            run_dir / DETECTIONS_NAME,
+            (json.dumps(hints_json(list(state.detections)), indent=1) + "\n").encode(),
+        )
+        outputs.write_bytes(run_dir / METRICS_NAME, (json.dumps(metrics, indent=1) + "\n").encode())
+    except CollabslamError as exc:
+        failure = failure or exc
     if failure is not None:
         raise failure
     return result

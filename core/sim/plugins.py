@@ -7,9 +7,18 @@ Built-in parts are registered here by direct reference, keyed by a str Enum
 mapper (:class:`collabslam.slam.mapper.Slam`). A factory takes the context of
 :mod:`collabslam.robot` and returns an object with the protocol there.
 
-Code outside the repository plugs in by import path, ``type: "package.module:factory"``;
-:func:`import_plugin` is the one place that imports such a path. (Callers in Python pass
-factories directly instead: :class:`collabslam.sim.loop.SimHooks`.)
+Code outside the repository plugs in two ways. An installed package registers its factory
+as an entry point (group ``collabslam.controllers`` or ``collabslam.slam``, name = the
+``type`` a scenario writes); installing a package is the user's decision, so these run like
+built-ins. A scenario may also name an import path, ``type: "package.module:factory"``, but
+a scenario file is data that people share, and importing and calling whatever it names
+would let a file run ``os:system``: import paths are refused
+(:class:`~collabslam.errors.ImportNotAllowedError`) unless the caller opts in
+(``allow_imports=True``; ``simulate --allow-imports``). :func:`import_plugin` is the one
+place that imports such a path. Whatever a plug-in factory returns must have the protocol's
+methods (``command`` for a controller; ``update`` and ``grid`` for SLAM), checked when the
+robot is built. (Callers in Python pass factories directly instead:
+:class:`collabslam.sim.loop.SimHooks`.)
 
 >>> controller_factory(PluginConfig("explore")).__module__
 'collabslam.nav.exploration'
@@ -23,7 +32,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar, cast
 
-from collabslam.errors import ScenarioError
+from collabslam.errors import ImportNotAllowedError, ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.io.config import read_config
 from collabslam.nav import exploration, wander
@@ -79,11 +88,58 @@ def import_plugin(target: str, *, kind: str, source: Path | None = None) -> Call
     module_name, _, attr = target.partition(":")
     try:
         found = getattr(importlib.import_module(module_name), attr)
-    except (ImportError, AttributeError, ValueError) as exc:
-        raise ScenarioError(f"{kind}.type: cannot import {target!r} ({exc})", path=source) from None
+    except Exception as exc:  # noqa: BLE001 - importing runs the module, which may raise anything
+        raise ScenarioError(
+            f"{kind}.type: cannot import {target!r} ({type(exc).__name__}: {exc})", path=source
+        ) from None
     if not callable(found):
         raise ScenarioError(f"{kind}.type: {target!r} is not callable", path=source)
     return cast(Callable[..., Any], found)
+
+
+#: Entry-point groups of installed plug-ins, by kind.
+ENTRY_POINT_GROUPS = {"controller": "collabslam.controllers", "slam": "collabslam.slam"}
+#: The methods a plug-in's object must have, by kind (the protocols of collabslam.robot).
+PROTOCOL_METHODS = {"controller": ("command",), "slam": ("update", "grid")}
+
+
+def installed_plugin(kind: str, name: str) -> Callable[..., Any] | None:
+    """The factory an installed package registers as entry point ``name`` of
+    :data:`ENTRY_POINT_GROUPS` [kind], or None."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUPS[kind]):
+        if ep.name == name:
+            try:
+                found = ep.load()
+            except Exception as exc:  # noqa: BLE001 - a broken installed package
+                raise ScenarioError(
+                    f"{kind}.type: installed plug-in {name!r} ({ep.value}) cannot be loaded "
+                    f"({type(exc).__name__}: {exc})"
+                ) from None
+            if not callable(found):
+                raise ScenarioError(f"{kind}.type: installed plug-in {name!r} is not callable")
+            return cast(Callable[..., Any], found)
+    return None
+
+
+def checked(factory: Callable[..., Any], *, kind: str, name: str, source: Path | None) -> Any:
+    """``factory`` wrapped so that what it returns is checked for the protocol's methods."""
+    methods = PROTOCOL_METHODS[kind]
+
+    def make(ctx: Any) -> Any:
+        obj = factory(ctx)
+        missing = [m for m in methods if not callable(getattr(obj, m, None))]
+        if missing:
+            wanted = ", ".join(f"{m}()" for m in methods)
+            raise ScenarioError(
+                f"{kind}.type: {name!r} made a {type(obj).__name__}, which has no "
+                f"{', '.join(missing)} (a {kind} needs {wanted})",
+                path=source,
+            )
+        return obj
+
+    return make
 
 
 def _factory(
@@ -92,27 +148,46 @@ def _factory(
     names: type[E],
     registry: Mapping[E, Any],
     source: Path | None,
+    allow_imports: bool,
 ) -> Any:
     try:
         return registry[names(config.type)]
     except ValueError:
         pass
+    installed = installed_plugin(kind, config.type)
+    if installed is not None:
+        return checked(installed, kind=kind, name=config.type, source=source)
     if ":" in config.type:
-        return import_plugin(config.type, kind=kind, source=source)
+        if not allow_imports:
+            raise ImportNotAllowedError(
+                f"{kind}.type: {config.type!r} is an import path; a scenario runs only "
+                "built-in and installed plug-ins unless import paths are allowed",
+                path=source,
+            )
+        found = import_plugin(config.type, kind=kind, source=source)
+        return checked(found, kind=kind, name=config.type, source=source)
     known = ", ".join(sorted(str(n.value) for n in names))
     raise ScenarioError(
-        f"{kind}.type: unknown {kind} {config.type!r}; known: {known} or 'module:factory'",
+        f"{kind}.type: unknown {kind} {config.type!r}; known: {known}, an installed plug-in "
+        "or (allowed explicitly) 'module:factory'",
         path=source,
     )
 
 
-def controller_factory(config: PluginConfig, *, source: Path | None = None) -> ControllerFactory:
-    """The factory that a scenario's ``controller`` section names."""
+def controller_factory(
+    config: PluginConfig, *, source: Path | None = None, allow_imports: bool = False
+) -> ControllerFactory:
+    """The factory that a scenario's ``controller`` section names (module docstring)."""
     return cast(
-        ControllerFactory, _factory("controller", config, ControllerType, CONTROLLERS, source)
+        ControllerFactory,
+        _factory("controller", config, ControllerType, CONTROLLERS, source, allow_imports),
     )
 
 
-def slam_factory(config: PluginConfig, *, source: Path | None = None) -> SlamFactory:
-    """The factory that a scenario's ``slam`` section names."""
-    return cast(SlamFactory, _factory("slam", config, SlamType, SLAM_BACKENDS, source))
+def slam_factory(
+    config: PluginConfig, *, source: Path | None = None, allow_imports: bool = False
+) -> SlamFactory:
+    """The factory that a scenario's ``slam`` section names (module docstring)."""
+    return cast(
+        SlamFactory, _factory("slam", config, SlamType, SLAM_BACKENDS, source, allow_imports)
+    )

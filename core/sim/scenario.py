@@ -31,6 +31,49 @@ from collabslam.io.config import read_config
 from collabslam.io.textio import load_yaml
 from collabslam.robot import LidarConfig, RobotSpec
 
+#: Bounds of a run, so a typo cannot ask for a run that never ends or cannot fit in memory:
+#: the time step (s), physics substeps per tick, simulated seconds, ticks, robots, and the
+#: beams of all robots' scans together.
+MIN_DT = 1e-4
+MAX_DT = 10.0
+MAX_SUBSTEPS = 1000
+MAX_DURATION_S = 1e7
+MAX_TICKS = 10_000_000
+MAX_ROBOTS = 1000
+MAX_TEAM_BEAMS = 2_000_000
+
+
+def check_size(scenario: Scenario) -> None:
+    """Refuse a run beyond the bounds above (ticks = duration / dt; beams of all robots).
+
+    Raises
+    ------
+    ScenarioError
+        naming the key to change.
+    """
+    source = scenario.source
+    if scenario.ticks > MAX_TICKS:
+        raise ScenarioError(
+            f"{scenario.duration:g} s at dt = {scenario.dt:g} s is {scenario.ticks:.3g} ticks; "
+            f"at most {MAX_TICKS:.0e} are supported",
+            path=source,
+            key="duration",
+        )
+    if len(scenario.robots) > MAX_ROBOTS:
+        raise ScenarioError(
+            f"{len(scenario.robots)} robots; at most {MAX_ROBOTS} are supported",
+            path=source,
+            key="robots",
+        )
+    beams = scenario.lidar.beams * len(scenario.robots)
+    if beams > MAX_TEAM_BEAMS:
+        raise ScenarioError(
+            f"{scenario.lidar.beams} beams x {len(scenario.robots)} robots = {beams} beams per "
+            f"scan; at most {MAX_TEAM_BEAMS} are supported",
+            path=source,
+            key="lidar.beams",
+        )
+
 
 @dataclass(frozen=True, slots=True)
 class OdometryNoise:
@@ -155,16 +198,18 @@ class Scenario:
         if duration is not None:
             if not (math.isfinite(duration) and duration >= self.dt):
                 raise ScenarioError(
-                    f"duration: must be at least one time step ({self.dt:g} s), got {duration:g}"
+                    f"must be at least one time step ({self.dt:g} s), got {duration:g}",
+                    key="duration",
                 )
             out = replace(out, duration=float(duration))
+            check_size(out)
         if seed is not None:
-            if seed < 0:
-                raise ScenarioError(f"seed: must be >= 0, got {seed}")
+            if not 0 <= seed < 2**63:
+                raise ScenarioError(f"must be 0 to 2**63 - 1, got {seed}", key="seed")
             out = replace(out, seed=int(seed))
         if scans_every is not None:
             if scans_every < 1:
-                raise ScenarioError(f"scans_every: must be >= 1, got {scans_every}")
+                raise ScenarioError(f"must be >= 1, got {scans_every}", key="scans_every")
             out = replace(out, scans_every=int(scans_every))
         if unknown_is_free is not None:
             out = replace(out, unknown_is_free=unknown_is_free)
@@ -201,9 +246,9 @@ class ScenarioFile:
     robots: tuple[Mapping[str, Any], ...] = ()
     detectors: tuple[str, ...] | None = None
     unknown_is_free: bool = False
-    duration: float = field(default=120.0, metadata={"gt": 0.0})  # s
-    dt: float = field(default=0.1, metadata={"gt": 0.0})  # s
-    physics_substeps: int = field(default=2, metadata={"ge": 1})
+    duration: float = field(default=120.0, metadata={"gt": 0.0, "le": MAX_DURATION_S})  # s
+    dt: float = field(default=0.1, metadata={"ge": MIN_DT, "le": MAX_DT})  # s
+    physics_substeps: int = field(default=2, metadata={"ge": 1, "le": MAX_SUBSTEPS})
     seed: int = field(default=0, metadata={"ge": 0})
     lidar: LidarConfig = field(default_factory=LidarConfig)
     odometry: OdometryNoise = field(default_factory=OdometryNoise)
@@ -271,6 +316,7 @@ def parse(data: Any, *, base: Path, source: Path | None = None) -> Scenario:
             f"(dt = {scenario.dt:g} s)",
             path=source,
         )
+    check_size(scenario)
     return scenario
 
 

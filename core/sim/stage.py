@@ -29,17 +29,29 @@ import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from collabslam.errors import ScenarioError
+from collabslam.errors import ScenarioError, shown
 from collabslam.geometry import Pose2D
+from collabslam.io.config import read_config
 from collabslam.io.textio import read_text
 from collabslam.robot import LidarConfig, RobotSpec
-from collabslam.sim.scenario import Floorplan, OdometryNoise, Scenario
+from collabslam.sim.scenario import (
+    MAX_DT,
+    MIN_DT,
+    Floorplan,
+    OdometryNoise,
+    Scenario,
+    check_size,
+)
 
 DEFAULT_DURATION_S = 120.0
+#: Largest floorplan side, metres.
+MAX_FLOORPLAN_M = 1e5
 #: Stage's own default simulation step, milliseconds.
 DEFAULT_INTERVAL_MS = 100.0
 _TOKEN = re.compile(r'\s+|#[^\n]*|"(?:[^"\\]|\\.)*"|[()\[\]]|[^\s()\[\]"#]+')
 _MAX_INCLUDE_DEPTH = 8
+#: Deepest nesting of ``( )`` blocks (real worlds nest three or four).
+MAX_BLOCK_DEPTH = 64
 
 Value = float | str | list[float | str]
 
@@ -112,8 +124,10 @@ class _Parser:
             raise self.error(f"expected a value, got {tok!r}")
         return _scalar(tok)
 
-    def body(self, block: Block, defines: dict[str, _Define], *, top: bool) -> None:
+    def body(self, block: Block, defines: dict[str, _Define], *, top: bool, depth: int = 0) -> None:
         """Statements until ')' (or the end of the file at the top level)."""
+        if depth > MAX_BLOCK_DEPTH:
+            raise self.error(f"blocks nested more than {MAX_BLOCK_DEPTH} deep")
         while True:
             tok = self.peek()
             if tok is None:
@@ -134,12 +148,12 @@ class _Parser:
                 if self.take()[0] != "(":
                     raise self.error(f"define {name}: expected '('")
                 inner = Block(base, line)
-                self.body(inner, defines, top=False)
+                self.body(inner, defines, top=False, depth=depth + 1)
                 defines[name] = _Define(base, inner)
             elif self.peek() == "(":
                 self.take()
                 child = Block(word, line)
-                self.body(child, defines, top=False)
+                self.body(child, defines, top=False, depth=depth + 1)
                 block.children.append(child)
             else:
                 block.props[word] = self.value()
@@ -161,10 +175,7 @@ def _inline_includes(text: str, path: Path, depth: int = 0) -> str:
 
     def repl(m: re.Match[str]) -> str:
         target = path.parent / m.group(1)
-        try:
-            inner = target.read_text(encoding="utf-8")
-        except OSError:
-            raise ScenarioError(f"include {m.group(1)!r}: file not found", path=path) from None
+        inner = read_text(target, error=ScenarioError, what=f"included world file (from {path})")
         return _inline_includes(inner, target, depth + 1)
 
     return re.sub(r'^\s*include\s+"([^"]+)"', repl, text, flags=re.MULTILINE)
@@ -205,8 +216,13 @@ def _numbers(value: Value | None, n: int, key: str, line: int, path: Path) -> li
         return [0.0] * n
     items = value if isinstance(value, list) else [value]
     if len(items) < n or not all(isinstance(v, float) for v in items[:n]):
-        raise ScenarioError(f"line {line}: {key} must have {n} numbers, got {value!r}", path=path)
-    return [float(v) for v in items[:n]]
+        raise ScenarioError(
+            f"line {line}: {key} must have {n} numbers, got {shown(value)}", path=path
+        )
+    numbers = [float(v) for v in items[:n]]
+    if not all(math.isfinite(v) for v in numbers):
+        raise ScenarioError(f"line {line}: {key} must be finite, got {shown(value)}", path=path)
+    return numbers
 
 
 def _pose(block: Block, path: Path) -> Pose2D:
@@ -232,12 +248,12 @@ def _lidar(block: Block, path: Path) -> LidarConfig | None:
         fov = _numbers(props.get("fov", 180.0), 1, "fov", sensor.line, path)[0]
         samples = _numbers(props.get("samples", 180.0), 1, "samples", sensor.line, path)[0]
         mount = _numbers(child.props.get("pose"), 4, "pose", child.line, path)[0]
-        if not (max_range > 0 and 0 < fov <= 360 and samples >= 1):
+        if samples != int(samples):
             raise ScenarioError(
-                f"line {sensor.line}: ranger needs range max > 0, 0 < fov <= 360 and samples >= 1",
-                path=path,
+                f"line {sensor.line}: samples must be a whole number, got {samples:g}", path=path
             )
-        return LidarConfig(beams=int(samples), fov_deg=fov, max_range=max_range, mount_x=mount)
+        fields = {"beams": int(samples), "fov_deg": fov, "max_range": max_range, "mount_x": mount}
+        return read_config(LidarConfig, fields, where=f"line {sensor.line}: ranger", source=path)
     return None
 
 
@@ -269,8 +285,12 @@ def load(path: str | Path, *, seed: int = 0) -> Scenario:
     if not isinstance(bitmap, str):
         raise ScenarioError(f"line {plan.line}: bitmap must be a file name", path=path)
     sx, sy = _numbers(plan.props.get("size"), 2, "size", plan.line, path)  # [x y] or [x y z]
-    if not (sx > 0 and sy > 0):
-        raise ScenarioError(f"line {plan.line}: floorplan size must be positive", path=path)
+    if not (0 < sx <= MAX_FLOORPLAN_M and 0 < sy <= MAX_FLOORPLAN_M):
+        raise ScenarioError(
+            f"line {plan.line}: floorplan size must be positive and at most "
+            f"{MAX_FLOORPLAN_M:g} m, got [{sx:g} {sy:g}]",
+            path=path,
+        )
     robots: list[RobotSpec] = []
     lidar: LidarConfig | None = None
     odometry: OdometryNoise | None = None
@@ -280,17 +300,20 @@ def load(path: str | Path, *, seed: int = 0) -> Scenario:
         odometry = odometry or _odometry(m, path)
         name = m.props.get("name", f"robot_{len(robots)}")
         size = _numbers(m.props.get("size", [0.45, 0.45, 0.25]), 2, "size", m.line, path)
-        robots.append(
-            RobotSpec(name=str(name), team=str(len(robots)), start=_pose(m, path), size=max(size))
-        )
+        spec = {"name": str(name), "team": str(len(robots)), "size": max(size)}
+        robot = read_config(RobotSpec, spec, where=f"line {m.line}: position", source=path)
+        robots.append(replace(robot, start=_pose(m, path)))
         lidar = lidar or _lidar(m, path)
     if not robots:
         raise ScenarioError("no position models (robots)", path=path)
     interval = _numbers(
         root.props.get("interval_sim", DEFAULT_INTERVAL_MS), 1, "interval_sim", 1, path
     )[0]
-    if interval <= 0:
-        raise ScenarioError(f"interval_sim must be > 0 ms, got {interval:g}", path=path)
+    if not MIN_DT * 1000.0 <= interval <= MAX_DT * 1000.0:
+        raise ScenarioError(
+            f"interval_sim must be {MIN_DT * 1000:g} to {MAX_DT * 1000:g} ms, got {interval:g}",
+            path=path,
+        )
     scenario = Scenario(
         map_path=path.parent / bitmap,
         robots=tuple(robots),
@@ -304,4 +327,5 @@ def load(path: str | Path, *, seed: int = 0) -> Scenario:
         scenario = replace(scenario, lidar=lidar)
     if odometry is not None:
         scenario = replace(scenario, odometry=odometry)
+    check_size(scenario)
     return scenario
