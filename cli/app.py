@@ -44,6 +44,16 @@ for _module in (simulate, detect, merge, plan, sweep, render, slam, info):
     _module.register(app)
 
 
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM (timeout, job schedulers) stops a command like Ctrl-C: outputs in progress
+    are discarded, and ``simulate`` ends its log and metrics as for Ctrl-C."""
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     """Console-script entry point."""
+    import signal
+
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminate)
     app()

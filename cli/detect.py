@@ -8,7 +8,15 @@ from typing import Annotated
 
 import typer
 
-from collabslam.cli.options import OutOpt, OverwriteOpt, SeedOpt, console, emit_json, guarded
+from collabslam.cli.options import (
+    OutOpt,
+    OverwriteOpt,
+    SeedOpt,
+    console,
+    emit_json,
+    guarded,
+    within,
+)
 
 LogArg = Annotated[Path, typer.Argument(help="Run log (log.jsonl).", show_default=False)]
 
@@ -18,11 +26,19 @@ def detect(
     log_file: LogArg,
     out: OutOpt = None,
     fov: Annotated[
-        float | None, typer.Option(help="Field of view, degrees (at most the logged LIDAR's).")
+        float | None,
+        typer.Option(
+            help="Field of view, degrees (at most the logged LIDAR's).",
+            callback=within(gt=0, le=360),
+        ),
     ] = None,
     range_m: Annotated[
         float | None,
-        typer.Option("--range", help="Detection range, metres (at most the logged LIDAR's)."),
+        typer.Option(
+            "--range",
+            help="Detection range, metres (at most the logged LIDAR's).",
+            callback=within(gt=0),
+        ),
     ] = None,
     detectors: Annotated[
         str | None, typer.Option(help="Comma-separated detector robots (default: the scenario's).")
@@ -34,24 +50,26 @@ def detect(
     that `merge --hints` reads (to -o, or to stdout)."""
     import numpy as np
 
-    from collabslam.io import log, mapio
+    from collabslam.io import log, outputs
     from collabslam.sim import detect as algorithm
 
+    if out is not None:
+        outputs.check_target(out, overwrite=overwrite)  # before any work
     if seed is None:
-        seed = int(log.read_header(log_file).get("seed", 0))
+        seed = log.read_log_header(log_file).seed
     names = None if detectors is None else [n.strip() for n in detectors.split(",") if n.strip()]
     result = algorithm.detect_log(
         log_file, fov_deg=fov, max_range=range_m, detectors=names, rng=np.random.default_rng(seed)
     )
+    for warning in result.warnings:
+        typer.echo(f"collabslam: warning: {log_file}: {warning}", err=True)
     from collabslam.io.hints import hints_json
 
     hints = hints_json(list(result.detections))
     if out is None:
         emit_json(hints)
     else:
-        mapio.write_bytes_atomic(
-            out, (json.dumps(hints, indent=1) + "\n").encode(), overwrite=overwrite
-        )
+        outputs.write_bytes(out, (json.dumps(hints, indent=1) + "\n").encode(), overwrite=overwrite)
     target = f" -> {out}" if out else ""
     console(stderr=True).print(result.summary() + target, soft_wrap=True)
 

@@ -21,6 +21,7 @@ from collabslam.cli.options import (
     console,
     emit_json,
     guarded,
+    within,
 )
 from collabslam.merge.methods import MergeMethod
 
@@ -37,14 +38,23 @@ def merge(
     maps: MapsArg,
     out: OutOpt = None,
     hypotheses: Annotated[
-        int, typer.Option(help="Rotation peaks N (each tried as psi, psi+180).")
+        int,
+        typer.Option(help="Rotation peaks N (each tried as psi, psi+180).", callback=within(ge=1)),
     ] = 15,
-    epsilon: Annotated[float, typer.Option(help="Also try psi +- this, degrees; 0 = off.")] = 0.0,
-    theta_res: Annotated[float, typer.Option(help="Hough spectrum bin, degrees.")] = 1.0,
+    epsilon: Annotated[
+        float,
+        typer.Option(help="Also try psi +- this, degrees; 0 = off.", callback=within(ge=0, le=90)),
+    ] = 0.0,
+    theta_res: Annotated[
+        float, typer.Option(help="Hough spectrum bin, degrees.", callback=within(gt=0, le=45))
+    ] = 1.0,
     min_acceptance: Annotated[
-        float, typer.Option(help="Least omega (eq. 1) to be confident.")
+        float,
+        typer.Option(help="Least omega (eq. 1) to be confident.", callback=within(ge=0, le=1)),
     ] = 0.90,
-    min_overlap: Annotated[int, typer.Option(help="Least cells known in both maps.")] = 4000,
+    min_overlap: Annotated[
+        int, typer.Option(help="Least cells known in both maps.", callback=within(ge=0))
+    ] = 4000,
     hints: Annotated[
         Path | None, typer.Option(help="Rendezvous hints JSON (docs/merge.md).", show_default=False)
     ] = None,
@@ -68,16 +78,44 @@ def merge(
     frame. Exit 3 (and write no map) when the merge is not confident."""
     if len(maps) < 2:
         raise typer.BadParameter("give at least two maps", param_hint="MAPS")
-    from collabslam.io import hints as hintsio
     from collabslam.io import mapio
-    from collabslam.merge import fusion
-    from collabslam.merge.types import SearchConfig, Thresholds
+    from collabslam.io.outputs import OutputSet
 
     robot_names = names.split(",") if names else _stems(maps)
     if len(robot_names) != len(maps):
         raise typer.BadParameter(
             f"{len(robot_names)} names for {len(maps)} maps", param_hint="--names"
         )
+    # Every output is checked before any work; the merged map and the overlay appear
+    # together or not at all.
+    targets = [*(mapio.map_files(out) if out is not None else ()), *([overlay] if overlay else [])]
+    with OutputSet(targets, overwrite=overwrite) as outputs:
+        _merge(
+            maps, outputs, out, overlay, robot_names, hypotheses, epsilon, theta_res,
+            min_acceptance, min_overlap, hints, method, as_json,
+        )  # fmt: skip
+
+
+def _merge(
+    maps: list[Path],
+    outputs: Any,
+    out: Path | None,
+    overlay: Path | None,
+    robot_names: list[str],
+    hypotheses: int,
+    epsilon: float,
+    theta_res: float,
+    min_acceptance: float,
+    min_overlap: int,
+    hints: Path | None,
+    method: MergeMethod,
+    as_json: bool,
+) -> None:
+    from collabslam.io import hints as hintsio
+    from collabslam.io import mapio
+    from collabslam.merge import fusion
+    from collabslam.merge.types import SearchConfig, Thresholds
+
     grids = [mapio.read(p) for p in maps]
     result = fusion.merge_maps(
         grids,
@@ -91,12 +129,12 @@ def merge(
     for w in result.warnings:
         typer.echo(f"collabslam: warning: {w}", err=True)
     if result.grid is not None and out is not None:
-        mapio.write(out, result.grid, overwrite=overwrite)
+        mapio.stage(outputs, out, result.grid)
     if overlay is not None:
         from collabslam.render.figures import merge_overlay_png
 
-        png = merge_overlay_png(grids, result.best_guess())
-        mapio.write_bytes_atomic(overlay, png, overwrite=overwrite)
+        outputs.stage_bytes(overlay, merge_overlay_png(grids, result.best_guess()))
+    outputs.commit()
     if as_json:
         emit_json(result.to_json())
     else:

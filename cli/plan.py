@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from collabslam.cli.options import EXIT_NOT_FOUND, JsonOpt, MapArg, emit_json, fail, guarded
+from collabslam.cli.options import (
+    EXIT_NOT_FOUND,
+    JsonOpt,
+    MapArg,
+    OverwriteOpt,
+    emit_json,
+    fail,
+    guarded,
+    within,
+)
 
 PointOpt = Annotated[
     str | None, typer.Option(help="x,y in the map's world frame, metres.", show_default=False)
@@ -21,6 +31,8 @@ def _point(text: str | None, name: str) -> tuple[float, float] | None:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
         raise typer.BadParameter(f"expected x,y in metres, got {text!r}", param_hint=name) from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise typer.BadParameter(f"x and y must be finite, got {text!r}", param_hint=name)
     return (x, y)
 
 
@@ -40,11 +52,14 @@ def plan(
             "--frontier", help="Go to the frontier the robot would choose instead of --goal."
         ),
     ] = False,
-    robot_radius: Annotated[float, typer.Option(help="Robot radius, m (Pioneer).")] = 0.225,
+    robot_radius: Annotated[
+        float, typer.Option(help="Robot radius, m (Pioneer).", callback=within(ge=0, le=100))
+    ] = 0.225,
     inflation_radius: Annotated[
         float,
         typer.Option(
-            help="Width of the decaying cost band beyond the robot radius, m; 0 turns it off."
+            help="Width of the decaying cost band beyond the robot radius, m; 0 turns it off.",
+            callback=within(ge=0, le=100),
         ),
     ] = 0.3,
     allow_unknown: Annotated[
@@ -60,11 +75,19 @@ def plan(
         Path | None, typer.Option(help="Write a picture of the plan.", show_default=False)
     ] = None,
     as_json: JsonOpt = False,
+    overwrite: OverwriteOpt = False,
 ) -> None:
     """Plan a collision-free path for a disc robot; print it in world coordinates. Exit 3
     when there is no path or no frontier."""
     if start is None or (goal is None) == (not frontier):
         raise typer.BadParameter("give --start and exactly one of --goal or --frontier")
+    s = _point(start, "--start")
+    assert s is not None
+    target = _point(goal, "--goal")
+    from collabslam.io import outputs
+
+    if png is not None:
+        outputs.check_target(png, overwrite=overwrite)  # before any work
     from collabslam.errors import NoPathError
     from collabslam.geometry import Pose2D
     from collabslam.io import mapio
@@ -79,9 +102,6 @@ def plan(
             robot_radius_m=robot_radius, inflation_radius_m=inflation_radius, unknown=policy
         ),
     )
-    s = _point(start, "--start")
-    assert s is not None
-    target = _point(goal, "--goal")
     found: tuple[frontiers.Frontier, ...] = ()
     if frontier:
         found = frontiers.find_unexplored(grid, Pose2D(*s), costmap=cm)
@@ -102,7 +122,7 @@ def plan(
             frontiers=[f.goal for f in found],
             caption=[f"{map_yaml.name}: {result.length_m:.2f} m, cost {result.cost:.2f}"],
         )  # fmt: skip
-        mapio.write_bytes_atomic(png, picture)
+        outputs.write_bytes(png, picture, overwrite=overwrite)
     for end, snap in (("start", result.start), ("goal", result.goal)):
         if snap.snapped:
             typer.echo(

@@ -7,7 +7,16 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from collabslam.cli.options import OutOpt, OverwriteOpt, QuietOpt, SeedOpt, console, fail, guarded
+from collabslam.cli.options import (
+    OutOpt,
+    OverwriteOpt,
+    QuietOpt,
+    SeedOpt,
+    console,
+    fail,
+    guarded,
+    within,
+)
 
 if TYPE_CHECKING:
     from collabslam.sim.loop import RunResult
@@ -18,20 +27,25 @@ ScenarioArg = Annotated[
 ]
 
 
-@guarded
+@guarded(flags={"duration": "--duration", "seed": "--seed", "scans_every": "--scans-every"})
 def simulate(
     scenario_file: ScenarioArg,
     out: OutOpt = None,
     duration: Annotated[
         float | None,
-        typer.Option(help="Simulated seconds (overrides the scenario; .world default 120)."),
+        typer.Option(
+            help="Simulated seconds (overrides the scenario; .world default 120).",
+            callback=within(gt=0),
+        ),
     ] = None,
     seed: SeedOpt = None,
     overwrite: OverwriteOpt = False,
     scans_every: Annotated[
         int | None,
         typer.Option(
-            "--scans-every", help="Log every K-th scan (detect can only use logged scans)."
+            "--scans-every",
+            help="Log every K-th scan (detect can only use logged scans).",
+            callback=within(ge=1),
         ),
     ] = None,
     unknown_free: Annotated[
@@ -43,6 +57,14 @@ def simulate(
             show_default=False,
         ),
     ] = None,
+    allow_imports: Annotated[
+        bool,
+        typer.Option(
+            "--allow-imports",
+            help="Let the scenario name its controller or SLAM by import path "
+            "(module:factory), which runs that code: only for files you trust.",
+        ),
+    ] = False,
     quiet: QuietOpt = False,
 ) -> None:
     """Run a scenario headless; write RUN_DIR/log.jsonl, detections.json, metrics.json and,
@@ -59,7 +81,7 @@ def simulate(
     loaded = loaded.with_overrides(
         duration=duration, seed=seed, scans_every=scans_every, unknown_is_free=unknown_free
     )
-    result = _run(loaded, out, overwrite=overwrite, quiet=quiet)
+    result = _run(loaded, out, overwrite=overwrite, quiet=quiet, allow_imports=allow_imports)
     if result.interrupted:
         fail(
             f"interrupted at t = {result.t_end:.1f} s; {out / sim.LOG_NAME} is valid up to "
@@ -69,12 +91,15 @@ def simulate(
         console().print(result.summary(), soft_wrap=True)
 
 
-def _run(loaded: Scenario, out: Path, *, overwrite: bool, quiet: bool) -> RunResult:
+def _run(
+    loaded: Scenario, out: Path, *, overwrite: bool, quiet: bool, allow_imports: bool
+) -> RunResult:
     """Run with a rich progress bar on stderr (simulated time and real-time factor)."""
     from collabslam.sim import loop as sim
 
+    hooks = sim.SimHooks(allow_imports=allow_imports)
     if quiet:
-        return sim.run(loaded, out, overwrite=overwrite)
+        return sim.run(loaded, out, overwrite=overwrite, hooks=hooks)
     import time
 
     from rich.progress import BarColumn, Progress, TextColumn
@@ -92,7 +117,7 @@ def _run(loaded: Scenario, out: Path, *, overwrite: bool, quiet: bool) -> RunRes
                 status=f"{t:.1f} / {loaded.duration:g} s  {t / wall:.0f}x real time",
             )
 
-        return sim.run(loaded, out, overwrite=overwrite, progress=progress)
+        return sim.run(loaded, out, overwrite=overwrite, hooks=hooks, progress=progress)
 
 
 def register(app: typer.Typer) -> None:

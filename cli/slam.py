@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from collabslam.cli.options import JsonOpt, OverwriteOpt, QuietOpt, emit_json, fail, guarded
+from collabslam.cli.options import JsonOpt, OverwriteOpt, QuietOpt, emit_json, guarded, within
 
 BagArg = Annotated[Path, typer.Argument(help="ROS 1 .bag file or ROS 2 bag folder.")]
 
@@ -21,7 +21,9 @@ def slam(
     ] = None,
     odom_frame: Annotated[str, typer.Option(help="Odometry frame of /tf.")] = "odom",
     base_frame: Annotated[str, typer.Option(help="Robot base frame of /tf.")] = "base_link",
-    resolution: Annotated[float, typer.Option(min=0.005, help="Map cell size, metres.")] = 0.05,
+    resolution: Annotated[
+        float, typer.Option(help="Map cell size, metres.", callback=within(ge=0.005, le=10.0))
+    ] = 0.05,
     no_matching: Annotated[
         bool, typer.Option("--no-matching", help="Map at the odometry poses (no scan matching).")
     ] = False,
@@ -40,6 +42,36 @@ def slam(
     quiet: QuietOpt = False,
 ) -> None:
     """Build a map_server map from a bag's laser scans and /tf odometry."""
+    from collabslam.io import mapio
+    from collabslam.io.outputs import OutputSet
+
+    # Every output is checked before any work; the map and the probabilities appear
+    # together or not at all.
+    targets = [*mapio.map_files(out)]
+    if probabilities is not None:
+        targets += mapio.map_files(probabilities, ".png")
+    with OutputSet(targets, overwrite=overwrite) as outputs:
+        _slam(
+            bag, out, outputs, scan_topic, odom_frame, base_frame, resolution, no_matching,
+            max_scans, probabilities, deskew, as_json, quiet,
+        )  # fmt: skip
+
+
+def _slam(
+    bag: Path,
+    out: Path,
+    outputs: Any,
+    scan_topic: str | None,
+    odom_frame: str,
+    base_frame: str,
+    resolution: float,
+    no_matching: bool,
+    max_scans: int | None,
+    probabilities: Path | None,
+    deskew: bool,
+    as_json: bool,
+    quiet: bool,
+) -> None:
     import time
 
     from rich.progress import Progress
@@ -49,15 +81,6 @@ def slam(
     from collabslam.io.bag import read_scans
     from collabslam.slam.mapper import Slam, SlamConfig, write_probabilities
 
-    outputs = [out, out.with_suffix(".pgm")]
-    if probabilities is not None:
-        outputs += [probabilities, probabilities.with_suffix(".png")]
-    for path in outputs[::2]:
-        if path.suffix.lower() not in (".yaml", ".yml"):
-            fail(f"{path}: map output must end in .yaml or .yml")
-    for path in outputs if not overwrite else []:
-        if path.exists():
-            fail(f"{path}: exists (pass --overwrite to replace it)")
     data = read_scans(
         bag, scan_topic=scan_topic, odom_frame=odom_frame, base_frame=base_frame,
         max_scans=max_scans, deskew=deskew,
@@ -73,9 +96,10 @@ def slam(
             progress.advance(task)
     elapsed = time.perf_counter() - start
     grid = mapper.grid()
-    mapio.write(out, grid, overwrite=overwrite)
+    mapio.stage(outputs, out, grid)
     if probabilities is not None:
-        write_probabilities(probabilities, mapper.probabilities(), overwrite=overwrite)
+        write_probabilities(probabilities, mapper.probabilities(), out=outputs)
+    outputs.commit()
     stats = mapper.stats
     summary = {
         "bag": str(bag), "map": str(out), "topic": data.topic, "scans": len(data.scans),

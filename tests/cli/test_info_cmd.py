@@ -46,7 +46,11 @@ def test_info_table_is_human_readable() -> None:
     [
         ("image: gone.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n", None, "image file not found"),
         ("image: a.pgm\norigin: [0, 0, 0]\n", None, "missing required key 'resolution'"),
-        ("image: a.pgm\nresolution: -1\norigin: [0, 0, 0]\n", None, "must be positive"),
+        (
+            "image: a.pgm\nresolution: -1\norigin: [0, 0, 0]\n",
+            None,
+            "must be 0.0001 to 1000 m per cell",
+        ),
         ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n", b"P5\n4 4\n255\n\0\0", "truncated"),
         ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n", b"just text\n", "not a PGM"),
         ("[1, 2, 3]\n", None, "must be a mapping"),

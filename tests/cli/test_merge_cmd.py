@@ -139,8 +139,8 @@ def test_thresholds_options_reach_the_decision(maps: tuple[Path, Path, Path]) ->
 def test_bad_search_option_is_one_line(maps: tuple[Path, Path, Path]) -> None:
     a, b, _ = maps
     res = runner.invoke(app, ["merge", str(a), str(b), "--hypotheses", "0"])
-    assert res.exit_code == 1 and res.stderr.count("\n") == 1
-    assert "hypotheses must be >= 1" in res.stderr
+    assert res.exit_code == 2  # outside the option's own range: a usage error
+    assert "--hypotheses" in res.stderr and "must be >= 1, got 0" in res.stderr
 
 
 @pytest.mark.parametrize("args", [["--method", "magic"], ["--names", "x"]])

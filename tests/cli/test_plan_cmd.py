@@ -136,5 +136,5 @@ def test_plan_bad_input_one_line(tmp_path: Path) -> None:
     negative = runner.invoke(
         app, ["plan", str(m), "--start", "0,0", "--goal", "1,1", "--robot-radius", "-0.1"]
     )
-    assert negative.exit_code == 1
-    assert negative.stderr.strip() == "collabslam: error: --robot-radius: must be >= 0, got -0.1"
+    assert negative.exit_code == 2  # outside the option's own range: a usage error
+    assert "--robot-radius" in negative.stderr and "must be >= 0, got -0.1" in negative.stderr

@@ -100,7 +100,7 @@ def test_tick_without_poses_is_reported(tmp_path: Path) -> None:
                 {"type": "scan", "t": 0.1, "robot": "a", "ranges_mm": [1, 2, 3]},
             ]
         )
-    with pytest.raises(LogFormatError, match="line 2: tick record without robot poses"):
+    with pytest.raises(LogFormatError, match="line 2: tick record without valid robot poses"):
         list(log.scan_steps(path))
 
 

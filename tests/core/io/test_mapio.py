@@ -260,7 +260,7 @@ BAD_CASES = {
     ),
     "negative resolution": (
         lambda t: _yaml(t, "image: a.pgm\nresolution: -0.05\norigin: [0, 0, 0]\n"),
-        "'resolution' must be positive",
+        "'resolution' must be 0.0001 to 1000 m per cell",
     ),
     "truncated pgm": (lambda t: write_map(t, "a.pgm", pgm_p5(SHADES)[:-3]), "truncated PGM"),
     "header lies": (

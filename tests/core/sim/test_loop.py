@@ -9,7 +9,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from collabslam.errors import LogFormatError, OutputExistsError, ScenarioError
+from collabslam.errors import (
+    ImportNotAllowedError,
+    LogFormatError,
+    OutputExistsError,
+    ScenarioError,
+)
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import log
@@ -151,12 +156,18 @@ def test_slam_hook_gets_scans_and_its_maps_are_written(tmp_path: Path) -> None:
 
 
 def test_controller_by_import_path_and_unknown_names(tmp_path: Path) -> None:
-    by_path = sim.run(make(controller={"type": "collabslam.nav.wander:from_context"}), tmp_path)
+    allow = sim.SimHooks(allow_imports=True)
+    by_path = sim.run(
+        make(controller={"type": "collabslam.nav.wander:from_context"}), tmp_path, hooks=allow
+    )
     by_name = sim.run(make(controller={"type": "wander"}), tmp_path / "w")
     assert by_path.robots == by_name.robots  # the same factory, the same run
     s = make(controller={"type": "collabslam.nav.wander:nope"})
     with pytest.raises(ScenarioError, match="controller.type: cannot import"):
-        sim.run(s, tmp_path / "x")
+        sim.run(s, tmp_path / "x", hooks=allow)
+    with pytest.raises(ImportNotAllowedError, match="is an import path"):
+        sim.run(make(controller={"type": "os:system"}), tmp_path / "v")
+    assert not (tmp_path / "v").exists()
     with pytest.raises(ScenarioError, match="unknown controller 'nope'"):
         sim.run(make(controller={"type": "nope"}), tmp_path / "y")
     with pytest.raises(ScenarioError, match="controller.params.sped"):

@@ -20,8 +20,12 @@ from collabslam.slam.mapper import Slam, SlamConfig
 SPEC = RobotSpec("r")
 
 
-def controller(kind: str, params: dict[str, Any] | None = None) -> Any:
-    factory = plugins.controller_factory(PluginConfig(kind), source=Path("s.yaml"))
+def controller(
+    kind: str, params: dict[str, Any] | None = None, *, allow_imports: bool = True
+) -> Any:
+    factory = plugins.controller_factory(
+        PluginConfig(kind), source=Path("s.yaml"), allow_imports=allow_imports
+    )
     ctx = ControllerContext(SPEC, LidarConfig(), 0.1, params or {}, np.random.default_rng(0))
     return factory(ctx)
 

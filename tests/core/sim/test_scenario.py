@@ -66,7 +66,7 @@ def test_full_circle_angles_do_not_repeat_the_first_beam() -> None:
 @pytest.mark.parametrize(
     "changes, words",
     [
-        ({"dt": 0}, ["dt", "> 0"]),
+        ({"dt": 0}, ["dt", ">= 0.0001"]),
         ({"dt": -0.1}, ["dt"]),
         ({"duration": -1}, ["duration"]),
         ({"lidar": {"max_range": -2}}, ["lidar.max_range"]),

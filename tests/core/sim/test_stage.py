@@ -166,7 +166,7 @@ def test_include_is_inlined(tmp_path: Path) -> None:
         ('model ( bitmap "b.pgm" size [1 1 1] )', "no position models"),
         (") junk", "without a matching"),
         ('interval_sim 0\nposition ( )\nmodel ( bitmap "b" size [1 1 1] )', "interval_sim"),
-        ('include "nope.inc"', "include 'nope.inc': file not found"),
+        ('include "nope.inc"', r"nope\.inc: included world file .* not found"),
     ],
 )
 def test_bad_worlds_are_named_errors(tmp_path: Path, text: str, message: str) -> None:
