@@ -65,6 +65,7 @@ def _loader() -> Any:
         first: [(tag, rx) for tag, rx in resolvers if tag != timestamp]
         for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
     }
+
     def construct_str(loader: Any, node: Any) -> Any:
         return str(loader.construct_scalar(node))
 

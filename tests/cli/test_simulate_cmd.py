@@ -80,7 +80,11 @@ def test_missing_map_and_missing_out(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) -> None:
+@pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_or_sigterm_on_the_command_leaves_a_valid_interrupted_run(
+    tmp_path: Path, signame: str
+) -> None:
+    """SIGTERM (what timeout and job schedulers send) stops the run like Ctrl-C."""
     import signal
     import subprocess
     import sys
@@ -108,7 +112,7 @@ def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) ->
         not log_file.exists() or log_file.read_bytes().count(b'"type":"tick"') < 20
     ):
         time.sleep(0.1)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(getattr(signal, signame))
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1 and "interrupted at t =" in err
     from collabslam.io import log
