@@ -87,7 +87,7 @@ def staged(target: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
     if target.is_dir():
         raise RenderError("is a folder; give a file name", path=target)
     if target.exists() and not overwrite:
-        raise OutputExistsError("exists (pass --overwrite to replace it)", path=target)
+        raise OutputExistsError("exists", path=target)  # the CLI adds the flag
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         folder = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))

@@ -76,6 +76,7 @@ def test_overwrite_is_checked_before_any_work(tmp_path: Path, log: Path) -> None
     runs.set_version(log, 2)  # a bad log too: the existing output is reported first
     result = runner.invoke(app, ["render", str(log), "-o", str(out)])
     one_error_line(result, "exists (pass --overwrite to replace it)")
+    assert result.stderr.count("--overwrite") == 1, result.stderr  # said once
     assert out.read_bytes() == b"keep me"
     runs.set_version(log, 1)
     ok = runner.invoke(app, ["render", str(log), "-o", str(out), "--overwrite", *SMALL])

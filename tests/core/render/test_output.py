@@ -32,7 +32,7 @@ def test_staged_renames_on_success_and_refuses_to_clobber(tmp_path: Path) -> Non
         assert tmp.name == "a.png" and tmp.parent.parent == target.parent
         tmp.write_bytes(b"one")
     assert target.read_bytes() == b"one" and leftovers(target.parent) == ["a.png"]
-    with pytest.raises(OutputExistsError, match="pass --overwrite"), output.staged(target):
+    with pytest.raises(OutputExistsError, match=r"a\.png: exists$"), output.staged(target):
         raise AssertionError("the body must not run")
     with output.staged(target, overwrite=True) as tmp:
         tmp.write_bytes(b"two")
