@@ -18,6 +18,7 @@ import numpy as np
 from collabslam.errors import MergeError
 from collabslam.geometry import Pose2D, compose
 from collabslam.grid import OccupancyGrid
+from collabslam.io.mapio import MAX_CELLS
 from collabslam.merge.types import C_FREE, C_OCC, C_UNKNOWN, F32, U8, FloatArray
 
 #: Unknown cells kept around a map's known area when it is cropped.
@@ -50,6 +51,11 @@ class Prepared:
     @property
     def shape(self) -> tuple[int, int]:
         return (int(self.cls.shape[0]), int(self.cls.shape[1]))
+
+
+#: Largest ratio between a map's cell size and the merge resolution (a coarser or finer map
+#: is resampled; beyond this the resampled image or the wall-dilation kernel is absurd).
+MAX_RESOLUTION_RATIO = 64.0
 
 
 def classes(grid: OccupancyGrid) -> U8:
@@ -132,6 +138,18 @@ def prepare(
         raise MergeError(f"{label}: the map has no occupied cells (walls) to align on")
     origin = compose(grid.origin, Pose2D(c0 * grid.resolution, r0 * grid.resolution, 0.0))
     scale = grid.resolution / res
+    if not 1.0 / MAX_RESOLUTION_RATIO <= scale <= MAX_RESOLUTION_RATIO:
+        raise MergeError(
+            f"{label}: its cells ({grid.resolution:g} m) would be resampled to {res:g} m, "
+            f"a factor of {max(scale, 1.0 / scale):.3g}; maps whose resolutions differ more "
+            f"than {MAX_RESOLUTION_RATIO:g}-fold are not merged"
+        )
+    cells = math.ceil(cls.shape[0] * scale) * math.ceil(cls.shape[1] * scale)
+    if cells > MAX_CELLS:
+        raise MergeError(
+            f"{label}: resampled to {res:g} m it would have {cells:.3g} cells; at most "
+            f"{MAX_CELLS:.3g} are supported"
+        )
     if abs(scale - 1.0) > 1e-9:
         cls = resample_classes(cls, scale)
     cls = np.ascontiguousarray(cls)

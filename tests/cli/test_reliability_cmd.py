@@ -413,3 +413,14 @@ def test_a_map_written_by_the_command_reads_back(tmp_path: Path) -> None:
     mapio.write(tmp_path / "o.yaml", grid)
     assert (mapio.read(tmp_path / "o.yaml").data == grid.data).all()
     assert files(tmp_path) == ["o.pgm", "o.yaml"]
+
+
+def test_merging_maps_of_wildly_different_resolutions_is_one_line(tmp_path: Path) -> None:
+    # both maps pass info's bounds; resampling one onto the other would need terabytes
+    image = OFFICE.resolve().with_suffix(".pgm")
+    for name, cell in (("fine", "0.0001"), ("coarse", "1000")):
+        (tmp_path / f"{name}.yaml").write_text(
+            f"image: {image}\nresolution: {cell}\norigin: [1.0e+8, -1.0e+8, 3.0]\n"
+        )
+    res = runner.invoke(app, ["merge", str(tmp_path / "fine.yaml"), str(tmp_path / "coarse.yaml")])
+    one_line_error(res, 1, "fine.yaml", "differ more than 64-fold")
