@@ -81,3 +81,23 @@ def test_slam_params_go_through_the_reader() -> None:
     for params, message in cases:
         with pytest.raises(ScenarioError, match=message):
             slam_config(params)
+
+
+def test_import_paths_need_the_opt_in_and_installed_plugins_do_not(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import importlib.metadata as md
+
+    from collabslam.errors import ImportNotAllowedError
+
+    with pytest.raises(ImportNotAllowedError, match=r"'os:system' is an import path"):
+        controller("os:system", allow_imports=False)
+    # an installed package's entry point runs without the opt-in, checked for the protocol
+    points = [
+        md.EntryPoint("mine", "collabslam.nav.wander:from_context", "collabslam.controllers"),
+        md.EntryPoint("broken", "builtins:repr", "collabslam.controllers"),
+    ]
+    monkeypatch.setattr(md, "entry_points", lambda group: [p for p in points if p.group == group])
+    assert isinstance(controller("mine", allow_imports=False), WanderController)
+    with pytest.raises(ScenarioError, match=r"'broken' made a str, which has no command"):
+        controller("broken", allow_imports=False)
