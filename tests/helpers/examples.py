@@ -109,7 +109,7 @@ def pattern(expected: list[str]) -> re.Pattern[str]:
         if stripped.startswith("(") and stripped.endswith(")") or stripped == "...":
             parts.append("\0")
             continue
-        parts.append(_REMARK.sub("", mask(line)))
+        parts.append(_REMARK.sub("", mask(line)).translate(_BOX))
     text = " ".join(" ".join(parts).split())
     regex = []
     for piece in re.split(r"(\.\.\.|\0)", text):
@@ -120,8 +120,9 @@ def pattern(expected: list[str]) -> re.Pattern[str]:
     return re.compile(r"\s?".join(regex) if regex else "", re.DOTALL)
 
 
-#: Box-drawing characters of rich's tables (the docs show tables without the boxes).
-_BOX = str.maketrans("", "", "┏┳┓┃┡╇┩│└┴┘━─┗┻┛┣╋┫┠┼┨╭╮╰╯")
+#: Box-drawing characters (U+2500..U+257F) of rich's tables: the docs show tables without
+#: the boxes.
+_BOX = {code: None for code in range(0x2500, 0x2580)}
 
 
 def normalise(output: str) -> str:
