@@ -1,4 +1,4 @@
-"""``collabslam slam``: build a map from a ROS 1 or ROS 2 bag with the per-robot SLAM."""
+"""``collabslam slam``: build a map from a ROS 1/2 bag or a CARMEN log with the per-robot SLAM."""
 
 from __future__ import annotations
 
@@ -9,79 +9,124 @@ import typer
 
 from collabslam.cli.options import JsonOpt, OverwriteOpt, QuietOpt, emit_json, fail, guarded
 
-BagArg = Annotated[Path, typer.Argument(help="ROS 1 .bag file or ROS 2 bag folder.")]
+SourceArg = Annotated[
+    Path, typer.Argument(help="ROS 1 .bag file, ROS 2 bag folder, or CARMEN log (.log/.clf[.gz]).")
+]
+
+
+def _drift(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    parts = text.split(",")
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise typer.BadParameter(f"expected 'a,b' (two numbers >= 0), got {text!r}") from None
+    if not (a >= 0 and b >= 0) or a == float("inf") or b == float("inf"):
+        raise typer.BadParameter(f"expected two finite numbers >= 0, got {text!r}")
+    return a, b
 
 
 @guarded
 def slam(
-    bag: BagArg,
+    source: SourceArg,
     out: Annotated[Path, typer.Option("--out", "-o", help="Map YAML to write.")],
     scan_topic: Annotated[
-        str | None, typer.Option(help="LaserScan topic (default: the only one).")
+        str | None,
+        typer.Option(help="LaserScan topic, or CARMEN laser message (default: the only one)."),
     ] = None,
-    odom_frame: Annotated[str, typer.Option(help="Odometry frame of /tf.")] = "odom",
-    base_frame: Annotated[str, typer.Option(help="Robot base frame of /tf.")] = "base_link",
+    odom_frame: Annotated[str, typer.Option(help="Odometry frame of /tf (bags).")] = "odom",
+    base_frame: Annotated[str, typer.Option(help="Robot base frame of /tf (bags).")] = "base_link",
     resolution: Annotated[float, typer.Option(min=0.005, help="Map cell size, metres.")] = 0.05,
     no_matching: Annotated[
         bool, typer.Option("--no-matching", help="Map at the odometry poses (no scan matching).")
     ] = False,
+    no_loop_closure: Annotated[
+        bool, typer.Option("--no-loop-closure", help="Scan matching without loop closure.")
+    ] = False,
+    max_range: Annotated[
+        float | None,
+        typer.Option(min=0.1, help="Usable range, metres: longer readings count as no return."),
+    ] = None,
     max_scans: Annotated[
         int | None, typer.Option(min=1, help="Use only the first N scans.")
     ] = None,
+    trajectory: Annotated[
+        Path | None,
+        typer.Option("--trajectory", help="Also write the SLAM trajectory (TUM, one line a scan)."),
+    ] = None,
+    odom_noise: Annotated[
+        str | None,
+        typer.Option(
+            "--odom-noise",
+            help="Add seeded odometry drift a,b (relative translation, rotation error).",
+        ),
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of --odom-noise.")] = 0,
     probabilities: Annotated[
         Path | None,
         typer.Option("--probabilities", help="Also write probabilities (scale-mode YAML + PNG)."),
     ] = None,
     deskew: Annotated[
-        bool, typer.Option("--deskew", help="Undo the motion during each sweep (time_increment).")
+        bool, typer.Option("--deskew", help="Undo the motion during each sweep (bags).")
     ] = False,
     overwrite: OverwriteOpt = False,
     as_json: JsonOpt = False,
     quiet: QuietOpt = False,
 ) -> None:
-    """Build a map_server map from a bag's laser scans and /tf odometry."""
-    import time
-
+    """Build a map_server map from a bag's or a CARMEN log's laser scans and odometry."""
+    import numpy as np
     from rich.progress import Progress
 
     from collabslam.cli.options import console
     from collabslam.io import mapio
-    from collabslam.io.bag import read_scans
-    from collabslam.slam.mapper import Slam, SlamConfig, write_probabilities
+    from collabslam.io.scans import read_scans, write_tum
+    from collabslam.slam.mapper import SlamConfig, write_probabilities
+    from collabslam.slam.offline import OdometryDrift, run_log
 
+    drift = _drift(odom_noise)
     outputs = [out, out.with_suffix(".pgm")]
     if probabilities is not None:
         outputs += [probabilities, probabilities.with_suffix(".png")]
     for path in outputs[::2]:
         if path.suffix.lower() not in (".yaml", ".yml"):
             fail(f"{path}: map output must end in .yaml or .yml")
+    if trajectory is not None:
+        outputs.append(trajectory)
     for path in outputs if not overwrite else []:
         if path.exists():
             fail(f"{path}: exists (pass --overwrite to replace it)")
     data = read_scans(
-        bag, scan_topic=scan_topic, odom_frame=odom_frame, base_frame=base_frame,
+        source, scan_topic=scan_topic, odom_frame=odom_frame, base_frame=base_frame,
         max_scans=max_scans, deskew=deskew,
     )  # fmt: skip
-    mapper = Slam(
-        SlamConfig(resolution=resolution, matching=not no_matching, laser_pose=data.laser_pose)
-    )
-    start = time.perf_counter()
+    config = SlamConfig(
+        resolution=resolution, matching=not no_matching,
+        loop_closure=not (no_matching or no_loop_closure),
+    )  # fmt: skip
     with Progress(console=console(stderr=True), disable=quiet, transient=True) as progress:
-        task = progress.add_task(f"slam {bag.name}", total=len(data.scans))
-        for scan in data.scans:
-            mapper.update(scan.odom, scan.ranges, scan.angles, max_range=data.range_max)
-            progress.advance(task)
-    elapsed = time.perf_counter() - start
-    grid = mapper.grid()
+        task = progress.add_task(f"slam {source.name}", total=len(data.scans))
+        run = run_log(
+            data, config, max_range=max_range,
+            drift=None if drift is None else OdometryDrift(*drift),
+            rng=np.random.default_rng(seed),
+            progress=lambda n: progress.update(task, completed=n),
+        )  # fmt: skip
+    grid = run.slam.grid()
     mapio.write(out, grid, overwrite=overwrite)
     if probabilities is not None:
-        write_probabilities(probabilities, mapper.probabilities(), overwrite=overwrite)
-    stats = mapper.stats
+        write_probabilities(probabilities, run.slam.probabilities(), overwrite=overwrite)
+    if trajectory is not None:
+        write_tum(trajectory, run.stamps, run.trajectory, overwrite=overwrite)
+    stats = run.slam.stats
     summary = {
-        "bag": str(bag), "map": str(out), "topic": data.topic, "scans": len(data.scans),
+        "source": str(source), "bag": str(source), "map": str(out), "topic": data.topic,
+        "scans": len(data.scans),
         "dropped_scans": data.dropped, "invalid_beams": data.invalid_beams,
         "duration_s": data.duration, "size_cells": [grid.width, grid.height],
-        "final_pose": mapper.pose.to_json(), "matching": stats.to_json(), "time_s": elapsed,
+        "max_range_m": run.max_range, "final_pose": run.slam.pose.to_json(),
+        "matching": stats.to_json(), "time_s": run.seconds,
+        "trajectory": None if trajectory is None else str(trajectory),
     }  # fmt: skip
     if as_json:
         emit_json(summary)
@@ -89,7 +134,8 @@ def slam(
         console(stderr=True).print(
             f"{out}: {grid.width} x {grid.height} cells at {resolution} m from {len(data.scans)} "
             f"scans on {data.topic} ({data.duration:.0f} s of data, {data.dropped} dropped); "
-            f"matched {stats.matched}, rejected {stats.rejected}; {elapsed:.1f} s"
+            f"matched {stats.matched}, rejected {stats.rejected}, loops closed "
+            f"{stats.loop_closures}; {run.seconds:.1f} s"
         )
 
 

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from collabslam.errors import BagError
 from collabslam.geometry import Pose2D, compose
+from collabslam.io.scans import ScanLog, TimedScan
 
 FloatArray = NDArray[np.float64]
 
@@ -40,41 +41,9 @@ TF_TOPICS = ("/tf", "/tf_static")
 _STAMP_TOLERANCE_S = 0.2
 
 
-@dataclass(frozen=True, slots=True)
-class BagScan:
-    """One scan with the odometry pose of the base at its stamp.
-
-    stamp : seconds (header stamp). odom : base pose in the odometry frame.
-    ranges : (B,) metres; NaN invalid, inf no return. angles : (B,) radians, laser frame.
-    """
-
-    stamp: float
-    odom: Pose2D
-    ranges: FloatArray
-    angles: FloatArray
-
-
-@dataclass(frozen=True, slots=True)
-class BagScans:
-    """Everything a SLAM run needs from a bag."""
-
-    path: Path
-    topic: str
-    laser_frame: str
-    #: Pose of the laser in the base frame.
-    laser_pose: Pose2D
-    #: The largest ``range_max`` of the scans, metres.
-    range_max: float
-    scans: tuple[BagScan, ...]
-    #: Scans dropped because no odometry covers their stamp.
-    dropped: int
-    #: Beams marked invalid (NaN) over all kept scans.
-    invalid_beams: int
-
-    @property
-    def duration(self) -> float:
-        """Seconds from the first to the last kept scan."""
-        return self.scans[-1].stamp - self.scans[0].stamp if self.scans else 0.0
+#: The records are the neutral ones of :mod:`collabslam.io.scans` (old names kept).
+BagScan = TimedScan
+BagScans = ScanLog
 
 
 def _frame(name: str) -> str:
@@ -154,7 +123,7 @@ def read_scans(
     base_frame: str = "base_link",
     max_scans: int | None = None,
     deskew: bool = False,
-) -> BagScans:
+) -> ScanLog:
     """Read a bag's laser scans with interpolated odometry.
 
     Parameters
@@ -227,7 +196,7 @@ def read_scans(
 
     table = np.array(sorted(odom))
     times = table[:, 0]
-    scans: list[BagScan] = []
+    scans: list[TimedScan] = []
     dropped = 0
     odometry = _Odometry(table[:, 0], table[:, 1], table[:, 2], np.unwrap(table[:, 3]))
     for first, increment, ranges, angles, _frame_id, _rmax in raw_scans:
@@ -244,7 +213,7 @@ def read_scans(
             beam_times = first + increment * np.arange(ranges.size, dtype=np.float64)
             ranges, angles = _deskew(ranges, angles, odometry.at(beam_times), pose, laser_pose)
         scans.append(
-            BagScan(stamp, Pose2D(float(pose[0, 0]), float(pose[0, 1]),
+            TimedScan(stamp, Pose2D(float(pose[0, 0]), float(pose[0, 1]),
                                   math.remainder(float(pose[0, 2]), 2 * math.pi)),
                     ranges, angles)
         )  # fmt: skip
@@ -254,7 +223,7 @@ def read_scans(
             f"({times[0]:.3f} .. {times[-1]:.3f} s)",
             path=bag,
         )
-    return BagScans(
+    return ScanLog(
         path=bag,
         topic=topic,
         laser_frame=laser_frame,

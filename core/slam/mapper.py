@@ -92,6 +92,57 @@ class SlamConfig:
     min_travel, min_turn : a scan is fused (matched and mapped) only once the predicted
         pose has moved this far or turned this much since the last fused scan; the others
         just dead-reckon on odometry (gmapping's linearUpdate / angularUpdate). 0 fuses all.
+    theta_reach : the rotation step is one cell of arc at ``min(longest beam, theta_reach)``
+        (long beams would otherwise ask for hundreds of angles; the polish refines further).
+
+    Degeneracy (Olson 2009's covariance of the response surface)
+    ---------------------------------------------------------------
+    response_temperature : the match covariance weights every pose of the search window by
+        ``exp((s - s_best) / T)`` (``s`` = mean table value), in units of the mean table
+        value; smaller is sharper.
+    degenerate_sigma_xy, degenerate_sigma_theta : a direction of the match (an eigenvector
+        of its x-y covariance, or the rotation) whose standard deviation exceeds this is
+        *degenerate* (a corridor along its axis, a round hall in rotation): the pose keeps
+        the odometry prediction's component along it and the edge carries no scan
+        information in it.
+    odom_sigma_xy : odometry's position standard deviation per square-root metre moved.
+    odom_sigma_theta : heading standard deviation per square-root radian turned.
+    odom_sigma_theta_per_m : heading standard deviation per square-root metre moved.
+    odom_sigma_floor_xy, odom_sigma_floor_theta : floors of those (a standing robot).
+
+    Pose graph and loop closure
+    ---------------------------
+    loop_closure : False keeps the pose graph without loop edges (never optimised).
+    loop_every : metres of travel between loop-closure searches.
+    loop_min_path : nodes at least this much path behind the current one are candidates.
+    loop_radius : candidates lie within this distance of the current pose estimate.
+    loop_min_nodes : fewer candidates than this: no search.
+    loop_chains : candidates are split into chains of consecutive nodes; this many chains,
+        oldest first, are tried (each against its own nodes' returns).
+    loop_search_xy, loop_search_xy_max, loop_drift_xy : the search window's half-width,
+        ``loop_search_xy + loop_drift_xy * (path since the last closure)``, capped (the
+        pose uncertainty grows with the path driven since the map was last pinned down).
+    loop_search_theta, loop_search_theta_max, loop_drift_theta : the same for rotation
+        (rad, rad / m).
+    loop_min_score : mean table value a loop match must reach (strong response).
+    loop_max_chi2 : consistency check: after optimising with the new edge, its chi^2 and
+        the rise of every other edge's chi^2 must stay below this (chi^2, 3 dof, 99.9 %).
+    loop_quiet_chi2 : a loop edge whose chi^2 at the current poses is below this agrees
+        with the estimate already: it is added without optimising.
+    loop_max_sigma_xy, loop_max_sigma_theta : a loop match must be this well constrained
+        in every direction (standard deviations of its response surface).
+    loop_coarse_factor : block size of the loop search's low-resolution table.
+    loop_max_points : scan points used by the loop search (evenly thinned).
+    loop_reach : only returns this close to the robot are used by the loop search (keeps
+        its table small with long-range sensors).
+    snap_chi2 : a front-end match this far (Mahalanobis, under the odometry covariance)
+        from the prediction snapped onto older map parts: it is tried as a loop closure
+        first (the sequential edge then carries the odometry only).
+    rebuild_shift, rebuild_now, rebuild_every : after an optimisation that moved a node
+        more than ``rebuild_shift`` cells (rotation counted at 5 m) the grid is stale: it
+        is rebuilt from the node poses at once if the current node moved more than
+        ``rebuild_now`` cells, else after ``rebuild_every`` metres of travel or at the
+        next :meth:`Slam.grid` / :meth:`Slam.probabilities` call, whichever is first.
     """
 
     resolution: float = 0.05
@@ -117,6 +168,39 @@ class SlamConfig:
     refine_levels: int = 4
     min_travel: float = 0.3
     min_turn: float = 0.15
+    theta_reach: float = 5.0
+    response_temperature: float = 0.02
+    degenerate_sigma_xy: float = 0.08
+    degenerate_sigma_theta: float = 0.05
+    odom_sigma_xy: float = 0.1
+    odom_sigma_theta: float = 0.1
+    odom_sigma_theta_per_m: float = 0.05
+    odom_sigma_floor_xy: float = 0.01
+    odom_sigma_floor_theta: float = 0.005
+    loop_closure: bool = True
+    loop_every: float = 2.0
+    loop_min_path: float = 10.0
+    loop_radius: float = 4.0
+    loop_min_nodes: int = 3
+    loop_chains: int = 2
+    loop_search_xy: float = 0.5
+    loop_search_xy_max: float = 2.0
+    loop_drift_xy: float = 0.02
+    loop_search_theta: float = 0.15
+    loop_search_theta_max: float = 0.4
+    loop_drift_theta: float = 0.002
+    loop_min_score: float = 0.5
+    loop_max_chi2: float = 16.3
+    loop_quiet_chi2: float = 3.0
+    loop_max_sigma_xy: float = 0.04
+    loop_max_sigma_theta: float = 0.02
+    loop_coarse_factor: int = 8
+    loop_max_points: int = 200
+    loop_reach: float = 15.0
+    snap_chi2: float = 25.0
+    rebuild_shift: float = 0.5
+    rebuild_now: float = 3.0
+    rebuild_every: float = 5.0
 
     def __post_init__(self) -> None:
         positive = {
@@ -143,8 +227,33 @@ class SlamConfig:
             math.isfinite(self.theta_step) and self.theta_step > 0
         ):
             raise ValueError(f"SlamConfig.theta_step must be positive, got {self.theta_step}")
-        if self.coarse_factor < 1:
-            raise ValueError(f"SlamConfig.coarse_factor must be >= 1, got {self.coarse_factor}")
+        if self.coarse_factor < 1 or self.loop_coarse_factor < 1:
+            raise ValueError("SlamConfig.coarse_factor and loop_coarse_factor must be >= 1")
+        more = {
+            "theta_reach": self.theta_reach,
+            "response_temperature": self.response_temperature,
+            "degenerate_sigma_xy": self.degenerate_sigma_xy,
+            "degenerate_sigma_theta": self.degenerate_sigma_theta,
+            "odom_sigma_floor_xy": self.odom_sigma_floor_xy,
+            "odom_sigma_floor_theta": self.odom_sigma_floor_theta,
+            "loop_every": self.loop_every,
+            "loop_chains": self.loop_chains,
+            "loop_radius": self.loop_radius,
+            "loop_search_xy": self.loop_search_xy,
+            "loop_search_theta": self.loop_search_theta,
+            "loop_max_chi2": self.loop_max_chi2,
+            "snap_chi2": self.snap_chi2,
+            "rebuild_every": self.rebuild_every,
+        }
+        for key, value in more.items():
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SlamConfig.{key} must be a positive number, got {value}")
+        if self.loop_search_xy_max < self.loop_search_xy:
+            raise ValueError("SlamConfig.loop_search_xy_max must be >= loop_search_xy")
+        if self.loop_search_theta_max < self.loop_search_theta:
+            raise ValueError("SlamConfig.loop_search_theta_max must be >= loop_search_theta")
+        if self.sigma_hit / self.resolution > 7.0:
+            raise ValueError("SlamConfig.sigma_hit must be at most 7 cells")
 
 
 @dataclass(frozen=True, slots=True)
@@ -205,6 +314,15 @@ class SlamStats:
     skipped: int
     coasted: int
     mean_score: float
+    #: Matches with a degenerate direction (kept the odometry along it).
+    degenerate: int = 0
+    #: Pose-graph nodes (fused scans).
+    nodes: int = 0
+    loop_attempts: int = 0
+    loop_closures: int = 0
+    loop_rejected: int = 0
+    #: Grid rebuilds from optimised poses.
+    rebuilds: int = 0
 
     def to_json(self) -> dict[str, float | int]:
         return {
@@ -214,6 +332,12 @@ class SlamStats:
             "skipped": self.skipped,
             "coasted": self.coasted,
             "mean_score": self.mean_score,
+            "degenerate": self.degenerate,
+            "nodes": self.nodes,
+            "loop_attempts": self.loop_attempts,
+            "loop_closures": self.loop_closures,
+            "loop_rejected": self.loop_rejected,
+            "rebuilds": self.rebuilds,
         }
 
 
@@ -238,6 +362,22 @@ def _integrate_kernel(
     is_hit: (B,) whether each end is a return. ``mark`` is all-zero scratch of log_odds'
     shape and is left all-zero. Cells outside the grid are skipped (the caller grows it).
     """
+    _integrate_cells(log_odds, mark, start_rc, end_rc, is_hit, l_free, l_occ, l_min, l_max)
+
+
+@numba.njit(cache=True, nogil=True)
+def _integrate_cells(
+    log_odds: Float32Grid,
+    mark: NDArray[np.uint8],
+    start_rc: FloatArray,
+    end_rc: FloatArray,
+    is_hit: NDArray[np.bool_],
+    l_free: float,
+    l_occ: float,
+    l_min: float,
+    l_max: float,
+) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:
+    """:func:`_integrate_kernel` that also returns the touched cells (rows, cols, count)."""
     h, w = log_odds.shape
     n = end_rc.shape[0]
     r0 = start_rc[0]
@@ -310,6 +450,177 @@ def _integrate_kernel(
         v = log_odds[r, c] + (l_occ if mark[r, c] == 2 else l_free)
         log_odds[r, c] = min(max(v, l_min), l_max)
         mark[r, c] = 0
+    return touched_r, touched_c, count
+
+
+@numba.njit(cache=True, nogil=True)
+def _integrate_many(
+    log_odds: Float32Grid,
+    mark: NDArray[np.uint8],
+    starts: FloatArray,
+    ends: FloatArray,
+    is_hit: NDArray[np.bool_],
+    bounds: NDArray[np.int64],
+    l_free: float,
+    l_occ: float,
+    l_min: float,
+    l_max: float,
+) -> None:
+    """Many scans in order: scan ``s`` has the sensor at ``starts[s]`` and the beam ends
+    ``ends[bounds[s]:bounds[s + 1]]`` (continuous row, col), as :func:`_integrate_kernel`."""
+    for scan in range(starts.shape[0]):
+        a = bounds[scan]
+        b = bounds[scan + 1]
+        _integrate_cells(
+            log_odds, mark, starts[scan], ends[a:b], is_hit[a:b], l_free, l_occ, l_min, l_max
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def _refresh_tables(
+    log_odds: Float32Grid,
+    occ: NDArray[np.uint8],
+    fine: Float32Grid,
+    coarse: Float32Grid,
+    touched_r: NDArray[np.int64],
+    touched_c: NDArray[np.int64],
+    count: int,
+    threshold: float,
+    off_r: NDArray[np.int64],
+    off_c: NDArray[np.int64],
+    off_w: NDArray[np.float32],
+    k: int,
+    dirty: NDArray[np.uint8],
+) -> None:
+    """Keep the global lookup tables equal to :func:`lookup_tables` of ``log_odds >
+    threshold`` after a scan changed the touched cells.
+
+    ``fine[c] = max over walls w within the offsets of off_w(w - c)`` and ``coarse[r, c] =
+    max(fine[r:r+k, c:c+k])``. A new wall only raises values around it (max in place); a
+    removed wall makes its neighbourhood recomputed from the walls left. ``dirty`` is
+    all-zero scratch of the grid's shape and is left all-zero.
+    """
+    h, w = fine.shape
+    n_off = off_r.shape[0]
+    n_removed = 0
+    for t in range(count):
+        r = touched_r[t]
+        c = touched_c[t]
+        if occ[r, c] == 1 and not log_odds[r, c] > threshold:
+            n_removed += 1
+    lost_r = np.empty(n_removed * n_off, np.int64)
+    lost_c = np.empty(n_removed * n_off, np.int64)
+    n_lost = 0
+    for t in range(count):
+        r = touched_r[t]
+        c = touched_c[t]
+        wall = 1 if log_odds[r, c] > threshold else 0
+        if wall == occ[r, c]:
+            continue
+        occ[r, c] = wall
+        for o in range(n_off):
+            rr = r + off_r[o]
+            cc = c + off_c[o]
+            if not (0 <= rr < h and 0 <= cc < w):
+                continue
+            if wall == 1:
+                v = off_w[o]
+                if v > fine[rr, cc]:
+                    fine[rr, cc] = v
+                    for a in range(k):
+                        for b in range(k):
+                            ra = rr - a
+                            cb = cc - b
+                            if ra >= 0 and cb >= 0 and coarse[ra, cb] < v:
+                                coarse[ra, cb] = v
+            elif fine[rr, cc] <= off_w[o] and dirty[rr, cc] == 0:
+                # only cells whose value may have come from this wall are recomputed
+                dirty[rr, cc] = 1
+                lost_r[n_lost] = rr
+                lost_c[n_lost] = cc
+                n_lost += 1
+    blocks_r = np.empty(n_lost * k * k, np.int64)
+    blocks_c = np.empty(n_lost * k * k, np.int64)
+    n_blocks = 0
+    for t in range(n_lost):
+        r = lost_r[t]
+        c = lost_c[t]
+        best = np.float32(0.0)
+        for o in range(n_off):
+            rr = r - off_r[o]
+            cc = c - off_c[o]
+            if 0 <= rr < h and 0 <= cc < w and occ[rr, cc] == 1 and off_w[o] > best:
+                best = off_w[o]
+        if best < fine[r, c]:
+            fine[r, c] = best
+            for a in range(k):
+                for b in range(k):
+                    ra = r - a
+                    cb = c - b
+                    if ra >= 0 and cb >= 0 and dirty[ra, cb] & 2 == 0:
+                        dirty[ra, cb] |= 2
+                        blocks_r[n_blocks] = ra
+                        blocks_c[n_blocks] = cb
+                        n_blocks += 1
+    for t in range(n_lost):
+        dirty[lost_r[t], lost_c[t]] &= 2
+    for t in range(n_blocks):
+        ra = blocks_r[t]
+        cb = blocks_c[t]
+        dirty[ra, cb] = 0
+        best = np.float32(0.0)
+        for i in range(ra, min(ra + k, h)):
+            for j in range(cb, min(cb + k, w)):
+                if fine[i, j] > best:
+                    best = fine[i, j]
+        coarse[ra, cb] = best
+
+
+@numba.njit(cache=True, nogil=True)
+def _response_kernel(
+    fine: Float32Grid,
+    points: FloatArray,
+    pose: FloatArray,
+    n_xy: int,
+    n_theta: int,
+    theta_step: float,
+) -> tuple[FloatArray, FloatArray]:
+    """The response surface around a match: mean table values (nearest cell) for whole-cell
+    shifts (i, l), |i|, |l| <= n_xy, at the match's rotation ((2 n_xy + 1)^2, indexed
+    [l + n_xy, i + n_xy]: row shift then column shift), and for rotations j theta_step,
+    |j| <= n_theta, at its position ((2 n_theta + 1,)). Units as :func:`_match_kernel`."""
+    h, w = fine.shape
+    n = points.shape[0]
+    side = 2 * n_xy + 1
+    xy = np.zeros((side, side))
+    ct = math.cos(pose[2])
+    st = math.sin(pose[2])
+    for p in range(n):
+        u = pose[0] + ct * points[p, 0] - st * points[p, 1]
+        v = pose[1] + st * points[p, 0] + ct * points[p, 1]
+        c0 = int(math.floor(u))
+        r0 = int(math.floor(v))
+        for l in range(-n_xy, n_xy + 1):  # noqa: E741
+            r = r0 + l
+            if not 0 <= r < h:
+                continue
+            for i in range(-n_xy, n_xy + 1):
+                c = c0 + i
+                if 0 <= c < w:
+                    xy[l + n_xy, i + n_xy] += fine[r, c]
+    rot = np.zeros(2 * n_theta + 1)
+    for j in range(-n_theta, n_theta + 1):
+        th = pose[2] + j * theta_step
+        ct = math.cos(th)
+        st = math.sin(th)
+        s = 0.0
+        for p in range(n):
+            c = int(math.floor(pose[0] + ct * points[p, 0] - st * points[p, 1]))
+            r = int(math.floor(pose[1] + st * points[p, 0] + ct * points[p, 1]))
+            if 0 <= r < h and 0 <= c < w:
+                s += fine[r, c]
+        rot[j + n_theta] = s
+    return xy / n, rot / n
 
 
 def _segment_cells_reference(start: FloatArray, end: FloatArray) -> set[tuple[int, int]]:
@@ -508,31 +819,156 @@ def _refine_kernel(
 
 @dataclass(frozen=True, slots=True)
 class _Match:
+    """A correlative match: pose, mean table value, and the (3, 3) covariance of its
+    response surface (x, y in metres of the map frame, theta)."""
+
     pose: Pose2D
     mean: float
+    covariance: FloatArray
+
+
+def response_covariance(
+    xy_scores: FloatArray,
+    theta_scores: FloatArray,
+    resolution: float,
+    theta_step: float,
+    temperature: float,
+) -> FloatArray:
+    """(3, 3) covariance of a match from its response surface (Olson 2009, section IV-B).
+
+    Every pose of the window gets the weight ``exp((s - s_best) / temperature)``; the
+    covariance is the weighted second moment about the weighted mean, for x-y over the
+    translation slice and for theta over the rotation profile, plus a floor of half a
+    cell (half a step) squared for the discretisation. A flat response along a corridor
+    gives a variance near that of a uniform window along it; a sharp peak gives the floor.
+
+    xy_scores : (2n+1, 2n+1) indexed [row shift, column shift]; theta_scores : (2m+1,).
+    """
+    n = (xy_scores.shape[0] - 1) // 2
+    m = (theta_scores.shape[0] - 1) // 2
+    wxy = np.exp((xy_scores - xy_scores.max()) / temperature)
+    dy, dx = np.mgrid[-n : n + 1, -n : n + 1].astype(np.float64) * resolution
+    total = wxy.sum()
+    mx, my = (wxy * dx).sum() / total, (wxy * dy).sum() / total
+    cxx = (wxy * (dx - mx) ** 2).sum() / total
+    cyy = (wxy * (dy - my) ** 2).sum() / total
+    cxy = (wxy * (dx - mx) * (dy - my)).sum() / total
+    wt = np.exp((theta_scores - theta_scores.max()) / temperature)
+    dt = np.arange(-m, m + 1, dtype=np.float64) * theta_step
+    mt = (wt * dt).sum() / wt.sum()
+    ctt = (wt * (dt - mt) ** 2).sum() / wt.sum()
+    floor_xy = (0.5 * resolution) ** 2
+    floor_t = (0.5 * theta_step) ** 2
+    return np.array(
+        [[cxx + floor_xy, cxy, 0.0], [cxy, cyy + floor_xy, 0.0], [0.0, 0.0, ctt + floor_t]]
+    )
+
+
+def split_information(
+    covariance: FloatArray, sigma_xy: float, sigma_theta: float
+) -> tuple[FloatArray, FloatArray, bool]:
+    """Information matrix of a match with its degenerate directions removed.
+
+    Returns (information (3, 3), degenerate directions (3, D) as unit column vectors in
+    (x, y, theta), whether any is degenerate). An x-y eigen-direction with standard
+    deviation above ``sigma_xy``, or the rotation above ``sigma_theta``, carries no
+    information (the rank drops to 2 in a straight corridor).
+    """
+    vals, vecs = np.linalg.eigh(covariance[:2, :2])
+    info = np.zeros((3, 3))
+    flat: list[FloatArray] = []
+    for val, vec in zip(vals, vecs.T, strict=True):
+        v3 = np.array([vec[0], vec[1], 0.0])
+        if math.sqrt(max(val, 0.0)) > sigma_xy:
+            flat.append(v3)
+        else:
+            info += np.outer(v3, v3) / val
+    if math.sqrt(covariance[2, 2]) > sigma_theta:
+        flat.append(np.array([0.0, 0.0, 1.0]))
+    else:
+        info[2, 2] = 1.0 / covariance[2, 2]
+    directions = np.array(flat).T.reshape(3, len(flat))
+    return info, directions, bool(flat)
+
+
+def _rotate_information(info: FloatArray, theta: float) -> FloatArray:
+    """Information of a map-frame error re-expressed in a frame rotated by ``theta``."""
+    c, s = math.cos(theta), math.sin(theta)
+    r = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(r.T @ info @ r, dtype=np.float64)
+
+
+@dataclass(slots=True)
+class _Node:
+    """One fused scan: beam ends in the base frame (float32), which of them are returns,
+    the odometry pose, and the path length driven up to it."""
+
+    ends: NDArray[np.float32]
+    hit: NDArray[np.bool_]
+    odom: Pose2D
+    path: float
+
+
+def _distance_table(resolution: float, sigma_hit: float) -> tuple[int, Float32Grid]:
+    """(R, table): the truncation radius in cells and ``exp(-d^2 / 2 sigma^2)`` for
+    distances ``d`` in 1/_LUT_STEPS cells (256 entries, 0 beyond R cells)."""
+    radius = min(int(math.ceil(4.0 * sigma_hit / resolution)), 255 // _LUT_STEPS - 1)
+    steps = np.arange(256, dtype=np.float64) / _LUT_STEPS * resolution
+    table = np.exp(-0.5 * (steps / sigma_hit) ** 2)
+    table[np.arange(256) > radius * _LUT_STEPS] = 0.0
+    return radius, table.astype(np.float32)
+
+
+def table_offsets(
+    resolution: float, sigma_hit: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float32]]:
+    """Cell offsets (dr, dc) within the table's radius and their table values, the stencil
+    of the incremental update (same rounding as :func:`lookup_tables`)."""
+    radius, table = _distance_table(resolution, sigma_hit)
+    dr, dc = np.mgrid[-radius : radius + 1, -radius : radius + 1]
+    index = np.rint(np.hypot(dr, dc).astype(np.float32) * _LUT_STEPS).astype(np.int64)
+    keep = index <= radius * _LUT_STEPS
+    return dr[keep].astype(np.int64), dc[keep].astype(np.int64), table[index[keep]]
 
 
 def lookup_tables(
-    occupied: NDArray[np.bool_], resolution: float, sigma_hit: float, coarse_factor: int
+    occupied: NDArray[np.bool_],
+    resolution: float,
+    sigma_hit: float,
+    coarse_factor: int,
+    *,
+    exact: bool = True,
 ) -> tuple[Float32Grid, Float32Grid]:
     """Olson's lookup table pair for a wall mask (nav layout).
 
     Returns (fine, coarse), each (H, W) float32: ``fine = exp(-d^2 / 2 sigma_hit^2)`` with
-    ``d`` the distance in metres to the nearest occupied cell, and
+    ``d`` the (exact Euclidean) distance to the nearest occupied cell, rounded to
+    1/_LUT_STEPS cell, and 0 beyond ``ceil(4 sigma_hit)`` (where it is below 3.4e-4);
     ``coarse[r, c] = max(fine[r:r+k, c:c+k])`` (k = ``coarse_factor``), an upper bound of
-    every fine value in the block that starts at (r, c).
+    every fine value in the block that starts at (r, c). Only the bounding box of the walls
+    (plus the radius) is computed. ``exact=False`` uses OpenCV's 5 x 5 chamfer distance
+    (faster; not equal to the incremental update's values).
     """
-    src = np.where(occupied, 0, 255).astype(np.uint8)
-    dist = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_5)
-    # exp() through a 256-entry table of distances in 1/_LUT_STEPS cells (saturating at
-    # 255 / _LUT_STEPS cells, where the Gaussian is below 1e-13 for any sigma_hit <= 4 cells).
-    index = cv2.convertScaleAbs(dist, alpha=_LUT_STEPS)
-    steps = np.arange(256, dtype=np.float64) / _LUT_STEPS * resolution
-    table = np.exp(-0.5 * (steps / sigma_hit) ** 2).astype(np.float32)
-    fine = np.asarray(cv2.LUT(index, table), dtype=np.float32)
-    k = int(coarse_factor)
+    radius, table = _distance_table(resolution, sigma_hit)
+    fine = np.zeros(occupied.shape, np.float32)
+    rows = np.flatnonzero(occupied.any(axis=1))
+    if rows.size:
+        cols = np.flatnonzero(occupied.any(axis=0))
+        h, w = occupied.shape
+        r0, r1 = max(rows[0] - radius, 0), min(rows[-1] + radius + 1, h)
+        c0, c1 = max(cols[0] - radius, 0), min(cols[-1] + radius + 1, w)
+        src = np.where(occupied[r0:r1, c0:c1], 0, 255).astype(np.uint8)
+        mask = cv2.DIST_MASK_PRECISE if exact else cv2.DIST_MASK_5
+        dist = cv2.distanceTransform(src, cv2.DIST_L2, mask)
+        index = cv2.convertScaleAbs(dist, alpha=_LUT_STEPS)
+        fine[r0:r1, c0:c1] = cv2.LUT(index, table).reshape(r1 - r0, c1 - c0)
+    return fine, coarse_table(fine, coarse_factor)
+
+
+def coarse_table(fine: Float32Grid, k: int) -> Float32Grid:
+    """``max(fine[r:r+k, c:c+k])`` for every cell (0 outside the grid)."""
     if k == 1:
-        return fine, fine
+        return fine.copy()
     coarse = cv2.dilate(
         fine,
         np.ones((k, k), np.uint8),
@@ -540,7 +976,7 @@ def lookup_tables(
         borderType=cv2.BORDER_CONSTANT,
         borderValue=0,
     )
-    return fine, np.asarray(coarse, dtype=np.float32)
+    return np.asarray(coarse, dtype=np.float32)
 
 
 # --------------------------------------------------------------------------------------
@@ -559,25 +995,44 @@ class Slam:
     """
 
     def __init__(self, config: SlamConfig | None = None) -> None:
+        from collabslam.slam.posegraph import PoseGraph
+
         self.config = config if config is not None else SlamConfig()
-        res = self.config.resolution
+        cfg = self.config
+        res = cfg.resolution
         side = int(math.ceil(2 * _GROW_MARGIN_M / res))
         self._log_odds: Float32Grid = np.zeros((side, side), np.float32)
         self._mark = np.zeros((side, side), np.uint8)
+        #: Global lookup tables of the walls (log odds > match_occupied_above), kept current.
+        self._occ = np.zeros((side, side), np.uint8)
+        self._fine: Float32Grid = np.zeros((side, side), np.float32)
+        self._coarse: Float32Grid = np.zeros((side, side), np.float32)
+        self._offsets = table_offsets(res, cfg.sigma_hit)
         #: Map-frame (x, y) of the lower-left corner of cell (0, 0); the grid never rotates.
         self._corner = np.array([-side * res / 2, -side * res / 2])
         self._pose: Pose2D | None = None
-        #: Pose of the last scan fused into the map (matching and mapping).
-        self._key: Pose2D | None = None
-        self._coasted = 0
         self._last_odom: Pose2D | None = None
         self._first_odom: Pose2D | None = None
-        self._poses: list[Pose2D] = []
+        self._graph = PoseGraph()
+        self._nodes: list[_Node] = []
+        #: Per update: (node index, pose relative to that node) -> trajectory after optimising.
+        self._records: list[tuple[int, Pose2D]] = []
         self._odom_poses: list[Pose2D] = []
+        self._path = 0.0
+        self._next_loop = cfg.loop_every
+        self._pinned_path = 0.0  # path length at the last accepted closure
+        self._coasted = 0
         self._matched = 0
         self._rejected = 0
         self._skipped = 0
+        self._degenerate = 0
         self._score_sum = 0.0
+        self._loop_attempts = 0
+        self._loop_closures = 0
+        self._loop_rejected = 0
+        self._rebuilds = 0
+        #: Path length at which a stale grid (poses moved by an optimisation) is redrawn.
+        self._stale_until: float | None = None
 
     # -- results ---------------------------------------------------------------------------
     @property
@@ -587,8 +1042,23 @@ class Slam:
 
     @property
     def trajectory(self) -> FloatArray:
-        """(N, 3) SLAM poses (x m, y m, theta rad) of every update, SLAM frame."""
-        return np.array([p.as_array() for p in self._poses]).reshape(-1, 3)
+        """(N, 3) SLAM poses (x m, y m, theta rad) of every update, SLAM frame: each is
+        its node's *current* (optimised) pose composed with the dead-reckoned offset."""
+        if not self._records:
+            return np.zeros((0, 3))
+        nodes = self._graph.poses
+        idx = np.array([i for i, _ in self._records])
+        off = np.array([p.as_array() for _, p in self._records])
+        base = nodes[idx]
+        c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
+        out = np.column_stack(
+            (
+                base[:, 0] + c * off[:, 0] - s * off[:, 1],
+                base[:, 1] + s * off[:, 0] + c * off[:, 1],
+                np.remainder(base[:, 2] + off[:, 2] + math.pi, 2 * math.pi) - math.pi,
+            )
+        )
+        return out
 
     @property
     def odometry_trajectory(self) -> FloatArray:
@@ -596,15 +1066,26 @@ class Slam:
         return np.array([p.as_array() for p in self._odom_poses]).reshape(-1, 3)
 
     @property
+    def node_poses(self) -> FloatArray:
+        """(K, 3) pose-graph node poses (one per fused scan), SLAM frame; a copy."""
+        return self._graph.poses.copy()
+
+    @property
     def stats(self) -> SlamStats:
         n = self._matched
         return SlamStats(
-            updates=len(self._poses),
+            updates=len(self._records),
             matched=n,
             rejected=self._rejected,
             skipped=self._skipped,
             coasted=self._coasted,
             mean_score=self._score_sum / n if n else 0.0,
+            degenerate=self._degenerate,
+            nodes=len(self._nodes),
+            loop_attempts=self._loop_attempts,
+            loop_closures=self._loop_closures,
+            loop_rejected=self._loop_rejected,
+            rebuilds=self._rebuilds,
         )
 
     @property
@@ -629,6 +1110,8 @@ class Slam:
 
     def grid(self) -> OccupancyGrid:
         """The map, thresholded (100 / 0 / -1), cropped to the observed cells, SLAM frame."""
+        if self._stale_until is not None:
+            self._rebuild()
         rows, cols, origin = self._known_window()
         lo = self._log_odds[rows, cols]
         data = np.full(lo.shape, UNKNOWN, np.int8)
@@ -638,6 +1121,8 @@ class Slam:
 
     def probabilities(self) -> ProbabilityGrid:
         """Occupancy probabilities ``1 - 1 / (1 + exp(l))``, same frame as :meth:`grid`."""
+        if self._stale_until is not None:
+            self._rebuild()
         rows, cols, origin = self._known_window()
         lo = self._log_odds[rows, cols].astype(np.float64)
         return ProbabilityGrid(1.0 - 1.0 / (1.0 + np.exp(lo)), self.config.resolution, origin)
@@ -655,11 +1140,13 @@ class Slam:
         ranges : (B,) metres along each beam from the laser. ``inf`` or ``> max_range``: no
             return (clears up to ``max_clear_range``); NaN or ``<= 0``: ignored.
         angles : (B,) radians of each beam in the laser frame (CCW, 0 = laser +x).
-        max_range : the sensor's range limit, metres.
+        max_range : the largest range used as a return, metres (the sensor's limit, or a
+            smaller usable range: longer readings count as no return).
 
         Returns
         -------
         Pose2D, the base pose in the SLAM frame (the first update returns the identity).
+        After a loop closure the returned pose is the optimised one.
         """
         cfg = self.config
         r = np.asarray(ranges, dtype=np.float64).ravel()
@@ -677,94 +1164,341 @@ class Slam:
         else:
             prior = compose(self._pose, relative(self._last_odom, odom))
         self._last_odom = odom
+        self._odom_poses.append(relative(self._first_odom, odom))
+
+        if self._nodes and (cfg.min_travel > 0 or cfg.min_turn > 0):
+            key = Pose2D(*self._graph.poses[-1])
+            moved = relative(key, prior)
+            if math.hypot(moved.x, moved.y) < cfg.min_travel and abs(moved.theta) < cfg.min_turn:
+                # Too little motion since the last fused scan: dead-reckon, keep the map.
+                self._coasted += 1
+                self._pose = prior
+                self._records.append((len(self._nodes) - 1, moved))
+                return prior
 
         with np.errstate(invalid="ignore"):
             hit = np.isfinite(r) & (r > 0) & (r <= max_range)
             miss = ~hit & ~np.isnan(r) & (r > max_range)
-        hit_pts = np.column_stack((r[hit] * np.cos(a[hit]), r[hit] * np.sin(a[hit])))
-        hit_base = apply(cfg.laser_pose, hit_pts)
+        use = hit | miss
+        dist = np.where(hit, r, cfg.max_clear_range)[use]
+        ang = a[use]
+        ends = apply(cfg.laser_pose, np.column_stack((dist * np.cos(ang), dist * np.sin(ang))))
+        is_hit = np.ascontiguousarray(hit[use])
+        hit_base = ends[is_hit]
 
         pose = prior
-        if self._key is not None and (cfg.min_travel > 0 or cfg.min_turn > 0):
-            moved = relative(self._key, prior)
-            if math.hypot(moved.x, moved.y) < cfg.min_travel and abs(moved.theta) < cfg.min_turn:
-                # Too little motion since the last fused scan: dead-reckon, keep the map.
-                self._coasted += 1
-                self._pose = pose
-                self._poses.append(pose)
-                self._odom_poses.append(relative(self._first_odom, odom))
-                return pose
-        if not cfg.matching or self._pose is None:
+        info: FloatArray | None = None
+        if not cfg.matching or not self._nodes:
             pass
         elif hit_base.shape[0] < cfg.min_match_points:
             self._skipped += 1
         else:
-            match = self._match(prior, hit_base, max_range)
+            match = self._match(prior, hit_base)
             if match is None:
                 self._skipped += 1
             elif match.mean < cfg.min_match_score:
                 self._rejected += 1
             else:
+                info, flat, degenerate = split_information(
+                    match.covariance, cfg.degenerate_sigma_xy, cfg.degenerate_sigma_theta
+                )
                 pose = match.pose
+                if degenerate:
+                    # Along a degenerate direction the scan says nothing: keep the prediction.
+                    self._degenerate += 1
+                    d = np.array([pose.x - prior.x, pose.y - prior.y,
+                                  wrap_angle(pose.theta - prior.theta)])  # fmt: skip
+                    d -= flat @ (flat.T @ d)
+                    pose = Pose2D(prior.x + d[0], prior.y + d[1], wrap_angle(prior.theta + d[2]))
                 self._matched += 1
                 self._score_sum += match.mean
 
-        self._integrate(pose, r, a, hit, miss)
-        self._key = pose
+        self._integrate(pose, ends, is_hit)
+        if self._nodes:
+            prev = self._nodes[-1]
+            step = relative(prev.odom, odom)
+            self._path += math.hypot(step.x, step.y)
+        node = _Node(ends.astype(np.float32), is_hit, odom, self._path)
+        self._nodes.append(node)
+        k = self._graph.add_node(pose.as_array())
         self._pose = pose
-        self._poses.append(pose)
-        self._odom_poses.append(relative(self._first_odom, odom))
-        return pose
+        if k > 0:
+            self._link(k, prior, pose, info)
+        if self._stale_until is not None and self._path >= self._stale_until:
+            self._rebuild()
+        self._records.append((len(self._nodes) - 1, Pose2D()))
+        return self.pose
+
+    # -- pose graph ------------------------------------------------------------------------
+    def _odometry_information(self, step: Pose2D) -> FloatArray:
+        cfg = self.config
+        d = math.hypot(step.x, step.y)
+        var_xy = cfg.odom_sigma_xy**2 * d + cfg.odom_sigma_floor_xy**2
+        var_t = (
+            cfg.odom_sigma_theta**2 * abs(step.theta)
+            + cfg.odom_sigma_theta_per_m**2 * d
+            + cfg.odom_sigma_floor_theta**2
+        )
+        return np.diag([1.0 / var_xy, 1.0 / var_xy, 1.0 / var_t])
+
+    def _link(self, k: int, prior: Pose2D, pose: Pose2D, info: FloatArray | None) -> None:
+        """Edges from node k-1 to node k; loop-closure searches when due."""
+        cfg = self.config
+        graph = self._graph
+        prev_pose = Pose2D(*graph.poses[k - 1])
+        step = relative(self._nodes[k - 1].odom, self._nodes[k].odom)
+        info_odom = self._odometry_information(step)
+        if info is None:
+            graph.add_edge(k - 1, k, step.as_array(), info_odom)
+        else:
+            z = relative(prev_pose, pose).as_array()
+            local = _rotate_information(info, prev_pose.theta) + info_odom
+            d = np.array([pose.x - prior.x, pose.y - prior.y, wrap_angle(pose.theta - prior.theta)])
+            world_odom = _rotate_information(info_odom, -prev_pose.theta)
+            snapped = float(d @ world_odom @ d) > cfg.snap_chi2
+            if snapped and cfg.loop_closure:
+                # The match jumped onto older map parts: try it as a loop closure, with the
+                # sequential edge carrying the odometry only.
+                graph.add_edge(k - 1, k, step.as_array(), info_odom)
+                if self._close_loop(k, snap=True):
+                    return
+                graph.remove_last_edge()
+            graph.add_edge(k - 1, k, z, local)
+        if cfg.loop_closure and cfg.matching and self._path >= self._next_loop:
+            self._next_loop = self._path + cfg.loop_every
+            self._close_loop(k, snap=False)
+
+    def _close_loop(self, k: int, *, snap: bool) -> bool:
+        """Search node k's scan against older nodes' returns near it; add the edge and
+        optimise if the match is strong, well constrained and consistent. True if kept."""
+        cfg = self.config
+        graph = self._graph
+        poses = graph.poses
+        here = poses[k]
+        path = np.array([n.path for n in self._nodes])
+        old = np.flatnonzero(path <= path[k] - cfg.loop_min_path)
+        if old.size:
+            near = np.hypot(poses[old, 0] - here[0], poses[old, 1] - here[1]) <= cfg.loop_radius
+            old = old[near]
+        if old.size < cfg.loop_min_nodes:
+            return False
+        self._loop_attempts += 1
+        since = path[k] - self._pinned_path
+        if snap:
+            win_xy, win_t = cfg.search_xy, cfg.search_theta
+        else:
+            win_xy = min(cfg.loop_search_xy + cfg.loop_drift_xy * since, cfg.loop_search_xy_max)
+            win_t = min(
+                cfg.loop_search_theta + cfg.loop_drift_theta * since, cfg.loop_search_theta_max
+            )
+        node = self._nodes[k]
+        pts = node.ends[node.hit].astype(np.float64)
+        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.loop_reach]
+        if pts.shape[0] < cfg.min_match_points:
+            return False
+        if pts.shape[0] > cfg.loop_max_points:
+            pts = pts[:: int(math.ceil(pts.shape[0] / cfg.loop_max_points))]
+        # Candidate chains (runs of consecutive old nodes), oldest first: a place seen
+        # early, before the drift the closure is to remove, anchors best.
+        splits = np.flatnonzero(np.diff(old) > 3) + 1
+        chains = [c for c in np.split(old, splits) if c.size >= cfg.loop_min_nodes]
+        for chain in chains[: cfg.loop_chains]:
+            found = self._match_chain(here, chain, pts, win_xy, win_t)
+            if found is not None and self._add_loop(k, chain, *found):
+                return True
+        self._loop_rejected += 1
+        return False
+
+    def _match_chain(
+        self, here: FloatArray, old: NDArray[np.int64], pts: FloatArray, win_xy: float,
+        win_t: float,
+    ) -> tuple[Pose2D, FloatArray] | None:  # fmt: skip
+        """Match base-frame points against the returns of nodes ``old`` around ``here``;
+        (map-frame pose, information) of a strong, well-constrained match, else None."""
+        cfg = self.config
+        res = cfg.resolution
+        poses = self._graph.poses
+        reach = float(np.max(np.hypot(pts[:, 0], pts[:, 1])))
+        kf = cfg.loop_coarse_factor
+        half = int(math.ceil((reach + win_xy) / res)) + kf + 2
+        size = 2 * half + 1
+        cx0, cy0 = here[0] - half * res, here[1] - half * res
+        walls = [apply(Pose2D(*poses[i]), self._nodes[i].ends[self._nodes[i].hit]) for i in old]
+        world = np.vstack(walls)
+        cols = np.floor((world[:, 0] - cx0) / res).astype(np.int64)
+        rows = np.floor((world[:, 1] - cy0) / res).astype(np.int64)
+        inside = (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
+        if np.count_nonzero(inside) < cfg.min_match_points:
+            return None
+        occupied = np.zeros((size, size), np.bool_)
+        occupied[rows[inside], cols[inside]] = True
+        fine, coarse = lookup_tables(occupied, res, cfg.sigma_hit, kf, exact=False)
+        prior_cells = np.array([(here[0] - cx0) / res, (here[1] - cy0) / res, here[2]])
+        pts_cells = np.ascontiguousarray(pts / res)
+        theta_step = res / min(max(reach, res), cfg.theta_reach)
+        n_theta = int(math.ceil(win_t / theta_step))
+        n_xy = int(math.ceil(win_xy / res))
+        j, i, dl, _score, _mean = _match_kernel(
+            fine, coarse, pts_cells, prior_cells, n_theta, theta_step, n_xy, kf, 0.0, 0.0
+        )
+        start = np.array([prior_cells[0] + i, prior_cells[1] + dl, here[2] + j * theta_step])
+        x, y, t, mean = _refine_kernel(
+            fine, pts_cells, start, prior_cells, 0.5, 0.5 * theta_step, cfg.refine_levels,
+            0.0, 0.0,
+        )  # fmt: skip
+        at_edge = abs(i) >= n_xy or abs(dl) >= n_xy or abs(j) >= n_theta
+        if mean < cfg.loop_min_score or at_edge:
+            return None
+        n_cov = max(int(math.ceil(cfg.search_xy / res)), 2)
+        xy_s, t_s = _response_kernel(
+            fine, pts_cells, np.array([x, y, t]), n_cov,
+            int(math.ceil(cfg.search_theta / theta_step)), theta_step,
+        )  # fmt: skip
+        cov = response_covariance(xy_s, t_s, res, theta_step, cfg.response_temperature)
+        info, _flat, degenerate = split_information(
+            cov, cfg.loop_max_sigma_xy, cfg.loop_max_sigma_theta
+        )
+        if degenerate:
+            return None
+        return Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), info
+
+    def _add_loop(self, k: int, old: NDArray[np.int64], matched: Pose2D, info: FloatArray) -> bool:
+        """Add the loop edge from the old node nearest to ``matched``; optimise; keep it if
+        the graph absorbs it consistently (see ``loop_max_chi2``)."""
+        cfg = self.config
+        res = cfg.resolution
+        graph = self._graph
+        poses = graph.poses
+        path_k = self._nodes[k].path
+        nearest = old[np.argmin(np.hypot(poses[old, 0] - matched.x, poses[old, 1] - matched.y))]
+        anchor = Pose2D(*poses[nearest])
+        z = relative(anchor, matched).as_array()
+        saved = poses.copy()
+        chi_before = graph.edge_chi2()
+        graph.add_edge(int(nearest), k, z, _rotate_information(info, anchor.theta))
+        if float(graph.edge_chi2()[-1]) <= cfg.loop_quiet_chi2:
+            self._loop_closures += 1  # agrees with the estimate: nothing to optimise
+            self._pinned_path = path_k
+            return True
+        graph.optimise(iterations=10, tolerance=1e-4)
+        chi_after = graph.edge_chi2()
+        rise = chi_after[:-1] - chi_before
+        if chi_after[-1] > cfg.loop_max_chi2 or (rise.size and rise.max() > cfg.loop_max_chi2):
+            graph.set_poses(saved)
+            graph.remove_last_edge()
+            return False
+        self._loop_closures += 1
+        self._pinned_path = path_k
+        moved = graph.poses
+        shift = np.hypot(moved[:, 0] - saved[:, 0], moved[:, 1] - saved[:, 1])
+        turn = np.abs(np.remainder(moved[:, 2] - saved[:, 2] + math.pi, 2 * math.pi) - math.pi)
+        self._pose = Pose2D(*moved[k])
+        moved_cells = (shift + 5.0 * turn) / res
+        if moved_cells[k] > cfg.rebuild_now:
+            self._rebuild()
+        elif float(moved_cells.max()) > cfg.rebuild_shift and self._stale_until is None:
+            self._stale_until = self._path + cfg.rebuild_every
+        return True
+
+    def _rebuild(self) -> None:
+        """Re-draw the grid from every node's scan at its optimised pose."""
+        cfg = self.config
+        self._rebuilds += 1
+        self._stale_until = None
+        poses = self._graph.poses
+        counts = np.array([n.ends.shape[0] for n in self._nodes], dtype=np.int64)
+        bounds = np.concatenate(([0], np.cumsum(counts)))
+        ends = np.vstack([n.ends for n in self._nodes]).astype(np.float64)
+        is_hit = np.concatenate([n.hit for n in self._nodes])
+        each = np.repeat(poses, counts, axis=0)
+        c, s = np.cos(each[:, 2]), np.sin(each[:, 2])
+        world = np.column_stack(
+            (
+                each[:, 0] + c * ends[:, 0] - s * ends[:, 1],
+                each[:, 1] + s * ends[:, 0] + c * ends[:, 1],
+            )
+        )
+        lp = cfg.laser_pose
+        cp, sp = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        sensors = np.column_stack(
+            (poses[:, 0] + cp * lp.x - sp * lp.y, poses[:, 1] + sp * lp.x + cp * lp.y)
+        )
+        self._grow(np.vstack((world, sensors)))
+        self._log_odds[:] = 0.0
+        res = cfg.resolution
+        corner = self._corner
+        _integrate_many(
+            self._log_odds, self._mark,
+            np.ascontiguousarray((sensors[:, ::-1] - corner[::-1]) / res),
+            np.ascontiguousarray((world[:, ::-1] - corner[::-1]) / res),
+            np.ascontiguousarray(is_hit), bounds, cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
+        )  # fmt: skip
+        occupied = self._log_odds > self.config.match_occupied_above
+        self._occ = occupied.astype(np.uint8)
+        self._fine, self._coarse = lookup_tables(
+            occupied, self.config.resolution, self.config.sigma_hit, self.config.coarse_factor
+        )
 
     # -- internals -------------------------------------------------------------------------
-    def _match(self, prior: Pose2D, points: FloatArray, max_range: float) -> _Match | None:
+    def _match(self, prior: Pose2D, points: FloatArray) -> _Match | None:
         cfg = self.config
         res = cfg.resolution
         k = cfg.coarse_factor
         reach = float(np.max(np.hypot(points[:, 0], points[:, 1])))
-        half = int(math.ceil((reach + cfg.search_xy) / res)) + k + 2
-        pr, pc = self._cell_of(prior.x, prior.y)
-        r0, c0 = pr - half, pc - half
-        size = 2 * half + 1
-        occupied = np.zeros((size, size), np.bool_)
-        h, w = self._log_odds.shape
-        sr0, sr1 = max(r0, 0), min(r0 + size, h)
-        sc0, sc1 = max(c0, 0), min(c0 + size, w)
-        if sr0 >= sr1 or sc0 >= sc1:
-            return None
-        occupied[sr0 - r0 : sr1 - r0, sc0 - c0 : sc1 - c0] = (
-            self._log_odds[sr0:sr1, sc0:sc1] > cfg.match_occupied_above
-        )
-        if not occupied.any():
-            return None
-        fine, coarse = lookup_tables(occupied, res, cfg.sigma_hit, k)
-        # Table-cell frame: col, row of the crop; points in cells.
-        cx0 = self._corner[0] + c0 * res
-        cy0 = self._corner[1] + r0 * res
+        cx0, cy0 = float(self._corner[0]), float(self._corner[1])
         prior_cells = np.array([(prior.x - cx0) / res, (prior.y - cy0) / res, prior.theta])
         pts_cells = np.ascontiguousarray(points / res)
-        theta_step = cfg.theta_step if cfg.theta_step is not None else res / max(reach, res)
+        theta_step = (
+            cfg.theta_step
+            if cfg.theta_step is not None
+            else res / min(max(reach, res), cfg.theta_reach)
+        )
         n_theta = int(math.ceil(cfg.search_theta / theta_step))
         n_xy = int(math.ceil(cfg.search_xy / res))
         inv_2sxy2 = 0.5 * (res / cfg.prior_sigma_xy) ** 2
         inv_2st2 = 0.5 / cfg.prior_sigma_theta**2
-        j, i, dl, _score, _mean = _match_kernel(
-            fine, coarse, pts_cells, prior_cells, n_theta, theta_step, n_xy, k,
+        j, i, dl, _score, best_mean = _match_kernel(
+            self._fine, self._coarse, pts_cells, prior_cells, n_theta, theta_step, n_xy, k,
             inv_2sxy2, inv_2st2,
         )  # fmt: skip
+        if best_mean <= 0.0:
+            return None  # no wall near the scan
         start = np.array([prior_cells[0] + i, prior_cells[1] + dl, prior.theta + j * theta_step])
         x, y, t, mean = _refine_kernel(
-            fine,
-            pts_cells,
-            start,
-            prior_cells,
-            0.5,
-            0.5 * theta_step,
-            cfg.refine_levels,
-            inv_2sxy2,
-            inv_2st2,
+            self._fine, pts_cells, start, prior_cells, 0.5, 0.5 * theta_step, cfg.refine_levels,
+            inv_2sxy2, inv_2st2,
+        )  # fmt: skip
+        xy_s, t_s = _response_kernel(
+            self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
         )
-        return _Match(Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), mean)
+        cov = response_covariance(xy_s, t_s, res, theta_step, cfg.response_temperature)
+        return _Match(Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), mean, cov)
+
+    def _integrate(
+        self, pose: Pose2D, ends: FloatArray, is_hit: NDArray[np.bool_], *, tables: bool = True
+    ) -> None:
+        """Trace base-frame beam ends from the laser at ``pose``; keep the tables current."""
+        cfg = self.config
+        sensor = compose(pose, cfg.laser_pose)
+        world = apply(pose, ends)
+        self._grow(np.vstack((world, [[sensor.x, sensor.y]])))
+        res = cfg.resolution
+        start_rc = np.array(
+            [(sensor.y - self._corner[1]) / res, (sensor.x - self._corner[0]) / res]
+        )
+        end_rc = np.column_stack(
+            ((world[:, 1] - self._corner[1]) / res, (world[:, 0] - self._corner[0]) / res)
+        )
+        tr, tc, count = _integrate_cells(
+            self._log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
+            cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
+        )  # fmt: skip
+        if tables:
+            off_r, off_c, off_w = self._offsets
+            _refresh_tables(
+                self._log_odds, self._occ, self._fine, self._coarse, tr, tc, count,
+                cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
+            )  # fmt: skip
 
     def _cell_of(self, x: float, y: float) -> tuple[int, int]:
         res = self.config.resolution
@@ -773,40 +1507,15 @@ class Slam:
             int(math.floor((x - self._corner[0]) / res)),
         )
 
-    def _integrate(
-        self,
-        pose: Pose2D,
-        r: FloatArray,
-        a: FloatArray,
-        hit: NDArray[np.bool_],
-        miss: NDArray[np.bool_],
-    ) -> None:
-        cfg = self.config
-        use = hit | miss
-        dist = np.where(hit, r, cfg.max_clear_range)[use]
-        ang = a[use]
-        sensor = compose(pose, cfg.laser_pose)
-        ends = apply(sensor, np.column_stack((dist * np.cos(ang), dist * np.sin(ang))))
-        self._grow(np.vstack((ends, [[sensor.x, sensor.y]])))
-        res = cfg.resolution
-        start_rc = np.array(
-            [(sensor.y - self._corner[1]) / res, (sensor.x - self._corner[0]) / res]
-        )
-        end_rc = np.column_stack(
-            ((ends[:, 1] - self._corner[1]) / res, (ends[:, 0] - self._corner[0]) / res)
-        )
-        _integrate_kernel(
-            self._log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(hit[use]),
-            cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
-        )  # fmt: skip
-
     def _grow(self, points: FloatArray) -> None:
         """Enlarge the grid (by at least ``_GROW_MARGIN_M`` a side) to contain ``points``."""
         res = self.config.resolution
         h, w = self._log_odds.shape
         cols = np.floor((points[:, 0] - self._corner[0]) / res)
         rows = np.floor((points[:, 1] - self._corner[1]) / res)
-        margin = int(math.ceil(_GROW_MARGIN_M / res))
+        # long-range sensors grow the grid by a quarter of the scan's extent (fewer copies)
+        extent = float(max(np.ptp(points[:, 0]), np.ptp(points[:, 1])))
+        margin = int(math.ceil(max(_GROW_MARGIN_M, 0.25 * extent) / res))
         lo_r, hi_r = int(rows.min()), int(rows.max())
         lo_c, hi_c = int(cols.min()), int(cols.max())
         add_bottom = margin - lo_r if lo_r < 1 else 0
@@ -815,8 +1524,18 @@ class Slam:
         add_right = hi_c - w + 1 + margin if hi_c > w - 2 else 0
         if not (add_bottom or add_top or add_left or add_right):
             return
-        grown = np.zeros((h + add_bottom + add_top, w + add_left + add_right), np.float32)
-        grown[add_bottom : add_bottom + h, add_left : add_left + w] = self._log_odds
-        self._log_odds = grown
-        self._mark = np.zeros_like(grown, dtype=np.uint8)
+        shape = (h + add_bottom + add_top, w + add_left + add_right)
+        window = (slice(add_bottom, add_bottom + h), slice(add_left, add_left + w))
+
+        def pad(old: NDArray[np.generic]) -> NDArray[np.generic]:
+            grown = np.zeros(shape, old.dtype)
+            grown[window] = old
+            return grown
+
+        self._log_odds = pad(self._log_odds)  # type: ignore[assignment]
+        self._occ = pad(self._occ)  # type: ignore[assignment]
+        self._fine = pad(self._fine)  # type: ignore[assignment]
+        # a block reaching over the old low edges now covers real cells: recompute
+        self._coarse = coarse_table(self._fine, self.config.coarse_factor)
+        self._mark = np.zeros(shape, np.uint8)
         self._corner = self._corner - np.array([add_left * res, add_bottom * res])

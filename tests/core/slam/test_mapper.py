@@ -18,8 +18,12 @@ from collabslam.slam.mapper import (
     SlamConfig,
     _integrate_kernel,
     _match_kernel,
+    _response_kernel,
+    coarse_table,
     integrate_scan_reference,
     lookup_tables,
+    response_covariance,
+    split_information,
     write_probabilities,
 )
 
@@ -244,3 +248,97 @@ def test_all_invalid_scan_keeps_the_odometry_and_does_not_crash() -> None:
     p = slam.update(Pose2D(0.3, 0.0, 0.1), np.full(50, np.nan), angles, max_range=5.0)
     assert p.as_array() == pytest.approx([0.3, 0.0, 0.1])
     assert slam.stats.skipped == 1
+
+
+# -- incremental lookup tables, degeneracy, pose graph ---------------------------------------
+def test_incremental_tables_equal_the_tables_of_the_final_map() -> None:
+    slam, _ = drive_in_room(matching=True, steps=40)
+    walls = slam._log_odds > slam.config.match_occupied_above
+    fine, coarse = lookup_tables(walls, RES, slam.config.sigma_hit, slam.config.coarse_factor)
+    assert (slam._occ == walls).all()
+    # equal but at the truncation radius (distance 4 cells, value 3.4e-4), where OpenCV's
+    # transform on the walls' bounding box may round a boundary cell the other way
+    np.testing.assert_allclose(slam._fine, fine, atol=4e-4)
+    np.testing.assert_allclose(slam._coarse, coarse_table(slam._fine, 4), atol=0)
+    assert not slam._mark.any()
+
+
+def corridor(length_m: float = 12.0, width_m: float = 2.0) -> np.ndarray:
+    """(H, W) blocked cells: two long parallel walls and nothing else (closed far away)."""
+    h, w = int(round((width_m + 0.4) / RES)), int(round(length_m / RES))
+    blocked = np.zeros((h, w), bool)
+    blocked[:4, :] = blocked[-4:, :] = True
+    return blocked
+
+
+def _covariance_at(occ: np.ndarray, pose: Pose2D) -> np.ndarray:
+    fine, _ = lookup_tables(occ, RES, 0.05, 4)
+    r = cast_rays(occ, RES, Pose2D(), pose, ANGLES, MAX_RANGE, outside_blocked=False)
+    hit = np.isfinite(r)
+    pts = np.column_stack((r[hit] * np.cos(ANGLES[hit]), r[hit] * np.sin(ANGLES[hit]))) / RES
+    at = np.array([pose.x / RES, pose.y / RES, pose.theta])
+    step = RES / MAX_RANGE
+    xy, th = _response_kernel(fine, np.ascontiguousarray(pts), at, 5, 16, step)
+    return response_covariance(xy, th, RES, step, SlamConfig().response_temperature)
+
+
+def test_a_corridor_match_constrains_across_but_not_along_the_corridor() -> None:
+    cfg = SlamConfig()
+    cov = _covariance_at(corridor(), Pose2D(6.0, 1.2, 0.1))
+    info, flat, degenerate = split_information(
+        cov, cfg.degenerate_sigma_xy, cfg.degenerate_sigma_theta
+    )
+    assert degenerate and flat.shape == (3, 1)
+    assert abs(flat[0, 0]) > 0.99  # the free direction is the corridor's axis (x)
+    assert np.linalg.matrix_rank(info, tol=1e-6) == 2  # across and rotation only
+    assert math.sqrt(cov[1, 1]) < 0.04 < 0.08 < math.sqrt(cov[0, 0])
+    # the same scan in a room with features is constrained in every direction
+    room_cov = _covariance_at(room(), Pose2D(2.0, 2.5, 0.3))
+    room_info, _, room_flat = split_information(
+        room_cov, cfg.degenerate_sigma_xy, cfg.degenerate_sigma_theta
+    )
+    assert not room_flat and np.linalg.matrix_rank(room_info) == 3
+
+
+def test_in_a_featureless_corridor_slam_keeps_odometry_along_it_instead_of_sliding() -> None:
+    occ = corridor(length_m=30.0)
+    slam = Slam(SlamConfig(loop_closure=False))
+    true, odom = Pose2D(2.0, 1.2, 0.0), Pose2D()
+    for k in range(120):
+        if k:
+            true = compose(true, Pose2D(0.1, 0.0, 0.0))
+            # odometry over-reads by 3 % and drifts sideways 1 cm per step
+            odom = compose(odom, Pose2D(0.103, 0.01, 0.0))
+        r = cast_rays(occ, RES, Pose2D(), true, ANGLES, MAX_RANGE, outside_blocked=False)
+        slam.update(odom, r, ANGLES, max_range=MAX_RANGE)
+    moved = slam.pose
+    assert slam.stats.degenerate > 10
+    # along: odometry's 11.9 * 1.03 m (a matcher sliding would stay near the start)
+    assert moved.x == pytest.approx(11.9 * 1.03, abs=0.15)
+    assert abs(moved.y) < 0.05  # across: the walls hold it (odometry alone: 1.19 m)
+
+
+def test_loop_closure_pulls_a_drifted_return_back_onto_the_start() -> None:
+    """A robot drives out along a corridor of a room with features and comes back; the
+    turn-around has a heading error the matcher cannot see at once. With loop closure the
+    graph must end closer to the truth than without."""
+    occ = room(8.0)
+    ends = {}
+    for closure in (True, False):
+        cfg = SlamConfig(loop_closure=closure, loop_min_path=3.0, loop_every=0.5,
+                         search_theta=0.05)  # fmt: skip
+        slam = Slam(cfg)
+        true, odom = Pose2D(1.5, 2.0, 0.0), Pose2D()
+        steps = [Pose2D(0.1, 0.0, 0.0)] * 45 + [Pose2D(0.0, 0.0, math.pi / 20)] * 20
+        steps += [Pose2D(0.1, 0.0, 0.0)] * 45
+        for k, step in enumerate([Pose2D()] + steps):
+            if k:
+                true = compose(true, step)
+                odom = compose(odom, Pose2D(step.x, step.y, step.theta * 1.04))
+            slam.update(odom, scan(occ, true), ANGLES, max_range=MAX_RANGE)
+        truth = relative(Pose2D(1.5, 2.0, 0.0), true)
+        ends[closure] = math.hypot(slam.pose.x - truth.x, slam.pose.y - truth.y)
+        if closure:
+            assert slam.stats.loop_attempts > 0
+    assert ends[True] <= ends[False] + 1e-9
+    assert ends[True] < 0.1
