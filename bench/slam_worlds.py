@@ -26,21 +26,50 @@ import json
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
+from collabslam.geometry import Pose2D
+from collabslam.grid import OccupancyGrid
 from collabslam.io import mapio
+from collabslam.robot import SlamContext, SlamLike
 from collabslam.sim import loop as sim
 from collabslam.sim import scenario as scn
+from collabslam.sim.plugins import default_slam
 from collabslam.sim.worldgen import WorldKind, generate
+from collabslam.slam.mapper import Slam, SlamStats
 
 SHARED_MAPS = Path("../shared/maps")
 DEFAULT_SCENARIO = Path("scenarios/office_2robots.yaml")
 HELD_OUT_FROM = 100
 SIZE_M = {WorldKind.CAMPUS: 40.0}
+
+
+class TimedSlam:
+    """The default SLAM with the CPU time of its updates counted (loop closure included)."""
+
+    def __init__(self, inner: Slam) -> None:
+        self.inner = inner
+        self.cpu = 0.0
+        self.updates = 0
+
+    def update(
+        self, odom: Pose2D, ranges: np.ndarray, angles: np.ndarray, *, max_range: float
+    ) -> Pose2D:
+        t0 = time.process_time()
+        out = self.inner.update(odom, ranges, angles, max_range=max_range)
+        self.cpu += time.process_time() - t0
+        self.updates += 1
+        return out
+
+    def grid(self) -> OccupancyGrid:
+        return self.inner.grid()
+
+    @property
+    def stats(self) -> SlamStats:
+        return self.inner.stats
 
 
 def run_world(
@@ -77,41 +106,12 @@ def run_world(
         "scans_every": 100000,
     }
     scenario = scn.parse(data, base=Path("."))
-    slam_cpu = [0.0]
-    updates = [0]
+    slams: list[TimedSlam] = []
 
-    def make_slam(ctx: sim.SlamContext) -> sim.SlamLike:
-        inner = sim.SLAM_BACKENDS["default"]
-        assert callable(inner)
-        real = inner(ctx)
-
-        class Timed:
-            def update(self, odom, ranges, angles, *, max_range):  # type: ignore[no-untyped-def]
-                t0 = time.process_time()
-                out = real.update(odom, ranges, angles, max_range=max_range)
-                slam_cpu[0] += time.process_time() - t0
-                updates[0] += 1
-                return out
-
-            def grid(self):  # type: ignore[no-untyped-def]
-                return real.grid()
-
-            @property
-            def stats(self):  # type: ignore[no-untyped-def]
-                return real.stats
-
-            @property
-            def inner(self):  # type: ignore[no-untyped-def]
-                return real
-
-        return Timed()  # type: ignore[return-value]
-
-    slams: list[Any] = []
-
-    def factory(ctx: sim.SlamContext) -> sim.SlamLike:
-        s = make_slam(ctx)
-        slams.append(s)
-        return s
+    def factory(ctx: SlamContext) -> SlamLike:
+        timed = TimedSlam(cast(Slam, default_slam(ctx)))
+        slams.append(timed)
+        return timed
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -132,7 +132,9 @@ def run_world(
     return {
         "robots": robots,
         "wall_s": wall,
-        "slam_ms_per_update": 1e3 * slam_cpu[0] / max(updates[0], 1),
+        "slam_ms_per_update": 1e3
+        * sum(t.cpu for t in slams)
+        / max(sum(t.updates for t in slams), 1),
     }
 
 
@@ -213,7 +215,6 @@ def main() -> int:
           f"worse than odometry in {worse}")  # fmt: skip
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
-    _ = replace
     return 0
 
 
