@@ -137,7 +137,7 @@ def write_tum(
 
     target = Path(path)
     if not overwrite and target.exists():
-        raise OutputExistsError("exists (pass --overwrite to replace it)", path=target)
+        raise OutputExistsError("exists", path=target)
     t = np.asarray(stamps, dtype=np.float64).ravel()
     p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     if t.shape[0] != p.shape[0]:

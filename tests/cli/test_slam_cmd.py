@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
+from typing import Any, cast
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from collabslam.cli.app import app
 from collabslam.io import mapio
+from collabslam.io.scans import read_tum
 from tests.conftest import SHARED_BAGS
 from tests.helpers.bags import BagSpec, write_bag
 
@@ -113,3 +117,80 @@ def test_output_must_be_yaml(tmp_path: Path) -> None:
     bag = write_bag(tmp_path, BagSpec(), ros1=True)
     res = runner.invoke(app, ["slam", str(bag), "-o", str(tmp_path / "m.pgm")])
     assert res.exit_code == 1 and ".yaml" in res.stderr
+
+
+def room_log(path: Path, n: int = 40) -> Path:
+    """A CARMEN FLASER log: a robot driving 0.1 m a scan down an 8 m x 4 m room."""
+    angles = -math.pi / 2 + math.pi / 180 * np.arange(180)
+    lines = ["PARAM robot_frontlaser_offset 0.0 host 0\n"]
+    for i in range(n):
+        x = 1.0 + 0.1 * i
+        c, s = np.cos(angles), np.sin(angles)
+        with np.errstate(divide="ignore"):
+            tx = np.where(c > 0, (8.0 - x) / c, np.where(c < 0, -x / c, np.inf))
+            ty = np.where(s > 0, 2.0 / s, np.where(s < 0, -2.0 / s, np.inf))
+        r = " ".join(f"{v:.3f}" for v in np.minimum(tx, ty))
+        lines.append(f"FLASER 180 {r} {x} 0 0 {x} 0 0 {i * 0.5} host {i * 0.5}\n")
+    path.write_text("".join(lines))
+    return path
+
+
+def test_a_carmen_log_gives_a_map_and_a_tum_trajectory(tmp_path: Path) -> None:
+    log = room_log(tmp_path / "room.log")
+    out, traj = tmp_path / "m.yaml", tmp_path / "t.tum"
+    args = ["slam", str(log), "-o", str(out), "--trajectory", str(traj), "--json", "-q"]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["topic"] == "FLASER" and summary["scans"] == 40
+    assert summary["trajectory"] == str(traj)
+    stamps, poses = read_tum(traj)
+    assert stamps == pytest.approx(0.5 * np.arange(40))
+    assert poses[-1] == pytest.approx([3.9, 0.0, 0.0], abs=0.05)
+    assert mapio.read(out).occupied.sum() > 100
+    # --trajectory to an existing file is refused without --overwrite (nothing written)
+    out.unlink()
+    out.with_suffix(".pgm").unlink()
+    res = runner.invoke(app, args)
+    assert res.exit_code == 1 and "t.tum: exists (pass --overwrite" in res.stderr
+    assert not out.exists()
+    assert runner.invoke(app, [*args, "--overwrite"]).exit_code == 0
+
+
+def test_seeded_odometry_noise_and_max_range(tmp_path: Path) -> None:
+    log = room_log(tmp_path / "room.log")
+
+    def run(*extra: str) -> dict[str, Any]:
+        out = tmp_path / "m.yaml"
+        res = runner.invoke(app, ["slam", str(log), "-o", str(out), "--overwrite", "--json",
+                                  "-q", "--no-matching", *extra])  # fmt: skip
+        assert res.exit_code == 0, res.output
+        return cast(dict[str, Any], json.loads(res.stdout))
+
+    clean = run()["final_pose"]
+    a = run("--odom-noise", "0.1,0.1", "--seed", "3")["final_pose"]
+    assert a == run("--odom-noise", "0.1,0.1", "--seed", "3")["final_pose"]
+    assert a != run("--odom-noise", "0.1,0.1", "--seed", "4")["final_pose"]
+    assert a != clean and clean["x"] == pytest.approx(3.9)
+    assert run("--max-range", "3")["max_range_m"] == 3.0
+    res = runner.invoke(app, ["slam", str(log), "-o", str(tmp_path / "m.yaml"),
+                              "--odom-noise", "0.1"])  # fmt: skip
+    assert res.exit_code == 2 and "a,b" in res.stderr
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("FLASER 3 1 2 oops 0 0 0 0 0 0 1 h 1\n", "line 1 (FLASER): 'oops' is not a number"),
+        ("ODOM 0 0 0 0 0 0 1 h 1\n", "no FLASER or ROBOTLASER1 or RAWLASER1 laser records"),
+    ],
+)
+def test_bad_carmen_logs_give_one_line(tmp_path: Path, text: str, message: str) -> None:
+    log = tmp_path / "bad.log"
+    log.write_text(text)
+    out = tmp_path / "m.yaml"
+    res = runner.invoke(app, ["slam", str(log), "-o", str(out)])
+    assert res.exit_code == 1
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and str(log) in lines[0]
+    assert not out.exists()
