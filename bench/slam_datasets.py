@@ -15,8 +15,10 @@ definitions, implemented here because evo pulls in pandas and seaborn):
 - walls: the fraction of the SLAM map's wall cells within one cell of the walls of the map
   drawn (same mapper, no matching) at the reference poses, the SLAM map placed by the ATE
   alignment.
-- ms/scan: mean wall time of one update (loop closures and rebuilds included, so
-  amortised), over every scan of the log.
+- ms/scan: mean CPU time of one update (this process; wall time is printed too but
+  means little on a shared machine) (loop closures and rebuilds included, so
+  amortised), over every scan of the log; the numba kernels are compiled (or loaded from
+  their cache) by a warm-up run over the log's first 200 scans before anything is timed.
 
 Run from the repository root (figures in docs/slam.md were taken this way)::
 
@@ -100,6 +102,8 @@ def main() -> int:
         ref = relative_to_first(ref_abs[: len(log.scans)])
         usable = log.range_max if args.max_range is None else min(args.max_range, log.range_max)
         truth = reference_map(log, ref, base, usable)
+        warm = replace(log, scans=log.scans[:200])
+        run_log(warm, base, max_range=usable, drift=drift, rng=np.random.default_rng(0))
         print(
             f"{name}: {len(log.scans)} scans, {len(log.scans[0].ranges)} beams, range_max "
             f"{log.range_max:g} m, usable {usable:g} m, drift {a:g},{b:g}",
@@ -121,7 +125,8 @@ def main() -> int:
                     "rpe1_m": rpe(est, ref, 1.0).rmse,
                     "rpe10_m": rpe(est, ref, 10.0).rmse,
                     "walls": wall_fraction(grid, align, truth),
-                    "ms_per_scan": 1e3 * run.seconds / len(log.scans),
+                    "ms_per_scan": 1e3 * run.cpu_seconds / len(log.scans),
+                    "wall_ms_per_scan": 1e3 * run.seconds / len(log.scans),
                     "end_odom_error_m": float(np.hypot(*(run.odometry[-1, :2] - ref[-1, :2]))),
                     "stats": run.slam.stats.to_json(),
                 }
@@ -129,7 +134,8 @@ def main() -> int:
                 print(
                     f"  seed {seed} {label:22s} ATE {row['ate_m']:.3f} m  RPE 1 m "
                     f"{row['rpe1_m']:.3f} m  10 m {row['rpe10_m']:.3f} m  walls "
-                    f"{100 * row['walls']:.1f} %  {row['ms_per_scan']:.2f} ms/scan  "
+                    f"{100 * row['walls']:.1f} %  {row['ms_per_scan']:.2f} ms CPU/scan "
+                    f"({row['wall_ms_per_scan']:.2f} wall)  "
                     f"(odometry ends {row['end_odom_error_m']:.2f} m off; loops "
                     f"{row['stats']['loop_closures']}/{row['stats']['loop_attempts']}, "
                     f"rebuilds {row['stats']['rebuilds']}, degenerate "
@@ -146,7 +152,7 @@ def main() -> int:
                 print(
                     f"  {name:5s} {label:22s} ATE {m['ate_m']:.3f}  RPE1 {m['rpe1_m']:.3f}  "
                     f"RPE10 {m['rpe10_m']:.3f}  walls {100 * m['walls']:.1f} %  "
-                    f"{m['ms_per_scan']:.2f} ms/scan"
+                    f"{m['ms_per_scan']:.2f} ms CPU/scan"
                 )
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")

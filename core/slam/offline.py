@@ -67,8 +67,9 @@ class LogRun:
     slam : the SLAM object after the last scan (map: ``slam.grid()``).
     stamps : (N,) scan stamps, seconds. trajectory : (N, 3) SLAM poses of every scan
     (optimised), SLAM frame. odometry : (N, 3) the odometry fed to SLAM (drifted if asked),
-    relative to the first scan. seconds : wall time of the updates. update_s : (N,) wall
-    time of each update. max_range : the usable range the scans were cut at.
+    relative to the first scan. seconds : wall time of the updates. cpu_seconds : CPU time
+    of this process over the updates (the better guide on a shared machine). update_s :
+    (N,) wall time of each update. max_range : the usable range the scans were cut at.
     """
 
     slam: Slam
@@ -76,6 +77,7 @@ class LogRun:
     trajectory: FloatArray
     odometry: FloatArray
     seconds: float
+    cpu_seconds: float
     update_s: FloatArray
     max_range: float
 
@@ -113,6 +115,7 @@ def run_log(
     slam = Slam(replace(config, laser_pose=log.laser_pose))
     times = np.zeros(len(log.scans))
     start = time.perf_counter()
+    cpu_start = time.process_time()
     for n, (scan, odom) in enumerate(zip(log.scans, odoms, strict=True)):
         t0 = time.perf_counter()
         slam.update(odom, scan.ranges, scan.angles, max_range=usable)
@@ -120,12 +123,14 @@ def run_log(
         if progress is not None:
             progress(n + 1)
     seconds = time.perf_counter() - start
+    cpu_seconds = time.process_time() - cpu_start
     return LogRun(
         slam=slam,
         stamps=np.array([s.stamp for s in log.scans]),
         trajectory=slam.trajectory,
         odometry=slam.odometry_trajectory,
         seconds=seconds,
+        cpu_seconds=cpu_seconds,
         update_s=times,
         max_range=usable,
     )
