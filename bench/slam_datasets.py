@@ -36,8 +36,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import yaml
 
 from collabslam.geometry import Pose2D
+from collabslam.io.config import read_config
 from collabslam.io.scans import read_scans, read_tum
 from collabslam.slam.mapper import Slam, SlamConfig
 from collabslam.slam.metrics import align_rigid, ate, rpe, transform
@@ -80,6 +82,9 @@ def main() -> int:
     ap.add_argument("--seeds", nargs="*", type=int, default=[1, 2, 3])
     ap.add_argument("--drift", default="0.05,0.05", help="odometry noise a,b (module doc)")
     ap.add_argument("--max-range", type=float, default=None, help="usable range, metres")
+    ap.add_argument(
+        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="SlamConfig fields (YAML values)"
+    )
     ap.add_argument("--smoke", action="store_true", help="first 120 scans only (CI)")
     ap.add_argument("--json", type=Path, default=None, help="also write all rows here")
     args = ap.parse_args()
@@ -88,7 +93,11 @@ def main() -> int:
         return 1
     a, b = (float(v) for v in args.drift.split(","))
     drift = OdometryDrift(a, b)
-    base = SlamConfig()
+    base = read_config(
+        SlamConfig,
+        {k: yaml.safe_load(v) for k, _, v in (item.partition("=") for item in args.set)},
+        where="--set",
+    )
     variants = {
         "SLAM + loop closure": base,
         "SLAM, no loop closure": replace(base, loop_closure=False),

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+import yaml
 
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
@@ -146,6 +147,9 @@ def main() -> int:
     ap.add_argument("--shared", action="store_true", help="the shared maps instead")
     ap.add_argument("--duration", type=float, default=600.0)
     ap.add_argument("--no-loop-closure", action="store_true")
+    ap.add_argument(
+        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="slam.params (YAML values)"
+    )
     ap.add_argument("--smoke", action="store_true", help="one 30 s run (CI)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
@@ -153,6 +157,9 @@ def main() -> int:
         print("run from the repository root with ../shared present", file=sys.stderr)
         return 1
     params: dict[str, Any] = {"loop_closure": False} if args.no_loop_closure else {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        params[key] = yaml.safe_load(value)
     seeds = args.seeds
     if seeds is None:
         seeds = [HELD_OUT_FROM, HELD_OUT_FROM + 1] if args.split == "heldout" else [0, 1]
