@@ -82,11 +82,10 @@ def slam(
 
     from collabslam.cli.options import console
     from collabslam.io import mapio
+    from collabslam.io.outputs import OutputSet
     from collabslam.io.scans import encode_tum, read_scans
     from collabslam.slam.mapper import SlamConfig, write_probabilities
     from collabslam.slam.offline import OdometryDrift, run_log
-
-    from collabslam.io.outputs import OutputSet
 
     drift = _drift(odom_noise)
     # Every output is checked before any work; the map, the probabilities and the

@@ -30,8 +30,8 @@ from numpy.typing import NDArray
 
 from collabslam.errors import BagError
 from collabslam.geometry import Pose2D, compose
-from collabslam.io.textio import printable
 from collabslam.io.scans import ScanLog, TimedScan
+from collabslam.io.textio import printable
 
 FloatArray = NDArray[np.float64]
 
