@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +30,7 @@ from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 
 FloatArray = NDArray[np.float64]
+T = TypeVar("T")
 
 #: The paper's robot: a Pioneer 3-DX, 0.45 m square (Stage model), simulated as a disc of
 #: that diameter (detection and LIDAR treat robots as discs).
@@ -150,6 +151,54 @@ class SlamLike(MapSource, Protocol):
     ) -> Pose2D: ...
 
 
+class SharedCache(Protocol):
+    """Products derived from one version of a team map, computed once for the whole team
+    (e.g. the costmap): ``get(key, build)`` returns the cached value or stores ``build()``."""
+
+    def get(self, key: Any, build: Callable[[], T]) -> T: ...
+
+
+@dataclass(frozen=True, slots=True)
+class TeamView:
+    """What a robot merged into its team's map knows of the team (collaborative
+    exploration; ``None`` in :attr:`Observation.team` otherwise).
+
+    ``map`` is the team map (team frame); ``transform`` is ``T_team_own``, the robot's own
+    (SLAM) frame placed in the team frame, so its team-frame pose is
+    ``compose(transform, slam_pose)``; ``version`` changes whenever the map or the
+    transform does. ``claims`` are the goals (team frame) teammates are driving to, given
+    only when frontier coordination is on. ``cache`` holds what is derived from this map
+    version once for all teammates (one shared costmap).
+    """
+
+    team: str
+    version: int
+    map: MapSource
+    transform: Pose2D
+    cache: SharedCache
+    claims: tuple[tuple[float, float], ...] = ()
+
+
+@runtime_checkable
+class PlanReporter(Protocol):
+    """A controller that tells the simulator what it plans (logged and used to coordinate
+    teammates): its goal and path in the frame it plans in (the team frame when
+    :attr:`plans_in_team_frame`, else its own), and why it stopped exploring (``None``
+    while exploring)."""
+
+    @property
+    def goal(self) -> tuple[float, float] | None: ...
+
+    @property
+    def path(self) -> FloatArray | None: ...
+
+    @property
+    def plans_in_team_frame(self) -> bool: ...
+
+    @property
+    def end_reason(self) -> str | None: ...
+
+
 @dataclass(frozen=True, slots=True)
 class Observation:
     """What one robot knows at time ``t``.
@@ -159,6 +208,7 @@ class Observation:
         heading. odom : odometry pose in the robot's start frame. slam_pose / slam: the
         SLAM estimate and map (``slam.grid()``) when SLAM runs.
     v, omega : the velocity executed in the last tick (after limits).
+    team : the team map and this robot's place in it, once merged (:class:`TeamView`).
     """
 
     t: float
@@ -172,6 +222,7 @@ class Observation:
     slam: MapSource | None = None
     v: float = 0.0
     omega: float = 0.0
+    team: TeamView | None = None
 
     @property
     def pose(self) -> Pose2D:

@@ -22,7 +22,19 @@ The cycle, as a small state machine (:class:`Phase`):
   obstacle closer than ``obstacle_stop_m`` blocks the way ``max_blocked`` times. A goal that
   fails is blacklisted and the robot goes back to ``LOCAL`` (whose recovery backs it out).
 - ``DONE`` after ``done_after`` navigation cycles in a row found no reachable frontier: the
-  robot stops; the map is explored as far as this robot can tell.
+  robot stops; the map is explored as far as this robot can tell. :attr:`end_reason` says
+  why: ``no_frontiers`` (none left) or ``all_blacklisted`` (every reachable frontier is
+  near a goal that failed or was reached).
+
+Collaborative exploration: when the observation carries a team view
+(:class:`collabslam.robot.TeamView`, given by the simulator's team map service once this
+robot's map is merged), ``G`` is the team map, the robot's pose is its team-frame pose
+(``T_team_own`` composed with the SLAM pose), the costmap is the one the team shares for
+that map version, and with frontier coordination the candidates are re-ranked away from
+teammates' goals (:mod:`collabslam.nav.coordination`). When the transform changes (first
+merge, a re-fit, a dropped merge) the goal and path are carried into the new frame and
+the robot replans at once. Goals that failed are remembered in the robot's own frame, so
+they stay where they were whichever map it plans on.
 
 Every parameter is in :class:`ExplorationConfig`; :func:`config_from_params` fills it from
 a scenario's ``controller.params`` with the configuration reader (nested sections for the
@@ -41,12 +53,13 @@ from typing import Any
 import numpy as np
 
 from collabslam.errors import CollabslamError
-from collabslam.geometry import Pose2D
+from collabslam.geometry import Pose2D, apply, compose, invert
+from collabslam.grid import OccupancyGrid
 from collabslam.io.config import check_bounds, read_config
-from collabslam.nav import astar, costmap, frontier
+from collabslam.nav import astar, coordination, costmap, frontier
 from collabslam.nav.controller import ControllerConfig, FollowStatus, WaypointFollower
 from collabslam.nav.explorer import ExplorerConfig, LocalExplorer, free_ahead
-from collabslam.robot import ControllerContext, Observation
+from collabslam.robot import ControllerContext, FloatArray, Observation
 
 
 class Phase(str, enum.Enum):
@@ -76,6 +89,8 @@ class ExplorationConfig:
     done_after : empty cycles in a row before the robot stops for good.
     smooth : shortcut the A* path before following it.
     costmap, frontier, controller, explorer : component settings.
+    coordination : the claim penalty near teammates' goals (used only when the team map
+        service passes claims).
     """
 
     local_s: float = field(default=2.0, metadata={"gt": 0.0})
@@ -97,6 +112,9 @@ class ExplorationConfig:
     frontier: frontier.FrontierConfig = field(default_factory=frontier.FrontierConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     explorer: ExplorerConfig = field(default_factory=ExplorerConfig)
+    coordination: coordination.CoordinationConfig = field(
+        default_factory=coordination.CoordinationConfig
+    )
 
     def __post_init__(self) -> None:
         check_bounds(self, what="exploration")
@@ -124,7 +142,8 @@ class CycleEvent:
     """One thing Algorithm 3 did (kept in :attr:`Algorithm3.events` for logs and benches)."""
 
     t: float
-    what: str  # "goal", "arrived", "stuck", "timeout", "blocked", "no_frontier", "no_path", "done"
+    what: str  # "goal", "arrived", "stuck", "timeout", "blocked", "no_frontier", "no_path",
+    # "done", "frame" (the planning frame changed)
     goal: tuple[float, float] | None = None
     detail: str = ""
 
@@ -150,10 +169,74 @@ class Algorithm3:
         self._anchor = (0.0, 0.0)
         self._blocked = 0
         self._empty_cycles = 0
+        self._empty_reason = "no_frontiers"
+        self._frame = Pose2D()  # T_plan_own: identity on the own map, T_team_own on a team map
+        self._in_team = False
 
     @property
     def goal(self) -> tuple[float, float] | None:
+        """The frontier goal being driven to (planning frame), or None."""
         return self._goal
+
+    @property
+    def path(self) -> FloatArray | None:
+        """The path being followed (planning frame), or None when not navigating."""
+        if self.phase is not Phase.NAVIGATE or self._goal is None:
+            return None
+        return self.follower.path
+
+    @property
+    def plans_in_team_frame(self) -> bool:
+        """True while the goal and path are in the team map's frame."""
+        return self._in_team
+
+    @property
+    def end_reason(self) -> str | None:
+        """Why exploration ended (``no_frontiers`` / ``all_blacklisted``), None before."""
+        return self._empty_reason if self.phase is Phase.DONE else None
+
+    def _sync_frame(self, obs: Observation) -> None:
+        """Follow the planning frame: the team frame while a team view is given."""
+        team = obs.team
+        new = team.transform if team is not None else Pose2D()
+        in_team = team is not None
+        if in_team == self._in_team and new == self._frame:
+            return
+        delta = compose(new, invert(self._frame))
+        if self._goal is not None:
+            self._goal = _moved(delta, self._goal)
+        if len(self.follower.path):
+            self.follower.set_path(apply(delta, self.follower.path))
+        self._anchor = _moved(delta, self._anchor)
+        self._frame, self._in_team = new, in_team
+        self._planned_t = -math.inf  # replan on the new map at once
+        self._log(obs.t, "frame", "team" if in_team else "own")
+
+    def _plan_map(self, obs: Observation) -> tuple[OccupancyGrid, costmap.Costmap]:
+        """The map to plan on and its costmap (the team's shared one on a team map)."""
+        cfg = self.config
+        if obs.team is not None:
+            grid = obs.team.map.grid()
+            cm = obs.team.cache.get(
+                ("costmap", cfg.costmap), lambda: costmap.build(grid, cfg.costmap)
+            )
+            return grid, cm
+        assert obs.slam is not None
+        grid = obs.slam.grid()
+        return grid, costmap.build(grid, cfg.costmap)
+
+    def _blacklist_here(self) -> frontier.Blacklist:
+        """The blacklist (kept in the own frame) in the planning frame."""
+        if self._frame == Pose2D() or not len(self.blacklist):
+            return self.blacklist
+        pts = apply(self._frame, np.array(self.blacklist.points, np.float64))
+        return frontier.Blacklist(
+            [(float(x), float(y)) for x, y in pts], list(self.blacklist.times)
+        )
+
+    def _ban(self, goal: tuple[float, float], t: float) -> None:
+        """Blacklist a planning-frame goal (stored in the own frame)."""
+        self.blacklist.add(_moved(invert(self._frame), goal), t)
 
     def _log(self, t: float, what: str, detail: str = "") -> None:
         self.events.append(CycleEvent(t, what, self._goal, detail))
@@ -167,7 +250,7 @@ class Algorithm3:
 
     def _fail_goal(self, t: float, what: str) -> None:
         if self._goal is not None:
-            self.blacklist.add(self._goal, t)
+            self._ban(self._goal, t)
         self._log(t, what)
         self._to_local(t, self.config.local_s)
 
@@ -175,9 +258,9 @@ class Algorithm3:
         """Choose a frontier and a path to it; False when there is none."""
         assert obs.slam is not None
         cfg = self.config
-        grid = obs.slam.grid()
-        cm = costmap.build(grid, cfg.costmap)
+        grid, cm = self._plan_map(obs)
         self.blacklist.expire(obs.t, cfg.blacklist_s)
+        blacklist = self._blacklist_here()
         if self._goal is not None and frontier.still_useful(
             grid, cm, self._goal, config=cfg.frontier
         ):
@@ -196,15 +279,22 @@ class Algorithm3:
                 return True
         try:
             found = frontier.find_unexplored(
-                grid, pose, config=cfg.frontier, costmap=cm, blacklist=self.blacklist
+                grid, pose, config=cfg.frontier, costmap=cm, blacklist=blacklist
             )
         except CollabslamError as exc:  # the robot's own cell is not in the map yet
             self._log(obs.t, "no_path", str(exc))
             return False
         if not found:
             self._empty_cycles += 1
-            self._log(obs.t, "no_frontier")
+            self._empty_reason = "no_frontiers"
+            if len(blacklist) and frontier.find_unexplored(
+                grid, pose, config=cfg.frontier, costmap=cm
+            ):
+                self._empty_reason = "all_blacklisted"
+            self._log(obs.t, "no_frontier", self._empty_reason)
             return False
+        if obs.team is not None and obs.team.claims:
+            found = coordination.rerank(found, obs.team.claims, cfg.coordination)
         candidates = list(found[: cfg.max_goal_tries])
         if self._goal is not None:  # hysteresis: keep chasing the same frontier while it lasts
             same = min(found, key=lambda f: math.dist(f.goal, self._goal or f.goal))
@@ -220,7 +310,7 @@ class Algorithm3:
                     max_snap_m=cfg.frontier.max_snap_m,
                 )
             except CollabslamError as exc:
-                self.blacklist.add(candidate.goal, obs.t)
+                self._ban(candidate.goal, obs.t)
                 self._log(obs.t, "no_path", str(exc))
                 continue
             self._empty_cycles = 0
@@ -249,6 +339,7 @@ class Algorithm3:
         t = obs.t
         if self.phase is Phase.DONE:
             return 0.0, 0.0
+        self._sync_frame(obs)
         if self.phase is Phase.LOCAL:
             if obs.slam is None or obs.slam_pose is None or t - self._phase_t < self._local_for:
                 return self.local.command(obs)
@@ -256,7 +347,7 @@ class Algorithm3:
             self._phase_t = t
             self._blocked = 0
             self._goal = None
-            if not self._plan(obs, obs.slam_pose):
+            if not self._plan(obs, compose(self._frame, obs.slam_pose)):
                 if self._empty_cycles >= cfg.done_after:
                     self.phase = Phase.DONE
                     self._log(t, "done")
@@ -264,7 +355,7 @@ class Algorithm3:
                 self._to_local(t, cfg.local_s)
                 return self.local.command(obs)
         assert obs.slam_pose is not None
-        pose = obs.slam_pose
+        pose = compose(self._frame, obs.slam_pose)
         if t - self._phase_t > cfg.nav_timeout_s:
             self._fail_goal(t, "timeout")
             return self.local.command(obs)
@@ -301,6 +392,11 @@ class Algorithm3:
                 self._planned_t = -math.inf  # replan on the next tick with the new scan
                 return 0.0, 0.0
         return cmd.v, cmd.omega
+
+
+def _moved(t: Pose2D, point: tuple[float, float]) -> tuple[float, float]:
+    x, y = apply(t, np.array([point], np.float64))[0]
+    return (float(x), float(y))
 
 
 def from_context(ctx: ControllerContext) -> Algorithm3:

@@ -45,6 +45,7 @@ from collabslam.robot import (
     SlamFactory,
     SlamLike,
 )
+from collabslam.sim import team as teamrun
 from collabslam.sim.detect import DetectorConfig, detect_step
 from collabslam.sim.plugins import controller_factory, slam_factory
 from collabslam.sim.scenario import Scenario
@@ -79,6 +80,8 @@ class SimHooks:
     controller: ControllerFactory | None = None
     slam: SlamFactory | None = None
     on_tick: Callable[[TickState], None] | None = None
+    #: Asked after every tick: True ends the run there (as if its time were up).
+    stop: Callable[[TickState], bool] | None = None
 
 
 # --------------------------------------------------------------------------------------
@@ -121,6 +124,8 @@ class RunResult:
     wall_s: float
     cpu_s: float = 0.0
     maps: tuple[Path, ...] = field(default_factory=tuple)
+    #: Collaborative exploration's metrics (coverage, team_maps, ...); empty without it.
+    team: dict[str, Any] = field(default_factory=dict)
 
     @property
     def real_time_factor(self) -> float:
@@ -139,6 +144,8 @@ class RunResult:
                 f"  {name}: drove {m.distance_m:.1f} m, odometry error "
                 f"{m.odom_error_m:.2f} m{slam}, {m.detections} detections"
             )
+        if self.team:
+            lines += teamrun.summary_lines(self.team)
         return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
@@ -154,6 +161,7 @@ class RunResult:
             "wall_s": round(self.wall_s, 3),
             "cpu_s": round(self.cpu_s, 3),
             "real_time_factor": round(self.real_time_factor, 1),
+            **self.team,
         }
 
 
@@ -163,7 +171,7 @@ def output_paths(run_dir: Path, scenario: Scenario) -> list[Path]:
     if scenario.slam.enabled:
         for r in scenario.robots:
             paths += [run_dir / f"{r.name}.yaml", run_dir / f"{r.name}.pgm"]
-    return paths
+    return paths + teamrun.output_paths(run_dir, scenario)
 
 
 def _header(scenario: Scenario, info: MapInfo, starts: list[Pose2D]) -> dict[str, Any]:
@@ -256,6 +264,11 @@ class _Run:
         self.maps_written: list[Path] = []
         self.contacts = [False] * n
         self.contact_s = [0.0] * n
+        self.team = (
+            None
+            if scenario.team_map is None
+            else teamrun.TeamRun(scenario, self.info.grid, self.starts, self.slams)
+        )
 
     def note_contacts(self, dt: float) -> None:
         """Which robots touch a wall or another robot now; seconds spent touching."""
@@ -278,6 +291,7 @@ class _Run:
             slam=self.slams[i],
             v=robot.v,
             omega=robot.omega,
+            team=None if self.team is None else self.team.view(i),
         )
 
     def sense(self, t: float, poses: FloatArray) -> list[Detection]:
@@ -346,6 +360,8 @@ class _Run:
                 for i, name in enumerate(self.names)
             ]
         out += [{"type": "detection", **d.to_json()} for d in found]
+        if self.team is not None:
+            self.team.add_records(out, self.controllers, self.slam_poses)
         return out
 
     def write_maps(self, run_dir: Path) -> None:
@@ -353,6 +369,10 @@ class _Run:
             if slam is not None:
                 target = run_dir / f"{name}.yaml"
                 mapio.write(target, slam.grid())
+                if target not in self.maps_written:
+                    self.maps_written.append(target)
+        if self.team is not None:
+            for target in self.team.write_maps(run_dir):
                 if target not in self.maps_written:
                     self.maps_written.append(target)
 
@@ -461,6 +481,8 @@ def run(
                         for i, c in enumerate(state.controllers)
                     ]
                     before = poses
+                    if state.team is not None:
+                        state.team.note_goals(state.controllers)
                     state.world.step(commands, dt)
                     poses = state.world.poses()
                     for i, odom in enumerate(state.odoms):
@@ -468,42 +490,47 @@ def run(
                     state.note_contacts(dt)
                 scanned = state.scan_due(t)
                 found = state.sense(t, poses) if scanned else []
+                if state.team is not None:
+                    state.team.update(t, poses, found)
                 writer.write_block(state.records(t, step, poses, scanned, found))
                 written, committed = step, len(state.detections)
-                if hooks.on_tick is not None:
-                    hooks.on_tick(
-                        TickState(
-                            t,
-                            step,
-                            tuple(state.names),
-                            poses,
-                            tuple(o.pose for o in state.odoms),
-                            tuple(state.slams),
-                            tuple(found),
-                        )
+                if hooks.on_tick is not None or hooks.stop is not None:
+                    tick_state = TickState(
+                        t,
+                        step,
+                        tuple(state.names),
+                        poses,
+                        tuple(o.pose for o in state.odoms),
+                        tuple(state.slams),
+                        tuple(found),
                     )
+                    if hooks.on_tick is not None:
+                        hooks.on_tick(tick_state)
+                    if hooks.stop is not None and hooks.stop(tick_state):
+                        break
                 if map_every > 0 and t + 1e-9 >= next_map:
                     state.write_maps(run_dir)
                     next_map += map_every
                 if progress is not None and step % 10 == 0:
                     progress(t)
+                if state.team is not None and state.team.finished(state.controllers, t):
+                    break
         except KeyboardInterrupt:
             interrupted = True
         except BaseException as exc:
             interrupted, failure = True, exc
         del state.detections[committed:]  # a tick cut short never reached the log
         last_t = max(written, 0) * dt
-        writer.write_block(
-            [
-                {
-                    "type": "summary",
-                    "t": round(last_t, 6),
-                    "ticks": max(written, 0),
-                    "interrupted": interrupted,
-                    "detections": committed,
-                }
-            ]
-        )
+        summary: dict[str, Any] = {
+            "type": "summary",
+            "t": round(last_t, 6),
+            "ticks": max(written, 0),
+            "interrupted": interrupted,
+            "detections": committed,
+        }
+        if state.team is not None:
+            summary["end_reason"] = state.team.end_reason(interrupted)
+        writer.write_block([summary])
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     if failure is None:
         state.write_maps(run_dir)
@@ -517,6 +544,7 @@ def run(
         wall_s=wall,
         cpu_s=cpu,
         maps=tuple(state.maps_written),
+        team={} if state.team is None else state.team.metrics(last_t, interrupted),
     )
     mapio.write_bytes_atomic(
         run_dir / DETECTIONS_NAME,

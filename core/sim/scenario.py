@@ -103,6 +103,49 @@ class PluginConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class TeamMapConfig:
+    """Collaborative exploration (the ``team_map`` section; absent = every robot alone, as
+    before). The team map service (:mod:`collabslam.sim.teammap`) merges the SLAM maps of
+    each team's robots during the run (robots of different teams are never merged).
+
+    Attributes
+    ----------
+    enabled : share maps within each team; False keeps every robot on its own map (the
+        run still reports each team's union coverage, for comparisons).
+    interval : seconds between merge attempts of robots not yet merged (a rendezvous
+        detection triggers one at once) and between team map re-checks.
+    coordination : teammates' goals are passed to each robot's frontier choice.
+    teams : the teams that share maps (default: every team); each must have robots.
+    comm_range : metres within which a robot must be of a teammate already in the team
+        map to exchange maps (chains through teammates); None = unlimited (the paper).
+    line_of_sight : communication also needs a clear line through the true map.
+    recheck_every : adopted transforms are re-checked every this many intervals.
+    min_known_m2 : a map is offered to the merge only when it has this much known area.
+    """
+
+    enabled: bool = True
+    interval: float = field(default=5.0, metadata={"gt": 0.0})
+    coordination: bool = True
+    teams: tuple[str, ...] | None = None
+    comm_range: float | None = field(default=None, metadata={"ge": 0.0})
+    line_of_sight: bool = False
+    recheck_every: int = field(default=3, metadata={"ge": 1})
+    min_known_m2: float = field(default=6.0, metadata={"ge": 0.0})
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "enabled": self.enabled,
+            "interval": self.interval,
+            "coordination": self.coordination,
+            "teams": None if self.teams is None else list(self.teams),
+            "comm_range": self.comm_range,
+            "line_of_sight": self.line_of_sight,
+            "recheck_every": self.recheck_every,
+            "min_known_m2": self.min_known_m2,
+        }
+
+
+@dataclass(frozen=True, slots=True)
 class Floorplan:
     """A bare bitmap placed like Stage's floorplan model (no map_server YAML): the image is
     stretched over ``size`` metres and centred at ``pose`` (yaw in radians). Cells must be
@@ -136,6 +179,15 @@ class Scenario:
     source: Path | None = None
     #: Set for Stage worlds: ``map_path`` is then a bitmap, not a map_server YAML.
     floorplan: Floorplan | None = None
+    #: Collaborative exploration; None (section absent) = every robot alone.
+    team_map: TeamMapConfig | None = None
+
+    def teams(self) -> dict[str, tuple[str, ...]]:
+        """Robot names by team, teams in order of first appearance."""
+        out: dict[str, list[str]] = {}
+        for r in self.robots:
+            out.setdefault(r.team, []).append(r.name)
+        return {k: tuple(v) for k, v in out.items()}
 
     @property
     def ticks(self) -> int:
@@ -187,6 +239,8 @@ class Scenario:
             "controller": self.controller.to_json(),
             "slam": self.slam.to_json(),
             "scans_every": self.scans_every,
+            # only when given, so a scenario without the section logs what it always did
+            **({} if self.team_map is None else {"team_map": self.team_map.to_json()}),
         }
 
 
@@ -211,6 +265,19 @@ class ScenarioFile:
     controller: PluginConfig = field(default_factory=lambda: PluginConfig("wander"))
     slam: PluginConfig = field(default_factory=lambda: PluginConfig("default", enabled=False))
     scans_every: int = field(default=1, metadata={"ge": 1})
+    team_map: TeamMapConfig | None = None
+
+
+def _check_team_map(
+    config: TeamMapConfig, robots: tuple[RobotSpec, ...], source: Path | None
+) -> None:
+    teams = list(dict.fromkeys(r.team for r in robots))
+    for name in config.teams or ():
+        if name not in teams:
+            raise ScenarioError(
+                f"team_map.teams: team {name!r} has no robots (teams: {', '.join(teams)})",
+                path=source,
+            )
 
 
 def _robots(doc: ScenarioFile, source: Path | None) -> tuple[RobotSpec, ...]:
@@ -264,7 +331,15 @@ def parse(data: Any, *, base: Path, source: Path | None = None) -> Scenario:
         slam=doc.slam,
         scans_every=doc.scans_every,
         source=source,
+        team_map=doc.team_map,
     )
+    if doc.team_map is not None:
+        _check_team_map(doc.team_map, scenario.robots, source)
+        if not scenario.slam.enabled:
+            raise ScenarioError(
+                "team_map: collaborative exploration needs SLAM maps (slam.enabled: true)",
+                path=source,
+            )
     if scenario.duration < scenario.dt:
         raise ScenarioError(
             f"duration: {scenario.duration:g} s is shorter than one time step "

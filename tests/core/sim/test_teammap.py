@@ -1,0 +1,208 @@
+"""The team map service on maps cut from the office world (no simulator): adoption,
+rendezvous, re-checks, teams, communication range; the coverage measure."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from collabslam.geometry import Pose2D, compose, invert
+from collabslam.grid import OccupancyGrid
+from collabslam.io import mapio
+from collabslam.io.hints import Detection
+from collabslam.robot import SlamLike
+from collabslam.sim import coverage as cov
+from collabslam.sim.scenario import TeamMapConfig
+from collabslam.sim.teammap import TeamMapService, VersionCache, consensus, segment_blocked
+from tests.helpers.maps import OFFICE, partial_view
+
+
+class FakeSlam:
+    """A SLAM whose map is a fixed grid (the service only calls ``grid``)."""
+
+    def __init__(self, grid: OccupancyGrid) -> None:
+        self._grid = grid
+
+    def update(
+        self, odom: Pose2D, ranges: np.ndarray, angles: np.ndarray, *, max_range: float
+    ) -> Pose2D:
+        return odom
+
+    def grid(self) -> OccupancyGrid:
+        return self._grid
+
+
+FRAME_B = Pose2D(14.0, 8.0, math.radians(130.0))  # robot b's frame in the world
+
+
+def maps() -> tuple[OccupancyGrid, OccupancyGrid, Pose2D]:
+    world = mapio.read(OFFICE)
+    a = partial_view(world, Pose2D(), (-1.0, 12.5), 0.05)
+    b = partial_view(world, FRAME_B, (7.0, 21.0), 0.05)
+    return a, b, FRAME_B  # T_ab: b's frame in a's (a's frame is the world)
+
+
+def service(
+    config: TeamMapConfig, *extra: OccupancyGrid, teams: dict[str, tuple[str, ...]] | None = None
+) -> TeamMapService:
+    a, b, _ = maps()
+    grids = [a, b, *extra]
+    names = [f"r{i}" for i in range(len(grids))]
+    slams: list[SlamLike | None] = [FakeSlam(g) for g in grids]
+    return TeamMapService(config, names, teams or {"t": tuple(names)}, slams)
+
+
+XY = np.zeros((2, 2))
+
+
+def test_a_confident_merge_is_adopted_at_the_interval_and_logged() -> None:
+    svc = service(TeamMapConfig(interval=5.0))
+    assert svc.view(0) is not None and svc.view(1) is None  # the anchor is in from the start
+    assert svc.update(1.0, XY, []) == []  # not due yet
+    events = svc.update(5.0, XY, [])
+    assert [e["type"] for e in events] == ["merge"]
+    e = events[0]
+    assert set(e) == {
+        "type",
+        "t",
+        "team",
+        "robot",
+        "pair",
+        "old",
+        "new",
+        "omega",
+        "source",
+        "reason",
+    }
+    assert e["robot"] == "r1" and e["pair"] == ["r0", "r1"] and e["old"] is None
+    assert e["source"] == "hough" and e["omega"] > 0.95
+    t = svc.transform(1)
+    assert t is not None
+    assert math.hypot(t.x - FRAME_B.x, t.y - FRAME_B.y) < 0.1
+    assert abs(math.degrees(t.theta - FRAME_B.theta)) < 1.0
+    view = svc.view(1)
+    assert view is not None and view.transform == t
+    team_map = view.map.grid()
+    # the team map spans both halves of the office, in r0's (the world) frame
+    x0, _, x1, _ = team_map.extent()
+    assert x0 < 0.0 and x1 > 20.0
+    assert svc.stats.merge_calls == 1
+    assert [a.robot for a in svc.adoptions] == ["r0", "r1"]
+
+
+def test_a_rendezvous_triggers_an_attempt_at_once_with_the_detections_as_candidates() -> None:
+    svc = service(TeamMapConfig(interval=100.0))
+    # r0 (at the world origin frame, pose (9, 7, 0)) sees r1, and r1 sees r0, at t = 2 s
+    p0 = Pose2D(9.0, 7.0, 0.0)
+    p1_world = Pose2D(10.5, 7.0, math.pi)
+    p1_own = compose(invert(FRAME_B), p1_world)
+    d01 = Detection(2.0, "r0", "r1", 1.5, 0.0, p0, p1_own)
+    d10 = Detection(2.0, "r1", "r0", 1.5, 0.0, p1_own, p0)
+    events = svc.update(2.0, XY, [d01, d10])
+    assert len(events) == 1 and events[0]["source"] in ("rendezvous", "hough")
+    assert "rendezvous transforms" in events[0]["reason"]
+    t = svc.transform(1)
+    assert t is not None and math.hypot(t.x - FRAME_B.x, t.y - FRAME_B.y) < 0.1
+
+
+def test_a_wrong_transform_is_replaced_at_a_recheck() -> None:
+    world = mapio.read(OFFICE)
+    c = partial_view(world, Pose2D(3.0, 2.0, 0.4), (4.0, 16.0), 0.05)
+    svc = service(TeamMapConfig(interval=1.0, recheck_every=1), c)
+    svc.update(1.0, XY, [])
+    assert svc.transform(1) is not None and svc.transform(2) is not None
+    wrong = Pose2D(3.0 + 1.5, 2.0 - 1.0, 0.4 + 0.5)
+    svc._members[2].transform = wrong  # plant a bad adoption
+    events = svc.update(2.0, XY, [])
+    fixed = svc.transform(2)
+    assert fixed is not None and math.hypot(fixed.x - 3.0, fixed.y - 2.0) < 0.1
+    [e] = [e for e in events if e["robot"] == "r2"]
+    assert e["old"]["x"] == pytest.approx(wrong.x) and "clearly better" in e["reason"]
+
+
+def test_teams_merge_only_within_themselves_and_sharing_can_be_off() -> None:
+    apart = service(TeamMapConfig(interval=1.0), teams={"red": ("r0",), "blue": ("r1",)})
+    assert apart.update(1.0, XY, []) == []
+    assert apart.transform(1) == Pose2D()  # r1 anchors its own team
+    off = service(TeamMapConfig(enabled=False, interval=1.0))
+    assert off.update(1.0, XY, []) == [] and off.view(0) is None and off.view(1) is None
+    assert off.team_grids() == {}
+
+
+def test_out_of_range_robots_do_not_exchange_maps() -> None:
+    svc = service(TeamMapConfig(interval=1.0, comm_range=5.0))
+    far = np.array([[0.0, 0.0], [9.0, 0.0]])
+    assert svc.update(1.0, far, []) == [] and svc.transform(1) is None
+    near = np.array([[0.0, 0.0], [4.0, 0.0]])
+    assert len(svc.update(2.0, near, [])) == 1 and svc.view(1) is not None
+    svc.update(2.5, far, [])
+    assert svc.view(1) is None and svc.transform(1) is not None  # merged, but alone now
+
+
+def test_line_of_sight_through_the_true_map() -> None:
+    data = np.zeros((10, 10), np.int8)
+    data[:, 5] = 100
+    blocked = segment_blocked(OccupancyGrid(data, 0.1))
+    assert blocked(np.array([0.1, 0.5]), np.array([0.9, 0.5]))
+    assert not blocked(np.array([0.1, 0.5]), np.array([0.4, 0.1]))
+
+
+def test_rendezvous_consensus_is_robust_to_an_outlier_and_needs_a_few() -> None:
+    rng = np.random.default_rng(0)
+    good = [
+        Pose2D(2.0 + rng.normal(0, 0.01), rng.normal(0, 0.01), math.pi + rng.normal(0, 0.005))
+        for _ in range(9)
+    ]
+    c = consensus([*good, Pose2D(5.0, 3.0, 0.0)])
+    assert c is not None and math.hypot(c.x - 2.0, c.y) < 0.02
+    assert abs(math.remainder(c.theta - math.pi, 2 * math.pi)) < 0.01  # across +-pi
+    assert consensus(good[:2]) is None
+
+
+def test_version_cache_builds_once_per_key() -> None:
+    cache = VersionCache()
+    calls = []
+    for _ in range(3):
+        cache.get("k", lambda: calls.append(1) or len(calls))  # type: ignore[func-returns-value]
+    assert calls == [1] and cache.builds == 1
+    cache.clear()
+    cache.get("k", lambda: 0)
+    assert cache.builds == 2
+
+
+def test_coverage_counts_the_reachable_free_area_seen_by_the_team() -> None:
+    data = np.full((40, 80), 0, np.int8)  # a 4 x 8 m room at 0.1 m
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+    world = OccupancyGrid(data, 0.1)
+    starts = [Pose2D(2.0, 2.0, 0.0), Pose2D(6.0, 2.0, math.pi)]
+    tracker = cov.CoverageTracker(world, starts, [0.2, 0.2], {"t": (0, 1)})
+    area = tracker.teams["t"].area_m2
+    assert 25.0 < area < 32.0
+    # each robot's map shows its own half as free (in its own frame: its start pose)
+    left = np.full((40, 40), 0, np.int8)
+    half = OccupancyGrid(left, 0.1, Pose2D(-2.0, -2.0, 0.0))
+    right = OccupancyGrid(left.copy(), 0.1, Pose2D(-2.0, -2.0, 0.0))  # turned by pi
+    tracker.sample(0.0, [half, None])
+    tracker.sample(5.0, [half, right])
+    curve = tracker.teams["t"].curve
+    assert 0.4 < curve[0][1] < 0.6 and curve[1][1] > 0.95
+    j = tracker.to_json()["t"]
+    assert j["t90_s"] == 5.0 and j["t95_s"] == 5.0 and j["final"] == curve[1][1].__round__(4)
+
+
+def test_adoption_errors_against_the_true_starts() -> None:
+    from collabslam.sim.teammap import Adoption
+
+    starts = [Pose2D(1.0, 1.0, 0.5), Pose2D(4.0, 2.0, -1.0)]
+    truth = cov.true_transform(starts, 0, 1)
+    off = Pose2D(truth.x + 0.6, truth.y, truth.theta)
+    rows = cov.adoption_errors(
+        [Adoption("t", "b", 3.0, truth, "hough"), Adoption("t", "b", 9.0, off, "refit")],
+        starts,
+        ["a", "b"],
+        {"t": "a"},
+    )["t"]
+    assert rows[0]["error_m"] < 1e-6 and not rows[0]["wrong"]
+    assert rows[1]["error_m"] == pytest.approx(0.6) and rows[1]["wrong"]
