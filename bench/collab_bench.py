@@ -177,7 +177,7 @@ def table(results: list[dict[str, Any]]) -> None:
                 f"{name} | {row} | {t90:g} s ({each}) | {t95:g} s | "
                 f"{'-' if base is None else f'{base / t90:.2f}x'} | "
                 f"{sum(r['adopted'] for r in rs)} | "
-                f"{max(errs_m, default=float('nan')):.3f} / {max(errs_d, default=float('nan')):.2f} | "
+                f"{max(errs_m, default=math.nan):.3f} / {max(errs_d, default=math.nan):.2f} | "
                 f"{sum(r['wrong'] for r in rs)} | "
                 f"{min(oms, default=float('nan')):.3f} | "
                 f"{statistics.mean(calls) if calls else float('nan'):.3f} | "

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,9 +61,21 @@ def output_paths(run_dir: Path, scenario: Scenario) -> list[Path]:
 
 
 def _goal_of(c: Controller) -> tuple[tuple[float, float] | None, FloatArray | None, bool]:
-    if isinstance(c, PlanReporter):
-        return c.goal, c.path, c.plans_in_team_frame
+    if _reports(c):
+        r = cast(PlanReporter, c)
+        return r.goal, r.path, r.plans_in_team_frame
     return None, None, False
+
+
+_REPORTS: dict[type, bool] = {}
+
+
+def _reports(c: Controller) -> bool:
+    """Is ``c`` a :class:`PlanReporter`? (A runtime protocol check is slow: once per class.)"""
+    kind = type(c)
+    if kind not in _REPORTS:
+        _REPORTS[kind] = isinstance(c, PlanReporter)
+    return _REPORTS[kind]
 
 
 class TeamRun:
@@ -176,9 +188,9 @@ class TeamRun:
         """True once every robot's controller has ended its exploration."""
         reasons = []
         for c in controllers:
-            if not isinstance(c, PlanReporter):
+            if not _reports(c):
                 return False
-            reasons.append(c.end_reason)
+            reasons.append(cast(PlanReporter, c).end_reason)
         if any(r is None for r in reasons):
             return False
         self._done_t = t

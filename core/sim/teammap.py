@@ -66,7 +66,10 @@ FloatArray = NDArray[np.float64]
 #: Seconds between team map rebuilds while nothing else changes it.
 REFRESH_S = 1.0
 #: Shortest time between two rendezvous-triggered attempts for one robot.
-RENDEZVOUS_GAP_S = 1.0
+RENDEZVOUS_GAP_S = 2.0
+#: A periodic attempt (or re-check) runs only when the robot's map or the team map grew by
+#: this fraction since the last one (nothing new to find otherwise).
+GROWTH = 0.05
 #: A re-check answer this close to the current transform is the same one, re-fitted.
 SAME_M = 0.5
 SAME_DEG = 3.0
@@ -129,6 +132,7 @@ class _Member:
     pending: bool = False  # a rendezvous asks for an attempt
     pending_with: str = ""
     last_try: float = -math.inf
+    tried_at: tuple[float, float] = (0.0, 0.0)  # known m2 of (own, team) at the last try
     snapshot: OccupancyGrid | None = None  # the last map it sent
     connected: bool = True
 
@@ -492,6 +496,8 @@ class TeamMapService:
         if _known_m2(team_grid) < self.config.min_known_m2:
             m.pending = rendezvous
             return []
+        if not rendezvous and not self._grown(m, g, team_grid):
+            return []
         hints, anchors, partner = self._hints(tm, m)
         ans = self._merge(team_grid, g, hints, anchors, m)
         if ans is None:
@@ -511,6 +517,15 @@ class TeamMapService:
 
     def member_grid(self, tm: TeamMap, m: _Member) -> OccupancyGrid | None:
         return tm.member_grid(m)
+
+    def _grown(self, m: _Member, own: OccupancyGrid, team: OccupancyGrid) -> bool:
+        """Did either map grow by :data:`GROWTH` since ``m``'s last try? (Notes this try.)"""
+        now = (_known_m2(own), _known_m2(team))
+        before = m.tried_at
+        if now[0] < before[0] * (1 + GROWTH) and now[1] < before[1] * (1 + GROWTH):
+            return False
+        m.tried_at = now
+        return True
 
     def _checked(
         self,
@@ -554,6 +569,8 @@ class TeamMapService:
         if not others or g is None:
             return []
         rest = tm.grid(without=m)
+        if not self._grown(m, g, rest):
+            return []
         ans = self._merge(rest, g, [old], [], m)
         current = teammerge.evidence(rest, g, old)
         if ans is None or current is None:
