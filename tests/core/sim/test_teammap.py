@@ -114,12 +114,22 @@ def test_a_wrong_transform_is_replaced_at_a_recheck() -> None:
     svc.update(1.0, XY, [])
     assert svc.transform(1) is not None and svc.transform(2) is not None
     wrong = Pose2D(3.0 + 1.5, 2.0 - 1.0, 0.4 + 0.5)
-    svc._members[2].transform = wrong  # plant a bad adoption
+    svc._members[2].transform = wrong  # plant a bad adoption, made when the maps were small
+    svc._members[2].tried_at = (0.0, 0.0)
     events = svc.update(2.0, XY, [])
     fixed = svc.transform(2)
     assert fixed is not None and math.hypot(fixed.x - 3.0, fixed.y - 2.0) < 0.1
     [e] = [e for e in events if e["robot"] == "r2"]
     assert e["old"]["x"] == pytest.approx(wrong.x) and "clearly better" in e["reason"]
+
+
+def test_nothing_is_retried_until_a_map_grew() -> None:
+    svc = service(TeamMapConfig(interval=1.0, recheck_every=1))
+    svc.update(1.0, XY, [])
+    calls = svc.stats.merge_calls
+    svc.update(2.0, XY, [])
+    svc.update(3.0, XY, [])
+    assert svc.stats.merge_calls == calls  # the same maps: no re-check is worth its cost
 
 
 def test_teams_merge_only_within_themselves_and_sharing_can_be_off() -> None:
