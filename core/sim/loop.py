@@ -507,6 +507,8 @@ def run(
                     if hooks.on_tick is not None:
                         hooks.on_tick(tick_state)
                     if hooks.stop is not None and hooks.stop(tick_state):
+                        if state.team is not None:
+                            state.team.stopped = True
                         break
                 if map_every > 0 and t + 1e-9 >= next_map:
                     state.write_maps(run_dir)

@@ -11,7 +11,8 @@ Log (per tick, per robot): ``team_pose`` (pose in the team frame, or null while 
 merged), ``goal`` ([x, y] or null) and ``path`` ([[x, y], ...] or null), the last two only
 on ticks where they changed, in the team frame whenever ``team_pose`` is known, else in
 the robot's own frame; ``merge`` records from the service; the summary's ``end_reason``
-(``no_frontiers``, ``all_blacklisted``, ``time_up``, ``interrupted``).
+(``no_frontiers``, ``all_blacklisted``, ``time_up``, ``interrupted``, or ``stopped`` by
+the caller's stop hook).
 """
 
 from __future__ import annotations
@@ -114,6 +115,8 @@ class TeamRun:
         self._logged_goal: list[Any] = [object()] * len(self.names)
         self._logged_path: list[Any] = [object()] * len(self.names)
         self._done_t: float | None = None
+        #: the caller ended the run (:attr:`collabslam.sim.loop.SimHooks.stop`)
+        self.stopped = False
         self._reasons: dict[str, str | None] = dict.fromkeys(self.names)
 
     # -- during the run ---------------------------------------------------------------------
@@ -200,6 +203,8 @@ class TeamRun:
     def end_reason(self, interrupted: bool) -> str:
         if interrupted:
             return "interrupted"
+        if self.stopped:
+            return "stopped"
         if self._done_t is None:
             return "time_up"
         reasons = set(self._reasons.values())

@@ -118,3 +118,44 @@ def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) ->
     last_tick = [r for r in records if r["type"] == "tick"][-1]
     assert records[-1]["t"] == last_tick["t"] > 0
     assert json.loads((out / "metrics.json").read_text())["interrupted"] is True
+
+
+@pytest.mark.slow
+def test_team_scenario_runs_and_writes_the_team_map(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    res = runner.invoke(
+        app, ["simulate", "scenarios/office_team.yaml", "-o", str(out), "--duration", "2"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "exploration ended: time_up" in res.stdout and "team blue: coverage" in res.stdout
+    assert (out / "team_blue.yaml").exists() and (out / "team_blue.pgm").exists()
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["coverage"]) == {"blue"} and "blue" in metrics["team_maps"]
+    # the team map is an output like the others: not replaced without --overwrite
+    again = runner.invoke(
+        app, ["simulate", "scenarios/office_team.yaml", "-o", str(out), "--duration", "2"]
+    )
+    assert again.exit_code == 1 and "--overwrite" in again.output
+
+
+@pytest.mark.parametrize(
+    ("section", "words"),
+    [
+        ("team_map: {teams: [red]}", "team_map.teams: team 'red' has no robots"),
+        ("team_map: {interval: 0}", "team_map.interval: must be > 0"),
+        ("team_map: {comm_range: -3}", "team_map.comm_range: must be >= 0"),
+    ],
+)
+def test_bad_team_map_is_one_line(tmp_path: Path, section: str, words: str) -> None:
+    text = Path("scenarios/office_team.yaml").read_text().split("team_map:")[0]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        text.replace("../maps/office.yaml", str(Path("maps/office.yaml").resolve()))
+        + section
+        + "\n"
+    )
+    res = runner.invoke(app, ["simulate", str(bad), "-o", str(tmp_path / "run")])
+    assert res.exit_code == 1
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and words in lines[0] and "bad.yaml" in lines[0], res.output
+    assert not (tmp_path / "run").exists()
