@@ -14,6 +14,7 @@ from collabslam.io import mapio
 from collabslam.io.hints import Detection
 from collabslam.robot import SlamLike
 from collabslam.sim import coverage as cov
+from collabslam.sim import teammerge
 from collabslam.sim.scenario import TeamMapConfig
 from collabslam.sim.teammap import TeamMapService, VersionCache, consensus, segment_blocked
 from tests.helpers.maps import OFFICE, partial_view
@@ -169,6 +170,24 @@ def test_rendezvous_consensus_is_robust_to_an_outlier_and_needs_a_few() -> None:
     assert c is not None and math.hypot(c.x - 2.0, c.y) < 0.02
     assert abs(math.remainder(c.theta - math.pi, 2 * math.pi)) < 0.01  # across +-pi
     assert consensus(good[:2]) is None
+
+
+def test_a_map_fit_far_from_the_rendezvous_consensus_is_not_taken_as_it_is() -> None:
+    a, b, truth = maps()
+    svc = service(TeamMapConfig())
+    slid = Pose2D(truth.x + 0.3, truth.y, truth.theta)  # a fit slid along a corridor
+    ans = teammerge.PairAnswer(
+        slid, True, teammerge.Evidence(0.97, 0.9, 0.4, 1000), "hough", (), 0.1
+    )
+    new, source, why = svc._checked(a, b, ans, truth)
+    assert new == truth and source == "rendezvous" and "consensus" in why
+    # a consensus the maps do not support: nothing is adopted
+    bogus = Pose2D(truth.x + 3.0, truth.y - 2.0, truth.theta + 1.0)
+    new, _, why = svc._checked(a, b, ans, bogus)
+    assert new is None and why.startswith("declined")
+    # close enough: the map answer stands
+    near = Pose2D(slid.x + 0.05, slid.y, slid.theta)
+    assert svc._checked(a, b, ans, near)[0] == slid
 
 
 def test_version_cache_builds_once_per_key() -> None:
