@@ -491,7 +491,7 @@ def run(
                 scanned = state.scan_due(t)
                 found = state.sense(t, poses) if scanned else []
                 if state.team is not None:
-                    state.team.update(t, poses, found)
+                    state.team.update(t, poses, found, state.slam_poses)
                 writer.write_block(state.records(t, step, poses, scanned, found))
                 written, committed = step, len(state.detections)
                 if hooks.on_tick is not None or hooks.stop is not None:

@@ -104,6 +104,7 @@ class TeamRun:
             teams,
             slams,
             blocked=segment_blocked(truth) if config.line_of_sight else None,
+            radii=[r.radius for r in scenario.robots],
         )
         self.coverage = cov.CoverageTracker(
             truth,
@@ -146,8 +147,14 @@ class TeamRun:
                 goals[i] = (float(g[0, 0]), float(g[0, 1]))
         self.service.set_goals(goals)
 
-    def update(self, t: float, poses: FloatArray, found: Sequence[Detection]) -> None:
-        self._events += self.service.update(t, poses[:, :2], found)
+    def update(
+        self,
+        t: float,
+        poses: FloatArray,
+        found: Sequence[Detection],
+        slam_poses: Sequence[Pose2D | None],
+    ) -> None:
+        self._events += self.service.update(t, poses[:, :2], found, slam_poses)
         if self.coverage.due(t):
             self.coverage.sample(t, self._grids())
 

@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D, apply, compose, wrap_angle
-from collabslam.grid import OccupancyGrid
+from collabslam.grid import FREE, OccupancyGrid
 from collabslam.io import log as runlog
 from collabslam.io.hints import Anchor, Detection, pair_hints
 from collabslam.robot import SlamLike, TeamView
@@ -81,6 +81,8 @@ REPLACE_MARGIN = 0.25
 #: The current transform's omega below this in DROP_AFTER re-checks in a row drops it.
 DROP_OMEGA = 0.85
 DROP_AFTER = 2
+#: Teammates' bodies are cleared from the team map within their radius plus this (m).
+BODY_MARGIN_M = 0.15
 #: Detections of a pair kept as rendezvous candidates (the latest).
 MAX_PAIR_DETECTIONS = 40
 #: Mutual detections needed before their consensus can overrule the map fit.
@@ -135,6 +137,8 @@ class _Member:
     tried_at: tuple[float, float] = (0.0, 0.0)  # known m2 of (own, team) at the last try
     snapshot: OccupancyGrid | None = None  # the last map it sent
     connected: bool = True
+    radius: float = 0.225
+    pose: Pose2D | None = None  # its latest SLAM pose (own frame)
 
 
 @dataclass(slots=True)
@@ -215,7 +219,12 @@ class TeamMap:
                 transforms.append(m.transform)
         if not grids:
             raise ValueError("a team map with no maps")
-        grid = grids[0] if len(grids) == 1 else teammerge.fuse(grids, transforms)
+        if len(grids) == 1:
+            grid = grids[0]
+        else:
+            grid = teammerge.fuse(grids, transforms)
+            if without is None:
+                grid = self._clear_bodies(grid)
         self._stats.builds += 1
         self._stats.build_s += time.perf_counter() - start
         if without is None:
@@ -223,6 +232,26 @@ class TeamMap:
             self.version += 1
             self.cache.clear()
         return grid
+
+    def _clear_bodies(self, grid: OccupancyGrid) -> OccupancyGrid:
+        """The merged robots' bodies marked free where they stand: each robot's LIDAR sees
+        its teammates as obstacles, and the fusion (a tie goes to occupied) would keep
+        them as walls that box the robots in (a body in a doorway closes it)."""
+        data = grid.data.copy()
+        for m in self.merged():
+            if m.pose is None or m.transform is None:
+                continue
+            p = compose(m.transform, m.pose)
+            r, c = grid.world_to_cell(np.array([[p.x, p.y]], np.float64))[0]
+            k = int(math.ceil((m.radius + BODY_MARGIN_M) / grid.resolution))
+            r0, r1 = max(0, r - k), min(grid.height, r + k + 1)
+            c0, c1 = max(0, c - k), min(grid.width, c + k + 1)
+            if r0 >= r1 or c0 >= c1:
+                continue
+            rr, cc = np.mgrid[r0:r1, c0:c1]
+            near = np.hypot(rr - r, cc - c) * grid.resolution <= m.radius + BODY_MARGIN_M
+            data[rr[near], cc[near]] = FREE
+        return grid.with_data(data)
 
 
 def _pose_json(p: Pose2D | None) -> dict[str, float] | None:
@@ -286,6 +315,7 @@ class TeamMapService:
         slams: Sequence[SlamLike | None],
         *,
         blocked: Callable[[FloatArray, FloatArray], bool] | None = None,
+        radii: Sequence[float] | None = None,
     ) -> None:
         self.config = config
         self.names = list(names)
@@ -297,6 +327,9 @@ class TeamMapService:
         self._members: dict[int, _Member] = {}
         for team, robots in teams.items():
             members = [_Member(self.names.index(r), r) for r in robots]
+            for m in members:
+                if radii is not None:
+                    m.radius = float(radii[m.index])
             tm = TeamMap(team, members, slams, self.stats)
             self.teams[team] = tm
             for m in members:
@@ -350,11 +383,18 @@ class TeamMapService:
 
     # -- the service's tick -----------------------------------------------------------------
     def update(
-        self, t: float, true_xy: FloatArray, detections: Sequence[Detection]
+        self,
+        t: float,
+        true_xy: FloatArray,
+        detections: Sequence[Detection],
+        slam_poses: Sequence[Pose2D | None] = (),
     ) -> list[dict[str, Any]]:
         """Called after every tick's scans: note rendezvous, run due attempts and re-checks.
-        Returns the tick's ``merge`` log records."""
+        ``slam_poses`` (own frames) place the robots' bodies in the team map. Returns the
+        tick's ``merge`` log records."""
         self._t = t
+        for i, p in enumerate(slam_poses):
+            self._members[i].pose = p
         for tm in self.teams.values():
             tm.now = t
         if not self.team_of:
