@@ -124,6 +124,22 @@ def test_a_wrong_transform_is_replaced_at_a_recheck() -> None:
     assert e["old"]["x"] == pytest.approx(wrong.x) and "clearly better" in e["reason"]
 
 
+def test_teammates_bodies_are_cleared_from_the_fused_map() -> None:
+    svc = service(TeamMapConfig(interval=1.0))
+    svc.update(1.0, XY, [])
+    fused = svc.teams["t"].grid()
+    wall = fused.cell_to_world(np.argwhere(fused.occupied)[:1])[0]  # r0 "stands" on a wall
+    t1 = svc.transform(1)
+    assert t1 is not None
+    r1_pose = compose(invert(t1), Pose2D(10.0, 7.0, 0.0))  # r1 at (10, 7) of the team frame
+    svc.update(3.0, XY, [], [Pose2D(float(wall[0]), float(wall[1]), 0.0), r1_pose])
+    team = svc.teams["t"].grid()
+    for x, y in (wall, (10.0, 7.0)):
+        cells = team.world_to_cell(np.array([[x, y]]))
+        assert team.data[cells[0, 0], cells[0, 1]] == 0
+    assert team.occupied.sum() < fused.occupied.sum()
+
+
 def test_nothing_is_retried_until_a_map_grew() -> None:
     svc = service(TeamMapConfig(interval=1.0, recheck_every=1))
     svc.update(1.0, XY, [])
