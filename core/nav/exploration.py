@@ -24,7 +24,9 @@ The cycle, as a small state machine (:class:`Phase`):
 - ``DONE`` after ``done_after`` navigation cycles in a row found no reachable frontier: the
   robot stops; the map is explored as far as this robot can tell. :attr:`end_reason` says
   why: ``no_frontiers`` (none left) or ``all_blacklisted`` (every reachable frontier is
-  near a goal that failed or was reached).
+  near a goal that failed or was reached). On a team map only ``no_frontiers`` cycles
+  count: there teammates jam passages and make goals fail, and a blacklisted frontier is
+  tried again when its entry expires (``blacklist_s``).
 
 Collaborative exploration: when the observation carries a team view
 (:class:`collabslam.robot.TeamView`, given by the simulator's team map service once this
@@ -285,12 +287,15 @@ class Algorithm3:
             self._log(obs.t, "no_path", str(exc))
             return False
         if not found:
-            self._empty_cycles += 1
             self._empty_reason = "no_frontiers"
             if len(blacklist) and frontier.find_unexplored(
                 grid, pose, config=cfg.frontier, costmap=cm
             ):
                 self._empty_reason = "all_blacklisted"
+            # in a team, goals fail when teammates block a passage: a frontier that is only
+            # blacklisted is tried again once its entry expires, so it does not end the run
+            if obs.team is None or self._empty_reason == "no_frontiers":
+                self._empty_cycles += 1
             self._log(obs.t, "no_frontier", self._empty_reason)
             return False
         if obs.team is not None and obs.team.claims:
