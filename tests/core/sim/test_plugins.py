@@ -20,8 +20,12 @@ from collabslam.slam.mapper import Slam, SlamConfig
 SPEC = RobotSpec("r")
 
 
-def controller(kind: str, params: dict[str, Any] | None = None) -> Any:
-    factory = plugins.controller_factory(PluginConfig(kind), source=Path("s.yaml"))
+def controller(
+    kind: str, params: dict[str, Any] | None = None, *, allow_imports: bool = True
+) -> Any:
+    factory = plugins.controller_factory(
+        PluginConfig(kind), source=Path("s.yaml"), allow_imports=allow_imports
+    )
     ctx = ControllerContext(SPEC, LidarConfig(), 0.1, params or {}, np.random.default_rng(0))
     return factory(ctx)
 
@@ -77,3 +81,23 @@ def test_slam_params_go_through_the_reader() -> None:
     for params, message in cases:
         with pytest.raises(ScenarioError, match=message):
             slam_config(params)
+
+
+def test_import_paths_need_the_opt_in_and_installed_plugins_do_not(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import importlib.metadata as md
+
+    from collabslam.errors import ImportNotAllowedError
+
+    with pytest.raises(ImportNotAllowedError, match=r"'os:system' is an import path"):
+        controller("os:system", allow_imports=False)
+    # an installed package's entry point runs without the opt-in, checked for the protocol
+    points = [
+        md.EntryPoint("mine", "collabslam.nav.wander:from_context", "collabslam.controllers"),
+        md.EntryPoint("broken", "builtins:repr", "collabslam.controllers"),
+    ]
+    monkeypatch.setattr(md, "entry_points", lambda group: [p for p in points if p.group == group])
+    assert isinstance(controller("mine", allow_imports=False), WanderController)
+    with pytest.raises(ScenarioError, match=r"'broken' made a str, which has no command"):
+        controller("broken", allow_imports=False)
