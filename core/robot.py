@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -151,6 +151,48 @@ class SlamLike(MapSource, Protocol):
 
 
 @dataclass(frozen=True, slots=True)
+class EnemyReport:
+    """Where an enemy was seen (battle mode): ``(x, y)`` metres in the *receiving* robot's
+    own frame, at time ``t``, by ``reporter`` (the receiver itself or a teammate)."""
+
+    target: str
+    x: float
+    y: float
+    t: float
+    reporter: str
+
+
+@dataclass(frozen=True, slots=True)
+class GameView:
+    """What a robot knows of the game (battle mode; ``None`` in :attr:`Observation.game`
+    without one).
+
+    health / max_health : its own. cooldown_left : seconds until it may fire again.
+    fire_range : metres; fire_fov : radians (the gun's field of view on the heading).
+    enemies : the freshest report of each enemy still in play (reports age out).
+    team_hits : hits the robot's team has landed on each enemy (for focus fire).
+    """
+
+    team: str
+    health: float
+    max_health: float
+    cooldown_left: float
+    fire_range: float
+    fire_fov: float
+    enemies: tuple[EnemyReport, ...] = ()
+    team_hits: Mapping[str, int] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Aiming(Protocol):
+    """A controller that names the enemy it wants to shoot (battle mode): the game fires
+    at that robot when it is in the gun's view, else at the nearest enemy in view."""
+
+    @property
+    def target(self) -> str | None: ...
+
+
+@dataclass(frozen=True, slots=True)
 class Observation:
     """What one robot knows at time ``t``.
 
@@ -159,6 +201,7 @@ class Observation:
         heading. odom : odometry pose in the robot's start frame. slam_pose / slam: the
         SLAM estimate and map (``slam.grid()``) when SLAM runs.
     v, omega : the velocity executed in the last tick (after limits).
+    game : battle mode's view of this robot (health, cooldown, enemy reports).
     """
 
     t: float
@@ -172,6 +215,7 @@ class Observation:
     slam: MapSource | None = None
     v: float = 0.0
     omega: float = 0.0
+    game: GameView | None = None
 
     @property
     def pose(self) -> Pose2D:

@@ -1,4 +1,5 @@
-"""The wandering driver (``controller.type: wander``): a reactive controller so runs move.
+"""The wandering driver (``controller.type: wander``): a reactive controller so runs move;
+and battle mode's baseline, wander and shoot on sight (``controller.type: wander_shoot``).
 
 Go ahead, veer to the roomier side, turn in place (one way, until clear) when something is
 close in front. It does not explore (that is Algorithm 3, :mod:`collabslam.nav.exploration`);
@@ -9,6 +10,11 @@ left and right (out to 90 degrees). Closer than ``safe_distance`` in front: turn
 toward the side whose mean range is larger, and keep that direction until the front is
 clear. Otherwise drive at ``speed`` (slowing near the safe distance) and steer by the
 left-right imbalance plus a random bias redrawn on about 5% of ticks (``jitter``).
+
+The battle baseline (:class:`WanderShootController`) wanders the same way until it sees
+an enemy itself (a report it made within ``sight_s``; teammates' reports are not used),
+then stops and turns to face the nearest one it sees, naming it as its target (the game
+fires when the enemy is in the gun's view).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from collabslam.geometry import wrap_angle
 from collabslam.io.config import check_bounds, read_config
 from collabslam.robot import ControllerContext, Observation
 
@@ -91,3 +98,63 @@ def from_context(ctx: ControllerContext) -> WanderController:
     """The factory behind ``controller.type: wander``: parameters from the scenario."""
     cfg = read_config(WanderConfig, ctx.params, where="controller.params", source=ctx.source)
     return WanderController(cfg, rng=ctx.rng)
+
+
+@dataclass(frozen=True, slots=True)
+class WanderShootConfig:
+    """Battle baseline parameters (scenario ``controller.params``).
+
+    Attributes
+    ----------
+    sight_s : how long after its own last sighting the robot keeps facing an enemy, s.
+    face_gain : rad/s per radian of bearing error when facing.
+    max_omega : turning speed cap when facing, rad/s.
+    wander : the wandering driver's settings.
+    """
+
+    sight_s: float = field(default=1.0, metadata={"gt": 0.0})
+    face_gain: float = field(default=2.5, metadata={"gt": 0.0})
+    max_omega: float = field(default=1.2, metadata={"gt": 0.0})
+    wander: WanderConfig = field(default_factory=WanderConfig)
+
+    def __post_init__(self) -> None:
+        check_bounds(self, what="wander_shoot")
+
+
+class WanderShootController:
+    """Wander, and shoot on sight (module docstring); controller and Aiming protocols."""
+
+    def __init__(
+        self, config: WanderShootConfig | None = None, *, rng: np.random.Generator
+    ) -> None:
+        self.config = config or WanderShootConfig()
+        self.wander = WanderController(self.config.wander, rng=rng)
+        self._target: str | None = None
+
+    @property
+    def target(self) -> str | None:
+        return self._target
+
+    def command(self, obs: Observation) -> tuple[float, float]:
+        """(v m/s, omega rad/s) for this observation."""
+        cfg = self.config
+        game = obs.game
+        seen = (
+            []
+            if game is None
+            else [e for e in game.enemies if e.reporter == obs.robot and obs.t - e.t <= cfg.sight_s]
+        )
+        if not seen:
+            self._target = None
+            return self.wander.command(obs)
+        pose = obs.pose
+        near = min(seen, key=lambda e: (math.hypot(e.x - pose.x, e.y - pose.y), e.target))
+        self._target = near.target
+        bearing = wrap_angle(math.atan2(near.y - pose.y, near.x - pose.x) - pose.theta)
+        return 0.0, float(np.clip(cfg.face_gain * bearing, -cfg.max_omega, cfg.max_omega))
+
+
+def shoot_from_context(ctx: ControllerContext) -> WanderShootController:
+    """The factory behind ``controller.type: wander_shoot``."""
+    cfg = read_config(WanderShootConfig, ctx.params, where="controller.params", source=ctx.source)
+    return WanderShootController(cfg, rng=ctx.rng)

@@ -46,6 +46,7 @@ from collabslam.robot import (
     SlamLike,
 )
 from collabslam.sim.detect import DetectorConfig, detect_step
+from collabslam.sim.game import Game, GameResult
 from collabslam.sim.plugins import controller_factory, slam_factory
 from collabslam.sim.scenario import Scenario
 from collabslam.sim.sensors import Lidar, Odometry, sensor_poses
@@ -121,6 +122,7 @@ class RunResult:
     wall_s: float
     cpu_s: float = 0.0
     maps: tuple[Path, ...] = field(default_factory=tuple)
+    game: GameResult | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -139,6 +141,8 @@ class RunResult:
                 f"  {name}: drove {m.distance_m:.1f} m, odometry error "
                 f"{m.odom_error_m:.2f} m{slam}, {m.detections} detections"
             )
+        if self.game is not None:
+            lines.append(self.game.summary())
         return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
@@ -154,6 +158,7 @@ class RunResult:
             "wall_s": round(self.wall_s, 3),
             "cpu_s": round(self.cpu_s, 3),
             "real_time_factor": round(self.real_time_factor, 1),
+            **({} if self.game is None else {"game": self.game.to_json()}),
         }
 
 
@@ -216,20 +221,17 @@ class _Run:
         self.names = [r.name for r in scenario.robots]
         self.radii = np.array([r.radius for r in scenario.robots], dtype=np.float64)
         self.odoms = [Odometry(scenario.odometry, rngs[3 + 3 * i]) for i in range(n)]
-        make_ctrl = hooks.controller or controller_factory(scenario.controller, source=source)
-        self.controllers: list[Controller] = [
-            make_ctrl(
-                ControllerContext(
-                    spec,
-                    scenario.lidar,
-                    scenario.dt,
-                    scenario.controller.params,
-                    rngs[4 + 3 * i],
-                    source,
+        self.controllers: list[Controller] = []
+        for i, spec in enumerate(scenario.robots):
+            section = scenario.controller_for(spec.team)  # a game team may have its own
+            make_ctrl = hooks.controller or controller_factory(section, source=source)
+            self.controllers.append(
+                make_ctrl(
+                    ControllerContext(
+                        spec, scenario.lidar, scenario.dt, section.params, rngs[4 + 3 * i], source
+                    )
                 )
             )
-            for i, spec in enumerate(scenario.robots)
-        ]
         self.slams: list[SlamLike | None] = [None] * n
         if scenario.slam.enabled:
             make_slam = hooks.slam or slam_factory(scenario.slam, source=source)
@@ -256,6 +258,11 @@ class _Run:
         self.maps_written: list[Path] = []
         self.contacts = [False] * n
         self.contact_s = [0.0] * n
+        self.game = (
+            None
+            if scenario.game is None
+            else Game(scenario, self.starts, self.controllers, tolerance=self.detector.tolerance)
+        )
 
     def note_contacts(self, dt: float) -> None:
         """Which robots touch a wall or another robot now; seconds spent touching."""
@@ -278,7 +285,14 @@ class _Run:
             slam=self.slams[i],
             v=robot.v,
             omega=robot.omega,
+            game=None if self.game is None else self.game.view(i, t),
         )
+
+    def command(self, i: int, t: float) -> tuple[float, float]:
+        """Robot ``i``'s command for the tick after ``t`` (an eliminated robot stops)."""
+        if self.game is not None and not self.game.active(i):
+            return 0.0, 0.0
+        return self.controllers[i].command(self.observation(i, t))
 
     def sense(self, t: float, poses: FloatArray) -> list[Detection]:
         """Scan with every robot, update SLAM, run Algorithm 1."""
@@ -346,6 +360,8 @@ class _Run:
                 for i, name in enumerate(self.names)
             ]
         out += [{"type": "detection", **d.to_json()} for d in found]
+        if self.game is not None:
+            out += self.game.step(t, poses, self.scan, found, scanned)
         return out
 
     def write_maps(self, run_dir: Path) -> None:
@@ -456,10 +472,7 @@ def run(
                 t = round(step * dt, 9)  # no 0.30000000000000004 in records
                 if step > 0:
                     t_obs = round((step - 1) * dt, 9)
-                    commands = [
-                        c.command(state.observation(i, t_obs))
-                        for i, c in enumerate(state.controllers)
-                    ]
+                    commands = [state.command(i, t_obs) for i in range(len(state.controllers))]
                     before = poses
                     state.world.step(commands, dt)
                     poses = state.world.poses()
@@ -487,6 +500,8 @@ def run(
                     next_map += map_every
                 if progress is not None and step % 10 == 0:
                     progress(t)
+                if state.game is not None and state.game.over:
+                    break  # one team left
         except KeyboardInterrupt:
             interrupted = True
         except BaseException as exc:
@@ -517,6 +532,7 @@ def run(
         wall_s=wall,
         cpu_s=cpu,
         maps=tuple(state.maps_written),
+        game=None if state.game is None else state.game.result(state.info.grid, state.slams),
     )
     mapio.write_bytes_atomic(
         run_dir / DETECTIONS_NAME,

@@ -3,7 +3,9 @@
 Built-in parts are registered here by direct reference, keyed by a str Enum
 (:class:`ControllerType`, :class:`SlamType`): ``controller.type: explore`` is Algorithm 3
 (:func:`collabslam.nav.exploration.from_context`), ``wander`` the reactive driver
-(:func:`collabslam.nav.wander.from_context`); ``slam.type: default`` is the per-robot
+(:func:`collabslam.nav.wander.from_context`); battle mode's ``tactics``
+(:func:`collabslam.nav.tactics.from_context`) and ``wander_shoot``
+(:func:`collabslam.nav.wander.shoot_from_context`); ``slam.type: default`` is the per-robot
 mapper (:class:`collabslam.slam.mapper.Slam`). A factory takes the context of
 :mod:`collabslam.robot` and returns an object with the protocol there.
 
@@ -26,7 +28,7 @@ from typing import Any, TypeVar, cast
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.io.config import read_config
-from collabslam.nav import exploration, wander
+from collabslam.nav import exploration, tactics, wander
 from collabslam.robot import ControllerFactory, SlamContext, SlamFactory, SlamLike
 from collabslam.sim.scenario import PluginConfig
 from collabslam.slam.mapper import Slam, SlamConfig
@@ -39,6 +41,8 @@ class ControllerType(str, enum.Enum):
 
     WANDER = "wander"
     EXPLORE = "explore"
+    TACTICS = "tactics"  # battle mode: team tactics
+    WANDER_SHOOT = "wander_shoot"  # battle mode: the baseline
 
 
 class SlamType(str, enum.Enum):
@@ -60,6 +64,8 @@ def default_slam(ctx: SlamContext) -> SlamLike:
 CONTROLLERS: Mapping[ControllerType, ControllerFactory] = {
     ControllerType.WANDER: wander.from_context,
     ControllerType.EXPLORE: exploration.from_context,
+    ControllerType.TACTICS: tactics.from_context,
+    ControllerType.WANDER_SHOOT: wander.shoot_from_context,
 }
 
 #: SLAM back ends by name.

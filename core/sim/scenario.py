@@ -27,7 +27,7 @@ from typing import Any
 
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
-from collabslam.io.config import read_config
+from collabslam.io.config import check_bounds, read_config
 from collabslam.io.textio import load_yaml
 from collabslam.robot import LidarConfig, RobotSpec
 
@@ -103,6 +103,79 @@ class PluginConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class TeamConfig:
+    """One team in battle mode (``game.teams.<name>``).
+
+    controller : this team's controller section (``{type, params}``, as the scenario's
+        ``controller``); None = the scenario's controller.
+    share_reports : enemy reports are broadcast to the whole team; False = each robot
+        knows only what it saw itself.
+    """
+
+    controller: PluginConfig | None = None
+    share_reports: bool = True
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "controller": None if self.controller is None else self.controller.to_json(),
+            "share_reports": self.share_reports,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class GameConfig:
+    """Battle mode (the ``game`` section; absent = no game, the run is what it always was).
+    Rules and units in docs/battle.md; :mod:`collabslam.sim.game` plays them.
+
+    Attributes
+    ----------
+    teams : the teams that play, each a :class:`TeamConfig` mapping (``{}`` for the
+        defaults); None = every team of the scenario's robots. At least two, each with
+        robots; robots of other teams are bystanders (never shoot or are shot).
+    health : starting health of every robot; 0 or less eliminates it.
+    damage : health a hit takes away.
+    cooldown : seconds between two shots of one robot (the paper's code: 5 s).
+    range : metres, the farthest shot.
+    fov_deg : the gun's field of view, degrees centred on the heading (within the LIDAR's).
+    hit_near, hit_far : hit probability at distance 0 and at ``range`` (linear between).
+    report_ttl : seconds an enemy report stays valid.
+    """
+
+    teams: Mapping[str, Any] | None = None
+    health: float = field(default=100.0, metadata={"gt": 0.0})
+    damage: float = field(default=25.0, metadata={"gt": 0.0})
+    cooldown: float = field(default=5.0, metadata={"ge": 0.0})
+    range: float = field(default=5.0, metadata={"gt": 0.0})
+    fov_deg: float = field(default=60.0, metadata={"gt": 0.0, "le": 360.0})
+    hit_near: float = field(default=0.9, metadata={"ge": 0.0, "le": 1.0})
+    hit_far: float = field(default=0.3, metadata={"ge": 0.0, "le": 1.0})
+    report_ttl: float = field(default=10.0, metadata={"gt": 0.0})
+
+    def __post_init__(self) -> None:
+        check_bounds(self, what="game")
+
+    def team(self, name: str) -> TeamConfig:
+        """The settings of a playing team (after :func:`parse`, ``teams`` holds them)."""
+        found = (self.teams or {}).get(name)
+        return found if isinstance(found, TeamConfig) else TeamConfig()
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "teams": None
+            if self.teams is None
+            else {k: self.team(k).to_json() for k in self.teams},
+            "health": self.health,
+            "damage": self.damage,
+            "cooldown": self.cooldown,
+            "range": self.range,
+            "fov_deg": self.fov_deg,
+            "hit_near": self.hit_near,
+            "hit_far": self.hit_far,
+            "report_ttl": self.report_ttl,
+        }
+
+
+@dataclass(frozen=True, slots=True)
 class Floorplan:
     """A bare bitmap placed like Stage's floorplan model (no map_server YAML): the image is
     stretched over ``size`` metres and centred at ``pose`` (yaw in radians). Cells must be
@@ -136,6 +209,26 @@ class Scenario:
     source: Path | None = None
     #: Set for Stage worlds: ``map_path`` is then a bitmap, not a map_server YAML.
     floorplan: Floorplan | None = None
+    #: Battle mode; None (section absent) = no game.
+    game: GameConfig | None = None
+
+    def controller_for(self, team: str) -> PluginConfig:
+        """The controller section of a robot of ``team`` (its game team's, if it has one)."""
+        if self.game is not None:
+            own = self.game.team(team).controller
+            if own is not None and team in (self.game.teams or {}):
+                return own
+        return self.controller
+
+    def game_teams(self) -> tuple[str, ...]:
+        """The playing teams in order of first appearance among the robots (none without a
+        game)."""
+        if self.game is None:
+            return ()
+        teams = tuple(dict.fromkeys(r.team for r in self.robots))
+        if self.game.teams is None:
+            return teams
+        return tuple(t for t in teams if t in self.game.teams)
 
     @property
     def ticks(self) -> int:
@@ -187,6 +280,8 @@ class Scenario:
             "controller": self.controller.to_json(),
             "slam": self.slam.to_json(),
             "scans_every": self.scans_every,
+            # only when given, so a scenario without the section logs what it always did
+            **({} if self.game is None else {"game": self.game.to_json()}),
         }
 
 
@@ -211,6 +306,65 @@ class ScenarioFile:
     controller: PluginConfig = field(default_factory=lambda: PluginConfig("wander"))
     slam: PluginConfig = field(default_factory=lambda: PluginConfig("default", enabled=False))
     scans_every: int = field(default=1, metadata={"ge": 1})
+    game: GameConfig | None = None
+
+
+def _game(
+    config: GameConfig, robots: tuple[RobotSpec, ...], lidar: LidarConfig, source: Path | None
+) -> GameConfig:
+    """Check the game section against the robots; read each team's settings."""
+    teams = list(dict.fromkeys(r.team for r in robots))
+    if config.teams is None:
+        playing = teams
+        settings: dict[str, TeamConfig] | None = None
+    else:
+        playing, settings = [], {}
+        for name, raw in config.teams.items():
+            name = str(name)
+            if name not in teams:
+                raise ScenarioError(
+                    f"game.teams: team {name!r} has no robots (teams: {', '.join(teams)})",
+                    path=source,
+                )
+            where = f"game.teams.{name}"
+            item = read_config(_TeamFile, {} if raw is None else raw, where=where, source=source)
+            controller = (
+                None
+                if item.controller is None
+                else read_config(
+                    PluginConfig, item.controller, where=f"{where}.controller", source=source
+                )
+            )
+            settings[name] = TeamConfig(controller=controller, share_reports=item.share_reports)
+            playing.append(name)
+    if len(playing) < 2:
+        found = ", ".join(playing) or "none"
+        raise ScenarioError(
+            f"game.teams: a game needs at least two teams with robots, found {len(playing)} "
+            f"({found}); give robots different 'team' values",
+            path=source,
+        )
+    if config.hit_far > config.hit_near:
+        raise ScenarioError(
+            f"game.hit_far: {config.hit_far:g} is above hit_near ({config.hit_near:g}); the hit "
+            "probability falls with distance",
+            path=source,
+        )
+    if config.fov_deg > lidar.fov_deg + 1e-9:
+        raise ScenarioError(
+            f"game.fov_deg: {config.fov_deg:g} degrees is wider than the LIDAR's field of view "
+            f"({lidar.fov_deg:g}); line of sight is read from the scan",
+            path=source,
+        )
+    return replace(config, teams=settings)
+
+
+@dataclass(frozen=True, slots=True)
+class _TeamFile:
+    """``game.teams.<name>`` as written (the controller is read as a :class:`PluginConfig`)."""
+
+    controller: Mapping[str, Any] | None = None
+    share_reports: bool = True
 
 
 def _robots(doc: ScenarioFile, source: Path | None) -> tuple[RobotSpec, ...]:
@@ -265,6 +419,8 @@ def parse(data: Any, *, base: Path, source: Path | None = None) -> Scenario:
         scans_every=doc.scans_every,
         source=source,
     )
+    if doc.game is not None:
+        scenario = replace(scenario, game=_game(doc.game, scenario.robots, doc.lidar, source))
     if scenario.duration < scenario.dt:
         raise ScenarioError(
             f"duration: {scenario.duration:g} s is shorter than one time step "

@@ -1,0 +1,165 @@
+"""Battle mode tournament: team tactics against the wander-and-shoot baseline, and against
+the same tactics without sharing enemy reports; and the game layer's cost.
+
+For each seed and match-up, scenarios/battle_2v2.yaml (2 vs 2 in maps/office.yaml, seeded
+random starts for the second robot of each team) is played with the team controllers
+swapped in; on odd seeds the two sides swap teams (starts), so neither side keeps the
+better corner. The table gives, per match-up, the games, wins of side A, wins of side B,
+draws, A's win rate, the median game length and the shots and hits per game.
+
+Cost: every call the loop makes into the game layer (``Game.step``, ``Game.view``,
+``Game.result``) is timed (process CPU time) inside the runs, and given as a percentage of
+the runs' whole CPU time: what the game adds to a simulation.
+
+Run from the repository root (20 seeds take a while on a shared machine)::
+
+    nice python bench/battle_bench.py --seeds 20 --jobs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from collabslam.sim import game as game_mod
+from collabslam.sim import loop as sim
+from collabslam.sim import scenario as scen
+from collabslam.sim.plugins import PluginConfig
+
+SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "battle_2v2.yaml"
+
+#: Side settings: (controller type, share reports).
+SIDES: dict[str, tuple[str, bool]] = {
+    "tactics": ("tactics", True),
+    "tactics_noshare": ("tactics", False),
+    "baseline": ("wander_shoot", True),
+}
+MATCHUPS = {"baseline": ("tactics", "baseline"), "noshare": ("tactics", "tactics_noshare")}
+
+
+@dataclass(frozen=True, slots=True)
+class Played:
+    matchup: str
+    seed: int
+    winner: str | None  # "A", "B" or None
+    t_end: float
+    shots: int
+    hits: int
+    game_cpu_s: float
+    cpu_s: float
+
+
+def _scenario(base: scen.Scenario, a: str, b: str, seed: int, duration: float) -> scen.Scenario:
+    assert base.game is not None
+    teams = base.game_teams()
+    first, second = (a, b) if seed % 2 == 0 else (b, a)
+    settings = {}
+    for team, side in zip(teams, (first, second), strict=True):
+        kind, share = SIDES[side]
+        settings[team] = scen.TeamConfig(controller=PluginConfig(kind), share_reports=share)
+    return replace(
+        base.with_overrides(seed=seed, duration=duration),
+        game=replace(base.game, teams=settings),
+    )
+
+
+def _timed(fn: Callable[..., Any], box: list[float]) -> Callable[..., Any]:
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        t0 = time.process_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            box[0] += time.process_time() - t0
+
+    return wrapper
+
+
+def play(matchup: str, seed: int, duration: float, path: str) -> Played:
+    """One game (in a worker process): who won, how long, the game layer's CPU time."""
+    base = scen.load(path)
+    a, b = MATCHUPS[matchup]
+    s = _scenario(base, a, b, seed, duration)
+    box = [0.0]
+    for name in ("step", "view", "result"):
+        setattr(game_mod.Game, name, _timed(getattr(game_mod.Game, name), box))
+    with tempfile.TemporaryDirectory() as tmp:
+        result = sim.run(s, tmp, overwrite=True)
+    g = result.game
+    assert g is not None
+    teams = s.game_teams()
+    side_a = teams[0] if seed % 2 == 0 else teams[1]
+    winner = None if g.winner is None else ("A" if g.winner == side_a else "B")
+    return Played(matchup, seed, winner, g.t_end, g.shots, g.hits, box[0], result.cpu_s)
+
+
+def table(games: list[Played]) -> str:
+    rows = [
+        "| match-up (A vs B) | games | A wins | B wins | draws | A win rate | "
+        "median t_end s | shots/game | hits/game |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m, (a, b) in MATCHUPS.items():
+        gs = [g for g in games if g.matchup == m]
+        if not gs:
+            continue
+        wa = sum(g.winner == "A" for g in gs)
+        wb = sum(g.winner == "B" for g in gs)
+        rows.append(
+            f"| {a} vs {b} | {len(gs)} | {wa} | {wb} | {len(gs) - wa - wb} | "
+            f"{wa / len(gs):.0%} | {statistics.median(g.t_end for g in gs):.0f} | "
+            f"{statistics.mean(g.shots for g in gs):.1f} | "
+            f"{statistics.mean(g.hits for g in gs):.1f} |"
+        )
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--seed0", type=int, default=0, help="first seed")
+    ap.add_argument("--duration", type=float, default=600.0, help="time limit, s")
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--matchups", nargs="+", default=list(MATCHUPS), choices=list(MATCHUPS))
+    ap.add_argument("--scenario", default=str(SCENARIO))
+    ap.add_argument("--json", help="also write every game to this JSON file")
+    args = ap.parse_args(argv)
+    jobs = [
+        (m, seed, args.duration, args.scenario)
+        for m in args.matchups
+        for seed in range(args.seed0, args.seed0 + args.seeds)
+    ]
+    games: list[Played] = []
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        for g in pool.map(play, *zip(*jobs, strict=True)):
+            games.append(g)
+            print(
+                f"{g.matchup} seed {g.seed}: winner {g.winner or 'draw'} at {g.t_end:g} s, "
+                f"{g.shots} shots, {g.hits} hits",
+                file=sys.stderr,
+                flush=True,
+            )
+    print(table(games))
+    within = sum(g.t_end < args.duration - 1e-6 for g in games)
+    print(f"games ended before the {args.duration:g} s limit: {within}/{len(games)}")
+    cpu = sum(g.cpu_s for g in games)
+    game_cpu = sum(g.game_cpu_s for g in games)
+    print(
+        f"game layer: {game_cpu:.2f} s of {cpu:.1f} s run CPU time "
+        f"({100 * game_cpu / cpu:.2f} % of the simulation)"
+    )
+    if args.json:
+        Path(args.json).write_text(json.dumps([asdict(g) for g in games], indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

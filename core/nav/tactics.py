@@ -1,0 +1,249 @@
+"""Team tactics for battle mode (``controller.type: tactics``).
+
+The controller sees only the robot interface (:mod:`collabslam.robot`): its scan, its own
+pose and SLAM map, and the game's view (``Observation.game``: health, cooldown and the
+team's enemy reports, each in the robot's own frame). It never fires itself: the game
+fires whenever an enemy is in the gun's view; the controller brings it there and names
+the enemy it wants (:attr:`TacticsController.target`, the :class:`~collabslam.robot.Aiming`
+protocol), and
+
+- **explores** with Algorithm 3 (:mod:`collabslam.nav.exploration`) while no enemy is
+  reported;
+- **chooses one target for the whole team** (focus fire): among the reported enemies, the
+  one the team has hit most, then the most recently seen, then by name; every teammate
+  applies the same rule to the same shared reports, so they pick the same enemy without
+  talking;
+- **approaches** it through its map: an A* path (:mod:`collabslam.nav.astar`) on a costmap
+  of its SLAM map in which unknown cells are allowed at a cost (the enemy is often beyond
+  what this robot has seen), replanned every ``replan_s`` or when the report moves by
+  ``moved_m``, followed by the waypoint controller; with a clear beam toward the enemy
+  within the gun's range it stops and **turns to face** it (the gun points along the
+  heading); a target behind the LIDAR's field of view within ``engage_m`` is faced too;
+- gives up a report that leads nowhere: reached within ``lost_m`` without sight, or no
+  progress for ``stuck_s`` (the report is ignored until a newer one of that enemy comes);
+- **keeps distance** when its health is at or below ``retreat_health`` (option, off by
+  default): it backs away while facing an enemy nearer than ``keep_distance_m``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from collabslam.errors import CollabslamError
+from collabslam.geometry import Pose2D, wrap_angle
+from collabslam.io.config import check_bounds, read_config
+from collabslam.nav import astar, costmap
+from collabslam.nav.controller import ControllerConfig, FollowStatus, WaypointFollower
+from collabslam.nav.exploration import Algorithm3, ExplorationConfig
+from collabslam.nav.explorer import free_ahead
+from collabslam.robot import ControllerContext, EnemyReport, GameView, Observation
+
+
+@dataclass(frozen=True, slots=True)
+class TacticsConfig:
+    """Tactics parameters (scenario ``controller.params``; metres, seconds, rad/s).
+
+    Attributes
+    ----------
+    engage_m : distance at which the robot stops approaching (with a clear beam) and faces
+        the target; keep it below the game's ``range`` (hits are likelier close up).
+    replan_s : replanning period while approaching.
+    moved_m : a report this far from the planned goal triggers a replan.
+    lost_m : at the reported place without sight, the report is given up.
+    stuck_s : seconds without 0.2 m of progress before the report is given up.
+    face_gain : rad/s per radian of bearing error when facing.
+    max_omega : turning speed cap when facing, rad/s.
+    retreat_health : at or below this health the robot keeps its distance (0 = never).
+    keep_distance_m : how far it backs away from an enemy when retreating.
+    max_snap_m : how far the path's goal may snap from the reported position.
+    costmap : the approach costmap (unknown cells allowed at a cost).
+    follow : the waypoint controller of the approach.
+    explore : Algorithm 3, used while no enemy is reported.
+    """
+
+    engage_m: float = field(default=3.0, metadata={"gt": 0.0})
+    replan_s: float = field(default=1.5, metadata={"gt": 0.0})
+    moved_m: float = field(default=0.7, metadata={"gt": 0.0})
+    lost_m: float = field(default=0.8, metadata={"gt": 0.0})
+    stuck_s: float = field(default=8.0, metadata={"gt": 0.0})
+    face_gain: float = field(default=2.5, metadata={"gt": 0.0})
+    max_omega: float = field(default=1.2, metadata={"gt": 0.0})
+    retreat_health: float = field(default=0.0, metadata={"ge": 0.0})
+    keep_distance_m: float = field(default=4.0, metadata={"gt": 0.0})
+    max_snap_m: float = field(default=1.5, metadata={"gt": 0.0})
+    costmap: costmap.CostmapConfig = field(
+        default_factory=lambda: costmap.CostmapConfig(
+            robot_radius_m=0.25, unknown=costmap.UnknownPolicy.ALLOW, unknown_cost=2.0
+        )
+    )
+    follow: ControllerConfig = field(default_factory=ControllerConfig)
+    explore: ExplorationConfig = field(default_factory=ExplorationConfig)
+
+    def __post_init__(self) -> None:
+        check_bounds(self, what="tactics")
+
+
+def focus_target(game: GameView, ignore: dict[str, float] | None = None) -> EnemyReport | None:
+    """The team's common target among ``game.enemies``: most team hits, then the freshest
+    report, then the name; reports no newer than ``ignore[target]`` are skipped.
+
+    >>> from collabslam.robot import EnemyReport, GameView
+    >>> seen = (EnemyReport("r1", 1.0, 0.0, 3.0, "b0"), EnemyReport("r2", 2.0, 0.0, 4.0, "b1"))
+    >>> view = GameView("blue", 100.0, 100.0, 0.0, 5.0, 1.0, enemies=seen, team_hits={"r1": 2})
+    >>> focus_target(view).target, focus_target(view, {"r1": 3.0}).target
+    ('r1', 'r2')
+    """
+    ignore = ignore or {}
+    live = [e for e in game.enemies if e.t > ignore.get(e.target, -math.inf)]
+    if not live:
+        return None
+    return min(live, key=lambda e: (-game.team_hits.get(e.target, 0), -e.t, e.target))
+
+
+def beam_clear(obs: Observation, bearing: float, distance: float, body_m: float = 0.45) -> bool:
+    """Whether the scan beam nearest ``bearing`` reaches to within ``body_m`` of
+    ``distance`` (nothing between the robot and a target there). False outside the scan's
+    field of view."""
+    a = obs.angles
+    if len(a) == 0 or not math.isfinite(obs.scan_t):
+        return False
+    inc = float(a[1] - a[0]) if len(a) > 1 else math.inf
+    full = len(a) > 1 and len(a) * inc >= 2.0 * math.pi - 1e-9
+    k = int(round((wrap_angle(bearing) - float(a[0])) / inc)) if len(a) > 1 else 0
+    if full:
+        k %= len(a)
+    if not 0 <= k < len(a) or (not full and abs(wrap_angle(bearing) - float(a[k])) > inc):
+        return False
+    return bool(obs.ranges[k] >= distance - body_m)
+
+
+def in_scan_view(obs: Observation, bearing: float) -> bool:
+    """Whether ``bearing`` lies inside the scan's field of view."""
+    a = obs.angles
+    if len(a) < 2:
+        return False
+    if len(a) * float(a[1] - a[0]) >= 2.0 * math.pi - 1e-9:
+        return True
+    return float(a[0]) - 1e-9 <= wrap_angle(bearing) <= float(a[-1]) + 1e-9
+
+
+class TacticsController:
+    """Team tactics (module docstring); controller and :class:`~collabslam.robot.Aiming`
+    protocols."""
+
+    def __init__(self, config: TacticsConfig | None = None, *, rng: np.random.Generator) -> None:
+        self.config = config or TacticsConfig()
+        self.explorer = Algorithm3(self.config.explore, rng=rng)
+        self.follower = WaypointFollower(self.config.follow)
+        self._target: str | None = None
+        self._lost: dict[str, float] = {}
+        self._goal: tuple[float, float] | None = None
+        self._planned_t = -math.inf
+        self._progress = (0.0, 0.0, 0.0)  # t, x, y of the last progress
+        self.mode = "explore"
+
+    @property
+    def target(self) -> str | None:
+        """The enemy it wants shot (Aiming protocol)."""
+        return self._target
+
+    def _give_up(self, rep: EnemyReport) -> None:
+        self._lost[rep.target] = rep.t
+        self._goal = None
+
+    def _face(self, bearing: float, v: float = 0.0) -> tuple[float, float]:
+        cfg = self.config
+        return v, float(np.clip(cfg.face_gain * bearing, -cfg.max_omega, cfg.max_omega))
+
+    def command(self, obs: Observation) -> tuple[float, float]:
+        """(v m/s, omega rad/s) for this observation (controller protocol)."""
+        cfg = self.config
+        game = obs.game
+        rep = None if game is None else focus_target(game, self._lost)
+        if game is None or rep is None:
+            self._target, self._goal, self.mode = None, None, "explore"
+            return self.explorer.command(obs)
+        self._target = rep.target
+        pose = obs.pose
+        dx, dy = rep.x - pose.x, rep.y - pose.y
+        d = math.hypot(dx, dy)
+        bearing = wrap_angle(math.atan2(dy, dx) - pose.theta)
+        clear = beam_clear(obs, bearing, d)
+        if 0.0 < game.health <= cfg.retreat_health and d < cfg.keep_distance_m:
+            self.mode = "retreat"
+            # back away (the LIDAR does not see behind: the body's bumper is the physics')
+            return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
+        in_range = clear and d <= game.fire_range  # in sight: turn the gun on it now
+        if in_range or (d <= cfg.engage_m and (clear or not in_scan_view(obs, bearing))):
+            self.mode = "engage"
+            self._goal = None
+            self._progress = (obs.t, pose.x, pose.y)
+            return self._face(bearing)
+        if d <= cfg.lost_m:  # there, and nothing to see
+            self._give_up(rep)
+            return self.explorer.command(obs)
+        self.mode = "approach"
+        return self._approach(obs, pose, rep)
+
+    def _approach(self, obs: Observation, pose: Pose2D, rep: EnemyReport) -> tuple[float, float]:
+        cfg = self.config
+        t = obs.t
+        if self._goal is None:
+            self._progress = (t, pose.x, pose.y)
+        t0, x0, y0 = self._progress
+        if math.hypot(pose.x - x0, pose.y - y0) >= 0.2:
+            self._progress = (t, pose.x, pose.y)
+        elif t - t0 > cfg.stuck_s:
+            self._give_up(rep)
+            return self.explorer.command(obs)
+        goal = (rep.x, rep.y)
+        if (
+            self._goal is None
+            or t - self._planned_t >= cfg.replan_s
+            or math.dist(goal, self._goal) > cfg.moved_m
+        ):
+            self._plan(obs, pose, goal)
+        if self._goal is None:  # no map or no path: head for it, avoiding what is ahead
+            bearing = wrap_angle(math.atan2(rep.y - pose.y, rep.x - pose.x) - pose.theta)
+            ahead = free_ahead(obs.ranges, obs.angles, obs.max_range, 0.3)
+            if abs(bearing) > 0.4 or ahead < 0.6:
+                return self._face(bearing if ahead >= 0.6 else bearing + math.pi / 2)
+            return self._face(bearing, cfg.follow.max_speed)
+        cmd = self.follower.step(pose)
+        if cmd.status is FollowStatus.ARRIVED:
+            self._planned_t = -math.inf
+            return 0.0, 0.0
+        if cmd.v > 0.0 and free_ahead(obs.ranges, obs.angles, obs.max_range, 0.25) < 0.35:
+            self._planned_t = -math.inf  # something in the way: replan with the new scan
+            return 0.0, cmd.omega
+        return cmd.v, cmd.omega
+
+    def _plan(self, obs: Observation, pose: Pose2D, goal: tuple[float, float]) -> None:
+        self._planned_t = obs.t
+        self._goal = None
+        if obs.slam is None:
+            return
+        cfg = self.config
+        try:
+            cm = costmap.build(obs.slam.grid(), cfg.costmap)
+            result = astar.plan(cm, (pose.x, pose.y), goal, smooth=True, max_snap_m=cfg.max_snap_m)
+        except CollabslamError:
+            return
+        self.follower.set_path(result.path[1:] if len(result.path) > 1 else result.path)
+        self._goal = goal
+
+
+def from_context(ctx: ControllerContext) -> TacticsController:
+    """The factory behind ``controller.type: tactics``: parameters from the scenario's
+    ``controller.params``; the explorer's corridor uses the robot's own radius."""
+    defaults = TacticsConfig()
+    explore = defaults.explore
+    explore = replace(explore, explorer=replace(explore.explorer, radius=ctx.spec.radius))
+    base = replace(defaults, explore=explore)
+    cfg = read_config(
+        TacticsConfig, ctx.params, where="controller.params", source=ctx.source, base=base
+    )
+    return TacticsController(cfg, rng=ctx.rng)

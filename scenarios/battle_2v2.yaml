@@ -1,0 +1,31 @@
+# Battle mode, 2 vs 2 in the bundled office (maps/office.yaml, 20 x 15 m): team blue plays
+# the team tactics (explore with Algorithm 3, share enemy reports, focus fire), team red
+# the wander-and-shoot baseline. A robot fires at an enemy in its gun's view (60 degrees,
+# 5 m, in line of sight) every 5 s at most; a hit takes 25 of 100 health. The game ends
+# when one team is out, or after 10 simulated minutes (a draw). Rules: docs/battle.md.
+map: ../maps/office.yaml
+duration: 600.0
+dt: 0.1
+seed: 1
+robots:
+  - {name: blue_0, team: blue, start: {x: 2.5, y: 7.1, theta: 0.0}}
+  - {name: blue_1, team: blue, start: random}
+  - {name: red_0, team: red, start: {x: 17.5, y: 7.1, theta: 3.14159}}
+  - {name: red_1, team: red, start: random}
+lidar: {beams: 180, fov_deg: 180.0, max_range: 5.6, rate_hz: 10.0, range_std: 0.01}
+odometry: {translation_std: 0.02, rotation_std: 0.02, heading_std: 0.01, scale_error: 0.01}
+detection: {range_std: 0.02, bearing_std: 0.01}
+controller: {type: explore}
+slam: {enabled: true}
+game:
+  health: 100.0
+  damage: 25.0
+  cooldown: 5.0          # s between shots (the paper's code)
+  range: 5.0             # m
+  fov_deg: 60.0          # the gun's view, centred on the heading
+  hit_near: 0.9          # hit probability at 0 m, falling linearly to ...
+  hit_far: 0.3           # ... this at 5 m
+  report_ttl: 10.0       # s an enemy report stays valid
+  teams:
+    blue: {controller: {type: tactics}, share_reports: true}
+    red: {controller: {type: wander_shoot}}
