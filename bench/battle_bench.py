@@ -72,6 +72,9 @@ def _scenario(base: scen.Scenario, a: str, b: str, seed: int, duration: float) -
     )
 
 
+_CLOCK = [0.0]  # CPU seconds spent in the game layer by the current game
+
+
 def _timed(fn: Callable[..., Any], box: list[float]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         t0 = time.process_time()
@@ -88,9 +91,12 @@ def play(matchup: str, seed: int, duration: float, path: str) -> Played:
     base = scen.load(path)
     a, b = MATCHUPS[matchup]
     s = _scenario(base, a, b, seed, duration)
-    box = [0.0]
-    for name in ("step", "view", "result"):
-        setattr(game_mod.Game, name, _timed(getattr(game_mod.Game, name), box))
+    box = _CLOCK
+    box[0] = 0.0
+    if not getattr(game_mod.Game, "_bench_timed", False):  # once per worker process
+        for name in ("step", "view", "result"):
+            setattr(game_mod.Game, name, _timed(getattr(game_mod.Game, name), box))
+        game_mod.Game._bench_timed = True  # type: ignore[attr-defined]
     with tempfile.TemporaryDirectory() as tmp:
         result = sim.run(s, tmp, overwrite=True)
     g = result.game

@@ -163,6 +163,18 @@ class EnemyReport:
 
 
 @dataclass(frozen=True, slots=True)
+class Teammate:
+    """A teammate still in play (battle mode): where it believes it is, ``(x, y)`` metres
+    in the receiving robot's own frame (teammates share their pose estimates), and its
+    health."""
+
+    name: str
+    x: float
+    y: float
+    health: float
+
+
+@dataclass(frozen=True, slots=True)
 class GameView:
     """What a robot knows of the game (battle mode; ``None`` in :attr:`Observation.game`
     without one).
@@ -171,6 +183,7 @@ class GameView:
     fire_range : metres; fire_fov : radians (the gun's field of view on the heading).
     enemies : the freshest report of each enemy still in play (reports age out).
     team_hits : hits the robot's team has landed on each enemy (for focus fire).
+    teammates : the teammates still in play, in this robot's own frame.
     """
 
     team: str
@@ -181,6 +194,7 @@ class GameView:
     fire_fov: float
     enemies: tuple[EnemyReport, ...] = ()
     team_hits: Mapping[str, int] = field(default_factory=dict)
+    teammates: tuple[Teammate, ...] = ()
 
 
 @runtime_checkable

@@ -21,6 +21,14 @@ protocol), and
   heading); a target behind the LIDAR's field of view within ``engage_m`` is faced too;
 - gives up a report that leads nowhere: reached within ``lost_m`` without sight, or no
   progress for ``stuck_s`` (the report is ignored until a newer one of that enemy comes);
+- **shoots back first**: an enemy it sees itself, in the gun's range with a clear beam,
+  is faced at once (the team's focus rule among those in sight), before any other plan;
+- **looks around when hit** by an enemy it cannot see: it turns on the spot for
+  ``spin_s`` (the LIDAR covers only the front);
+- **keeps the team together**: with no enemy reported, a robot that is not the team's
+  leader (the first name among the teammates in play, whose positions the team shares)
+  goes back to the leader when it strays farther than ``2 escort_m``, so a fight is
+  two against one whenever the enemy is alone;
 - **keeps distance** when its health is at or below ``retreat_health`` (option, off by
   default): it backs away while facing an enemy nearer than ``keep_distance_m``.
 """
@@ -54,6 +62,11 @@ class TacticsConfig:
     moved_m : a report this far from the planned goal triggers a replan.
     lost_m : at the reported place without sight, the report is given up.
     stuck_s : seconds without 0.2 m of progress before the report is given up.
+    sight_s : a report of its own younger than this is "in sight".
+    spin_s : seconds it turns on the spot after a hit from an enemy it cannot see (0 = no).
+    escort_m : with no enemy reported, a robot that is not its team's leader (the
+        teammate with the first name) goes back to the leader once farther than twice this
+        and explores again within this (0 = every robot explores on its own).
     face_gain : rad/s per radian of bearing error when facing.
     max_omega : turning speed cap when facing, rad/s.
     retreat_health : at or below this health the robot keeps its distance (0 = never).
@@ -69,6 +82,9 @@ class TacticsConfig:
     moved_m: float = field(default=0.7, metadata={"gt": 0.0})
     lost_m: float = field(default=0.8, metadata={"gt": 0.0})
     stuck_s: float = field(default=8.0, metadata={"gt": 0.0})
+    sight_s: float = field(default=0.5, metadata={"gt": 0.0})
+    spin_s: float = field(default=3.0, metadata={"ge": 0.0})
+    escort_m: float = field(default=1.5, metadata={"ge": 0.0})
     face_gain: float = field(default=2.5, metadata={"gt": 0.0})
     max_omega: float = field(default=1.2, metadata={"gt": 0.0})
     retreat_health: float = field(default=0.0, metadata={"ge": 0.0})
@@ -143,6 +159,9 @@ class TacticsController:
         self._goal: tuple[float, float] | None = None
         self._planned_t = -math.inf
         self._progress = (0.0, 0.0, 0.0)  # t, x, y of the last progress
+        self._health: float | None = None
+        self._spin_until = -math.inf
+        self._escorting = False
         self.mode = "explore"
 
     @property
@@ -150,45 +169,99 @@ class TacticsController:
         """The enemy it wants shot (Aiming protocol)."""
         return self._target
 
-    def _give_up(self, rep: EnemyReport) -> None:
-        self._lost[rep.target] = rep.t
-        self._goal = None
-
     def _face(self, bearing: float, v: float = 0.0) -> tuple[float, float]:
         cfg = self.config
         return v, float(np.clip(cfg.face_gain * bearing, -cfg.max_omega, cfg.max_omega))
+
+    def _in_sight(self, obs: Observation, game: GameView) -> list[EnemyReport]:
+        """Enemies this robot sees itself now, in the gun's range with a clear beam."""
+        pose = obs.pose
+        out = []
+        for e in game.enemies:
+            if e.reporter != obs.robot or obs.t - e.t > self.config.sight_s:
+                continue
+            d = math.hypot(e.x - pose.x, e.y - pose.y)
+            bearing = wrap_angle(math.atan2(e.y - pose.y, e.x - pose.x) - pose.theta)
+            if d <= game.fire_range and beam_clear(obs, bearing, d):
+                out.append(e)
+        return out
 
     def command(self, obs: Observation) -> tuple[float, float]:
         """(v m/s, omega rad/s) for this observation (controller protocol)."""
         cfg = self.config
         game = obs.game
-        rep = None if game is None else focus_target(game, self._lost)
-        if game is None or rep is None:
-            self._target, self._goal, self.mode = None, None, "explore"
+        if game is None:
+            self._target, self.mode = None, "explore"
             return self.explorer.command(obs)
+        hit = self._health is not None and game.health < self._health
+        self._health = game.health
+        sight = self._in_sight(obs, game)
+        if sight:  # an enemy in front of the gun comes first (the team's focus among them)
+            rep = focus_target(replace(game, enemies=tuple(sight)))
+        else:
+            rep = focus_target(game, self._lost)
+            if hit and cfg.spin_s > 0.0:  # shot by someone it cannot see: look around
+                self._spin_until = obs.t + cfg.spin_s
+            if obs.t < self._spin_until:
+                self.mode = "spin"
+                return 0.0, cfg.max_omega
+        if rep is None:
+            self._target = None
+            return self._escort(obs, game)
         self._target = rep.target
         pose = obs.pose
         dx, dy = rep.x - pose.x, rep.y - pose.y
         d = math.hypot(dx, dy)
         bearing = wrap_angle(math.atan2(dy, dx) - pose.theta)
-        clear = beam_clear(obs, bearing, d)
         if 0.0 < game.health <= cfg.retreat_health and d < cfg.keep_distance_m:
             self.mode = "retreat"
             # back away (the LIDAR does not see behind: the body's bumper is the physics')
             return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
-        in_range = clear and d <= game.fire_range  # in sight: turn the gun on it now
-        if in_range or (d <= cfg.engage_m and (clear or not in_scan_view(obs, bearing))):
+        if sight or (d <= cfg.engage_m and not in_scan_view(obs, bearing)):
             self.mode = "engage"
             self._goal = None
-            self._progress = (obs.t, pose.x, pose.y)
             return self._face(bearing)
-        if d <= cfg.lost_m:  # there, and nothing to see
-            self._give_up(rep)
+        if d <= cfg.lost_m or (d <= cfg.engage_m and beam_clear(obs, bearing, d)):
+            self._lost[rep.target] = rep.t  # there (or in plain view), and nothing to see
+            self._goal = None
             return self.explorer.command(obs)
         self.mode = "approach"
-        return self._approach(obs, pose, rep)
+        cmd = self._approach(obs, pose, (rep.x, rep.y))
+        if cmd is None:
+            self._lost[rep.target] = rep.t
+            return self.explorer.command(obs)
+        return cmd
 
-    def _approach(self, obs: Observation, pose: Pose2D, rep: EnemyReport) -> tuple[float, float]:
+    def _escort(self, obs: Observation, game: GameView) -> tuple[float, float]:
+        """No enemy to go for: explore, or keep near the team's leader (the teammate with
+        the first name, when it is not this robot)."""
+        cfg = self.config
+        leaders = [m for m in game.teammates if m.name < obs.robot]
+        if cfg.escort_m <= 0.0 or not leaders:
+            self.mode, self._escorting = "explore", False
+            return self.explorer.command(obs)
+        lead = min(leaders, key=lambda m: m.name)
+        pose = obs.pose
+        d = math.hypot(lead.x - pose.x, lead.y - pose.y)
+        if d > 2.0 * cfg.escort_m:
+            self._escorting = True
+        elif d < cfg.escort_m:
+            self._escorting = False
+        if not self._escorting:
+            self.mode = "explore"
+            return self.explorer.command(obs)
+        self.mode = "escort"
+        cmd = self._approach(obs, pose, (lead.x, lead.y))
+        if cmd is None:
+            self._escorting = False
+            self._goal = None
+            return self.explorer.command(obs)
+        return cmd
+
+    def _approach(
+        self, obs: Observation, pose: Pose2D, goal: tuple[float, float]
+    ) -> tuple[float, float] | None:
+        """A step along a path to ``goal``; None when it made no progress for ``stuck_s``."""
         cfg = self.config
         t = obs.t
         if self._goal is None:
@@ -197,9 +270,8 @@ class TacticsController:
         if math.hypot(pose.x - x0, pose.y - y0) >= 0.2:
             self._progress = (t, pose.x, pose.y)
         elif t - t0 > cfg.stuck_s:
-            self._give_up(rep)
-            return self.explorer.command(obs)
-        goal = (rep.x, rep.y)
+            self._goal = None
+            return None
         if (
             self._goal is None
             or t - self._planned_t >= cfg.replan_s
@@ -207,7 +279,8 @@ class TacticsController:
         ):
             self._plan(obs, pose, goal)
         if self._goal is None:  # no map or no path: head for it, avoiding what is ahead
-            bearing = wrap_angle(math.atan2(rep.y - pose.y, rep.x - pose.x) - pose.theta)
+            self._goal = None
+            bearing = wrap_angle(math.atan2(goal[1] - pose.y, goal[0] - pose.x) - pose.theta)
             ahead = free_ahead(obs.ranges, obs.angles, obs.max_range, 0.3)
             if abs(bearing) > 0.4 or ahead < 0.6:
                 return self._face(bearing if ahead >= 0.6 else bearing + math.pi / 2)

@@ -18,7 +18,8 @@ measured range and bearing, in the *team frame*. Here the team frame is the fram
 known starting layout (the simulator's map frame): each robot places its own frame in it by
 its start pose, as a team that sets out from a surveyed base does. A report therefore
 carries the reporter's pose error, and each receiver gets it back in its own frame
-(``EnemyReport`` x, y). With ``share_reports`` a report reaches the whole team, otherwise
+(``EnemyReport`` x, y). With ``share_reports`` a report reaches the whole team (and
+teammates share where they believe they are, :class:`~collabslam.robot.Teammate`), otherwise
 only the robot that made it. A report is kept until a newer one of the same enemy arrives
 and is shown while younger than ``report_ttl`` seconds; reports of eliminated robots are
 dropped (an elimination is seen by everyone).
@@ -53,7 +54,7 @@ from numpy.typing import NDArray
 from collabslam.geometry import Pose2D, apply, compose, invert
 from collabslam.grid import OccupancyGrid
 from collabslam.io.hints import Detection
-from collabslam.robot import Aiming, EnemyReport, GameView, MapSource
+from collabslam.robot import Aiming, EnemyReport, GameView, MapSource, Teammate
 from collabslam.sim.detect import DetectorConfig, visible
 from collabslam.sim.scenario import GameConfig, Scenario
 from collabslam.sim.sensors import sensor_poses
@@ -217,6 +218,7 @@ class Game:
         self.taken = np.zeros(len(self.names))
         self.team_hits: dict[str, dict[str, int]] = {t: {} for t in playing_teams}
         self.reports: dict[str, dict[str, _Report]] = {}
+        self.positions = np.array([[s.x, s.y] for s in self.starts], dtype=np.float64)
         self.eliminated: list[Elimination] = []
         self.t = 0.0
         self._started = False
@@ -255,6 +257,21 @@ class Game:
             fire_fov=math.radians(cfg.fov_deg),
             enemies=tuple(sorted(enemies, key=lambda e: e.target)),
             team_hits=dict(self.team_hits[self.teams[i]]),
+            teammates=self._teammates(i),
+        )
+
+    def _teammates(self, i: int) -> tuple[Teammate, ...]:
+        mates = [
+            j
+            for j in np.flatnonzero(self.alive)
+            if j != i and self.teams[j] == self.teams[i] and self.share.get(self.teams[i], True)
+        ]
+        if not mates:
+            return ()
+        own = apply(self._from_team[i], self.positions[mates])
+        return tuple(
+            Teammate(self.names[j], float(x), float(y), float(self.health[j]))
+            for j, (x, y) in zip(mates, own, strict=True)
         )
 
     def step(
@@ -264,9 +281,15 @@ class Game:
         scans: FloatArray,
         detections: Sequence[Detection],
         scanned: bool,
+        own_poses: Sequence[Pose2D] | None = None,
     ) -> list[dict[str, Any]]:
-        """Reports, shots and hits of the tick at ``t`` (on scan ticks); its log records."""
+        """Reports, shots and hits of the tick at ``t`` (on scan ticks); its log records.
+        ``own_poses`` are the robots' pose estimates in their own frames (shared with
+        teammates as :class:`~collabslam.robot.Teammate`)."""
         self.t = t
+        if own_poses is not None:
+            for i, p in enumerate(own_poses):
+                self.positions[i] = apply(self.starts[i], np.array([[p.x, p.y]]))[0]
         out: list[dict[str, Any]] = []
         if not self._started:
             self._started = True

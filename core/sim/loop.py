@@ -361,7 +361,11 @@ class _Run:
             ]
         out += [{"type": "detection", **d.to_json()} for d in found]
         if self.game is not None:
-            out += self.game.step(t, poses, self.scan, found, scanned)
+            own = [
+                s if s is not None else o.pose
+                for s, o in zip(self.slam_poses, self.odoms, strict=True)
+            ]
+            out += self.game.step(t, poses, self.scan, found, scanned, own)
         return out
 
     def write_maps(self, run_dir: Path) -> None:

@@ -11,7 +11,8 @@ import pytest
 from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.nav.exploration import Algorithm3
-from collabslam.nav.wander import WanderController
+from collabslam.nav.tactics import TacticsController
+from collabslam.nav.wander import WanderController, WanderShootController
 from collabslam.robot import ControllerContext, LidarConfig, RobotSpec, SlamContext
 from collabslam.sim import plugins
 from collabslam.sim.scenario import PluginConfig
@@ -40,6 +41,8 @@ def test_every_built_in_name_has_a_factory() -> None:
     assert set(plugins.SLAM_BACKENDS) == set(plugins.SlamType)
     assert isinstance(controller("explore"), Algorithm3)
     assert isinstance(controller("wander"), WanderController)
+    assert isinstance(controller("tactics"), TacticsController)
+    assert isinstance(controller("wander_shoot"), WanderShootController)
 
 
 def test_wander_params_are_read_and_checked() -> None:
@@ -56,7 +59,10 @@ def test_import_paths_and_unknown_names() -> None:
         controller("no_such_module:factory")
     with pytest.raises(ScenarioError, match=r"controller\.type: .* is not callable"):
         controller("collabslam.nav.wander:__doc__")
-    with pytest.raises(ScenarioError, match=r"unknown controller 'nope'; known: explore, wander"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"unknown controller 'nope'; known: explore, tactics, wander, wander_shoot",
+    ):
         controller("nope")
     with pytest.raises(ScenarioError, match=r"unknown slam 'x'; known: default"):
         plugins.slam_factory(PluginConfig("x"))

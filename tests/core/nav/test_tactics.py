@@ -1,0 +1,181 @@
+"""Battle tactics and the wander-and-shoot baseline, driven through the robot interface."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from collabslam.geometry import Pose2D
+from collabslam.grid import OccupancyGrid
+from collabslam.io import log
+from collabslam.robot import EnemyReport, GameView, Observation, Teammate
+from collabslam.sim import scenario
+from collabslam.sim import loop as sim
+from collabslam.nav.tactics import (
+    TacticsConfig,
+    TacticsController,
+    beam_clear,
+    focus_target,
+    in_scan_view,
+)
+from collabslam.nav.wander import WanderShootController
+from tests.helpers.nav import ANGLES, MAX_RANGE
+
+
+class FreeMap:
+    """A known, empty 16 x 8 m map around the robot's own frame."""
+
+    def grid(self) -> OccupancyGrid:
+        return OccupancyGrid(np.zeros((160, 320), np.int8), 0.05, Pose2D(-8.0, -4.0, 0.0))
+
+
+def view(*enemies: EnemyReport, health: float = 100.0, **kw: object) -> GameView:
+    return GameView("blue", health, 100.0, 0.0, 5.0, math.radians(60), enemies=enemies, **kw)  # type: ignore[arg-type]
+
+
+def obs(
+    game: GameView | None,
+    *,
+    t: float = 1.0,
+    pose: Pose2D = Pose2D(),
+    ranges: np.ndarray | None = None,
+    robot: str = "blue_1",
+) -> Observation:
+    r = np.full(len(ANGLES), np.inf) if ranges is None else ranges
+    return Observation(
+        t, robot, r, ANGLES, t, MAX_RANGE, pose, slam_pose=pose, slam=FreeMap(), game=game
+    )
+
+
+def tactics(**kw: object) -> TacticsController:
+    return TacticsController(TacticsConfig(**kw), rng=np.random.default_rng(0))  # type: ignore[arg-type]
+
+
+def test_focus_target_most_hits_then_freshest_then_name() -> None:
+    a = EnemyReport("red_0", 1.0, 0.0, 5.0, "blue_0")
+    b = EnemyReport("red_1", 2.0, 0.0, 6.0, "blue_0")
+    c = EnemyReport("red_2", 2.0, 0.0, 6.0, "blue_1")
+    assert focus_target(view(a, b)).target == "red_1"  # type: ignore[union-attr]
+    assert focus_target(view(a, b, team_hits={"red_0": 1})).target == "red_0"  # type: ignore[union-attr]
+    assert focus_target(view(c, b)).target == "red_1"  # type: ignore[union-attr]
+    assert focus_target(view(a), {"red_0": 5.0}) is None
+    assert focus_target(view()) is None
+
+
+def test_beam_clear_and_scan_view() -> None:
+    o = obs(None)
+    assert beam_clear(o, 0.3, 3.0) and in_scan_view(o, 0.3)
+    blocked = np.full(len(ANGLES), np.inf)
+    blocked[np.abs(ANGLES - 0.3) < 0.02] = 1.0
+    assert not beam_clear(obs(None, ranges=blocked), 0.3, 3.0)
+    assert beam_clear(obs(None, ranges=blocked), 0.3, 1.2)  # the return is the target itself
+    assert not beam_clear(o, math.pi, 2.0) and not in_scan_view(o, math.pi)
+
+
+def test_an_enemy_in_sight_is_faced_and_named() -> None:
+    c = tactics()
+    seen = EnemyReport("red_0", 2.0, 1.0, 1.0, "blue_1")  # its own sighting, now
+    v, omega = c.command(obs(view(seen)))
+    assert c.mode == "engage" and c.target == "red_0"
+    assert v == 0.0 and omega > 0.0  # turns left, toward the enemy
+
+
+def test_a_teammates_report_is_approached_through_the_map() -> None:
+    c = tactics()
+    far = EnemyReport("red_0", 6.0, 0.0, 1.0, "blue_0")
+    cmds = [c.command(obs(view(far), t=1.0 + 0.1 * k)) for k in range(3)]
+    assert c.mode == "approach" and c.target == "red_0"
+    assert c.follower.path[-1] == pytest.approx((6.0, 0.0), abs=0.1)
+    assert cmds[-1][0] > 0.0  # facing it already: drives
+
+
+def test_a_report_that_leads_nowhere_is_given_up() -> None:
+    c = tactics()
+    here = EnemyReport("red_0", 0.5, 0.0, 1.0, "blue_0")  # at the spot, but the scan is clear
+    c.command(obs(view(here), t=2.0))
+    assert c.target == "red_0" and c.mode != "engage"
+    c.command(obs(view(here), t=2.1))
+    assert c.target is None  # ignored until a newer report
+    newer = replace(here, t=2.1, reporter="blue_1")
+    c.command(obs(view(newer), t=2.1))
+    assert c.target == "red_0"
+
+
+def test_hit_by_an_unseen_enemy_it_turns_around() -> None:
+    c = tactics()
+    c.command(obs(view(), t=1.0))
+    v, omega = c.command(obs(view(health=75.0), t=1.1))
+    assert c.mode == "spin" and v == 0.0 and omega == c.config.max_omega
+    c.command(obs(view(health=75.0), t=1.1 + c.config.spin_s + 0.1))
+    assert c.mode != "spin"
+
+
+def test_a_follower_goes_back_to_its_leader() -> None:
+    lead = Teammate("blue_0", 5.0, 0.0, 100.0)
+    c = tactics()
+    c.command(obs(view(teammates=(lead,))))
+    assert c.mode == "escort"
+    assert c.follower.path[-1] == pytest.approx((5.0, 0.0), abs=0.1)
+    near = Teammate("blue_0", 1.0, 0.0, 100.0)
+    c.command(obs(view(teammates=(near,)), t=1.1))
+    assert c.mode == "explore"
+    leader = tactics()
+    leader.command(obs(view(teammates=(Teammate("blue_1", 5.0, 0.0, 100.0),)), robot="blue_0"))
+    assert leader.mode == "explore"  # the leader explores
+    assert tactics(escort_m=0.0).command(obs(view(teammates=(lead,)))) is not None
+
+
+def test_retreat_backs_away_when_weak() -> None:
+    c = tactics(retreat_health=50.0)
+    close = EnemyReport("red_0", 2.0, 0.0, 1.0, "blue_1")
+    v, _ = c.command(obs(view(close, health=25.0)))
+    assert c.mode == "retreat" and v < 0.0
+    v, _ = tactics().command(obs(view(close, health=25.0)))
+    assert v == 0.0  # without the option it stands and fights
+
+
+def test_wander_shoot_faces_only_what_it_sees_itself() -> None:
+    c = WanderShootController(rng=np.random.default_rng(0))
+    mine = EnemyReport("red_0", 1.0, -1.0, 1.0, "blue_1")
+    v, omega = c.command(obs(view(mine)))
+    assert c.target == "red_0" and v == 0.0 and omega < 0.0
+    theirs = replace(mine, reporter="blue_0")
+    c.command(obs(view(theirs)))
+    assert c.target is None  # a teammate's report is not "on sight"
+    old = replace(mine, t=-5.0)
+    c.command(obs(view(old)))
+    assert c.target is None
+
+
+def test_tactics_turns_on_an_enemy_behind_it_and_shoots_back(tmp_path: Path) -> None:
+    # blue faces west; red, 3 m east, faces it and stands still shooting (wander_shoot
+    # without room to wander: it sees blue at once). Blue is hit, turns, and fires back.
+    robots = [
+        {"name": "blue_0", "team": "blue", "start": [2.5, 7.1, math.pi]},
+        {"name": "red_0", "team": "red", "start": [5.5, 7.1, math.pi]},
+    ]
+    s = scenario.parse(
+        {
+            "map": "office.yaml",
+            "duration": 15.0,
+            "seed": 2,
+            "robots": robots,
+            "game": {
+                "damage": 10.0,
+                "cooldown": 2.0,
+                "teams": {
+                    "blue": {"controller": {"type": "tactics"}},
+                    "red": {"controller": {"type": "wander_shoot"}},
+                },
+            },
+        },
+        base=Path("maps"),
+    )
+    sim.run(s, tmp_path / "run")
+    shots = [r for r in log.read_records(tmp_path / "run" / "log.jsonl") if r["type"] == "shot"]
+    assert shots[0]["shooter"] == "red_0"
+    assert any(r["shooter"] == "blue_0" and r["target"] == "red_0" for r in shots)
