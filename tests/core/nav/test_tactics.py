@@ -12,9 +12,6 @@ import pytest
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import log
-from collabslam.robot import EnemyReport, GameView, Observation, Teammate
-from collabslam.sim import scenario
-from collabslam.sim import loop as sim
 from collabslam.nav.tactics import (
     TacticsConfig,
     TacticsController,
@@ -23,6 +20,9 @@ from collabslam.nav.tactics import (
     in_scan_view,
 )
 from collabslam.nav.wander import WanderShootController
+from collabslam.robot import EnemyReport, GameView, Observation, Teammate
+from collabslam.sim import loop as sim
+from collabslam.sim import scenario
 from tests.helpers.nav import ANGLES, MAX_RANGE
 
 
