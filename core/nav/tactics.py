@@ -162,6 +162,7 @@ class TacticsController:
         self._health: float | None = None
         self._spin_until = -math.inf
         self._escorting = False
+        self._failed: tuple[float, float] | None = None
         self.mode = "explore"
 
     @property
@@ -272,11 +273,11 @@ class TacticsController:
         elif t - t0 > cfg.stuck_s:
             self._goal = None
             return None
-        if (
-            self._goal is None
-            or t - self._planned_t >= cfg.replan_s
-            or math.dist(goal, self._goal) > cfg.moved_m
+        if t - self._planned_t >= cfg.replan_s or (
+            self._goal is not None and math.dist(goal, self._goal) > cfg.moved_m
         ):
+            self._plan(obs, pose, goal)  # (a failed plan is retried after replan_s)
+        elif self._goal is None and self._planned_t < t - 1e-9 and self._fresh_goal(goal):
             self._plan(obs, pose, goal)
         if self._goal is None:  # no map or no path: head for it, avoiding what is ahead
             self._goal = None
@@ -290,12 +291,18 @@ class TacticsController:
             self._planned_t = -math.inf
             return 0.0, 0.0
         if cmd.v > 0.0 and free_ahead(obs.ranges, obs.angles, obs.max_range, 0.25) < 0.35:
-            self._planned_t = -math.inf  # something in the way: replan with the new scan
+            # something in the way: replan with the new scan within half a second
+            self._planned_t = min(self._planned_t, t - cfg.replan_s + 0.5)
             return 0.0, cmd.omega
         return cmd.v, cmd.omega
 
+    def _fresh_goal(self, goal: tuple[float, float]) -> bool:
+        """A goal other than the one planning last failed for."""
+        return self._failed is None or math.dist(goal, self._failed) > self.config.moved_m
+
     def _plan(self, obs: Observation, pose: Pose2D, goal: tuple[float, float]) -> None:
         self._planned_t = obs.t
+        self._failed = goal
         self._goal = None
         if obs.slam is None:
             return
@@ -307,6 +314,7 @@ class TacticsController:
             return
         self.follower.set_path(result.path[1:] if len(result.path) > 1 else result.path)
         self._goal = goal
+        self._failed = None
 
 
 def from_context(ctx: ControllerContext) -> TacticsController:

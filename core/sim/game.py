@@ -79,6 +79,12 @@ def hit_probability(distance: float, config: GameConfig) -> float:
     return config.hit_near + (config.hit_far - config.hit_near) * f
 
 
+def _place(frame: Pose2D, x: float, y: float) -> tuple[float, float]:
+    """``frame`` applied to the point (x, y) (scalar: the game moves single points)."""
+    c, s = math.cos(frame.theta), math.sin(frame.theta)
+    return frame.x + c * x - s * y, frame.y + s * x + c * y
+
+
 def report_point(detection: Detection, mount_x: float = 0.0) -> tuple[float, float]:
     """The detected robot's (x, y) in the detector's own frame: the detection's range and
     bearing are from the sensor, ``mount_x`` ahead of the detector's pose."""
@@ -218,7 +224,11 @@ class Game:
         self.taken = np.zeros(len(self.names))
         self.team_hits: dict[str, dict[str, int]] = {t: {} for t in playing_teams}
         self.reports: dict[str, dict[str, _Report]] = {}
-        self.positions = np.array([[s.x, s.y] for s in self.starts], dtype=np.float64)
+        self.positions = [(s.x, s.y) for s in self.starts]  # team frame, as each believes
+        self._mates = [
+            [j for j in range(len(self.names)) if j != i and self.teams[j] == self.teams[i]]
+            for i in range(len(self.names))
+        ]
         self.eliminated: list[Elimination] = []
         self.t = 0.0
         self._started = False
@@ -246,8 +256,8 @@ class Game:
         for rep in self.reports.get(self._group(i), {}).values():
             if t - rep.t > cfg.report_ttl + 1e-9:
                 continue
-            x, y = apply(to_own, np.array([[rep.x, rep.y]]))[0]
-            enemies.append(EnemyReport(rep.target, float(x), float(y), rep.t, rep.reporter))
+            x, y = _place(to_own, rep.x, rep.y)
+            enemies.append(EnemyReport(rep.target, x, y, rep.t, rep.reporter))
         return GameView(
             team=self.teams[i],
             health=float(self.health[i]),
@@ -261,18 +271,14 @@ class Game:
         )
 
     def _teammates(self, i: int) -> tuple[Teammate, ...]:
-        mates = [
-            j
-            for j in np.flatnonzero(self.alive)
-            if j != i and self.teams[j] == self.teams[i] and self.share.get(self.teams[i], True)
-        ]
-        if not mates:
+        if not self.share.get(self.teams[i], True):
             return ()
-        own = apply(self._from_team[i], self.positions[mates])
-        return tuple(
-            Teammate(self.names[j], float(x), float(y), float(self.health[j]))
-            for j, (x, y) in zip(mates, own, strict=True)
-        )
+        out = []
+        for j in self._mates[i]:
+            if self.alive[j]:
+                x, y = _place(self._from_team[i], *self.positions[j])
+                out.append(Teammate(self.names[j], x, y, float(self.health[j])))
+        return tuple(out)
 
     def step(
         self,
@@ -289,7 +295,7 @@ class Game:
         self.t = t
         if own_poses is not None:
             for i, p in enumerate(own_poses):
-                self.positions[i] = apply(self.starts[i], np.array([[p.x, p.y]]))[0]
+                self.positions[i] = _place(self.starts[i], p.x, p.y)
         out: list[dict[str, Any]] = []
         if not self._started:
             self._started = True
@@ -312,10 +318,9 @@ class Game:
             i, j = index[d.detector], index[d.target]
             if not (self.alive[i] and self.alive[j]) or self.teams[i] == self.teams[j]:
                 continue
-            own = np.array([report_point(d, self.mount_x)])
-            x, y = apply(self.starts[i], own)[0]
+            x, y = _place(self.starts[i], *report_point(d, self.mount_x))
             group = self.reports.setdefault(self._group(i), {})
-            group[d.target] = _Report(d.target, float(x), float(y), d.t, d.detector)
+            group[d.target] = _Report(d.target, x, y, d.t, d.detector)
 
     def _shoot(self, t: float, poses: FloatArray, scans: FloatArray) -> list[dict[str, Any]]:
         cfg = self.config
