@@ -118,3 +118,29 @@ def test_ctrl_c_on_the_command_leaves_a_valid_interrupted_run(tmp_path: Path) ->
     last_tick = [r for r in records if r["type"] == "tick"][-1]
     assert records[-1]["t"] == last_tick["t"] > 0
     assert json.loads((out / "metrics.json").read_text())["interrupted"] is True
+
+
+def test_simulate_battle_prints_the_game_and_writes_its_metrics(tmp_path: Path) -> None:
+    out = tmp_path / "battle"
+    res = runner.invoke(
+        app, ["simulate", "scenarios/battle_2v2.yaml", "-o", str(out), "--duration", "2"]
+    )
+    assert res.exit_code == 0, res.output
+    assert "game: draw at 2 s" in res.stdout
+    game = json.loads((out / "metrics.json").read_text())["game"]
+    assert game["winner"] is None and game["t_end"] == 2.0
+    assert set(game["robots"]) == {"blue_0", "blue_1", "red_0", "red_1"}
+    kinds = [json.loads(line)["type"] for line in (out / "log.jsonl").read_text().splitlines()]
+    assert kinds.count("health") == 4  # every robot at t = 0
+
+
+def test_a_bad_game_section_is_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "battle.yaml"
+    bad.write_text(
+        "map: " + str(Path("maps/office.yaml").resolve()) + "\n"
+        "robots: [{name: a, team: blue}, {name: b, team: red}]\n"
+        "game: {cooldown: -1}\n"
+    )
+    res = runner.invoke(app, ["simulate", str(bad), "-o", str(tmp_path / "run")])
+    assert res.exit_code == 1
+    assert res.stderr.strip() == (f"collabslam: error: {bad}: game.cooldown: must be >= 0, got -1")
