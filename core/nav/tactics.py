@@ -42,6 +42,7 @@ import numpy as np
 
 from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D, wrap_angle
+from collabslam.grid import OccupancyGrid
 from collabslam.io.config import check_bounds, read_config
 from collabslam.nav import astar, costmap
 from collabslam.nav.controller import ControllerConfig, FollowStatus, WaypointFollower
@@ -144,6 +145,32 @@ def in_scan_view(obs: Observation, bearing: float) -> bool:
     if len(a) * float(a[1] - a[0]) >= 2.0 * math.pi - 1e-9:
         return True
     return float(a[0]) - 1e-9 <= wrap_angle(bearing) <= float(a[-1]) + 1e-9
+
+
+def covering(
+    grid: OccupancyGrid, points: list[tuple[float, float]], margin: float
+) -> OccupancyGrid:
+    """``grid`` padded with unknown cells so that it holds every point with ``margin``
+    metres around it (a reported enemy is often beyond the map this robot has made).
+
+    >>> g = OccupancyGrid(np.zeros((2, 2), np.int8), 1.0)
+    >>> big = covering(g, [(4.5, -1.5)], 1.0)
+    >>> x0, y0 = float(big.origin.x), float(big.origin.y)
+    >>> big.shape, x0, y0, int(big.data[3, 0]), int(big.data[0, 0])
+    ((5, 6), 0.0, -3.0, 0, -1)
+    """
+    rc = grid.world_to_cell_float(np.asarray(points, dtype=np.float64))
+    m = margin / grid.resolution
+    lo = np.floor(rc.min(axis=0) - m).astype(int)
+    hi = np.ceil(rc.max(axis=0) + m).astype(int)
+    pad_r0, pad_c0 = max(0, -int(lo[0])), max(0, -int(lo[1]))
+    pad_r1, pad_c1 = max(0, int(hi[0]) - grid.height), max(0, int(hi[1]) - grid.width)
+    if not (pad_r0 or pad_c0 or pad_r1 or pad_c1):
+        return grid
+    data = np.pad(grid.data, ((pad_r0, pad_r1), (pad_c0, pad_c1)), constant_values=-1)
+    corner = grid.cell_to_world(np.array([[-pad_r0 - 0.5, -pad_c0 - 0.5]]))[0]
+    origin = Pose2D(float(corner[0]), float(corner[1]), grid.origin.theta)
+    return OccupancyGrid(data, grid.resolution, origin)
 
 
 class TacticsController:
@@ -308,7 +335,8 @@ class TacticsController:
             return
         cfg = self.config
         try:
-            cm = costmap.build(obs.slam.grid(), cfg.costmap)
+            grid = covering(obs.slam.grid(), [(pose.x, pose.y), goal], cfg.max_snap_m + 1.0)
+            cm = costmap.build(grid, cfg.costmap)
             result = astar.plan(cm, (pose.x, pose.y), goal, smooth=True, max_snap_m=cfg.max_snap_m)
         except CollabslamError:
             return

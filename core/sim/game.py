@@ -82,7 +82,7 @@ def hit_probability(distance: float, config: GameConfig) -> float:
 def _place(frame: Pose2D, x: float, y: float) -> tuple[float, float]:
     """``frame`` applied to the point (x, y) (scalar: the game moves single points)."""
     c, s = math.cos(frame.theta), math.sin(frame.theta)
-    return frame.x + c * x - s * y, frame.y + s * x + c * y
+    return float(frame.x + c * x - s * y), float(frame.y + s * x + c * y)
 
 
 def report_point(detection: Detection, mount_x: float = 0.0) -> tuple[float, float]:
