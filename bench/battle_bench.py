@@ -1,11 +1,18 @@
-"""Battle mode tournament: team tactics against the wander-and-shoot baseline, and against
-the same tactics without sharing enemy reports; and the game layer's cost.
+"""Battle mode tournament: team tactics with map sharing against the wander-and-shoot
+baseline and against the same tactics without map sharing (and tactics with and without
+sharing enemy reports); and the game layer's cost.
 
 For each seed and match-up, scenarios/battle_2v2.yaml (2 vs 2 in maps/office.yaml, seeded
 random starts for the second robot of each team) is played with the team controllers
 swapped in; on odd seeds the two sides swap teams (starts), so neither side keeps the
 better corner. The table gives, per match-up, the games, wins of side A, wins of side B,
 draws, A's win rate, the median game length and the shots and hits per game.
+
+Sides: ``tactics+maps`` is the tactics team with the team map service on for it
+(``team_map: {teams: [<its team>]}``: its robots' SLAM maps merged during the run, planning
+on the team map); ``tactics`` the same controller on each robot's own SLAM map;
+``tactics-reports`` the latter without sharing enemy reports (or positions) in the team;
+``baseline`` is ``wander_shoot``.
 
 Cost: every call the loop makes into the game layer (``Game.step``, ``Game.view``,
 ``Game.result``) is timed (process CPU time) inside the runs, and given as a percentage of
@@ -37,13 +44,18 @@ from collabslam.sim.plugins import PluginConfig
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "battle_2v2.yaml"
 
-#: Side settings: (controller type, share reports).
-SIDES: dict[str, tuple[str, bool]] = {
-    "tactics": ("tactics", True),
-    "tactics_noshare": ("tactics", False),
-    "baseline": ("wander_shoot", True),
+#: Side settings: (controller type, share enemy reports, share maps).
+SIDES: dict[str, tuple[str, bool, bool]] = {
+    "tactics+maps": ("tactics", True, True),
+    "tactics": ("tactics", True, False),
+    "tactics-reports": ("tactics", False, False),
+    "baseline": ("wander_shoot", True, False),
 }
-MATCHUPS = {"baseline": ("tactics", "baseline"), "noshare": ("tactics", "tactics_noshare")}
+MATCHUPS = {
+    "baseline": ("tactics+maps", "baseline"),
+    "maps": ("tactics+maps", "tactics"),
+    "reports": ("tactics", "tactics-reports"),
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,12 +75,16 @@ def _scenario(base: scen.Scenario, a: str, b: str, seed: int, duration: float) -
     teams = base.game_teams()
     first, second = (a, b) if seed % 2 == 0 else (b, a)
     settings = {}
+    sharing = []
     for team, side in zip(teams, (first, second), strict=True):
-        kind, share = SIDES[side]
-        settings[team] = scen.TeamConfig(controller=PluginConfig(kind), share_reports=share)
+        kind, reports, maps = SIDES[side]
+        settings[team] = scen.TeamConfig(controller=PluginConfig(kind), share_reports=reports)
+        if maps:
+            sharing.append(team)
     return replace(
         base.with_overrides(seed=seed, duration=duration),
         game=replace(base.game, teams=settings),
+        team_map=scen.TeamMapConfig(teams=tuple(sharing)) if sharing else None,
     )
 
 

@@ -14,11 +14,14 @@ protocol), and
   applies the same rule to the same shared reports, so they pick the same enemy without
   talking;
 - **approaches** it through its map: an A* path (:mod:`collabslam.nav.astar`) on a costmap
-  of its SLAM map in which unknown cells are allowed at a cost (the enemy is often beyond
-  what this robot has seen), replanned every ``replan_s`` or when the report moves by
-  ``moved_m``, followed by the waypoint controller; with a clear beam toward the enemy
-  within the gun's range it stops and **turns to face** it (the gun points along the
-  heading); a target behind the LIDAR's field of view within ``engage_m`` is faced too;
+  of the team map (team frame, ``Observation.team``, once the simulator's team map service
+  has merged this robot's map; the costmap is shared by the team per map version) or else
+  of its own SLAM map, with unknown cells allowed at a cost (the enemy is often beyond
+  what the robot or team has seen; the map is padded with unknown cells to hold it),
+  replanned every ``replan_s`` or when the report moves by ``moved_m``, followed by the
+  waypoint controller; with a clear beam toward the enemy within the gun's range it stops
+  and **turns to face** it (the gun points along the heading); a target behind the
+  LIDAR's field of view within ``engage_m`` is faced too;
 - gives up a report that leads nowhere: reached within ``lost_m`` without sight, or no
   progress for ``stuck_s`` (the report is ignored until a newer one of that enemy comes);
 - **shoots back first**: an enemy it sees itself, in the gun's range with a clear beam,
@@ -41,7 +44,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from collabslam.errors import CollabslamError
-from collabslam.geometry import Pose2D, wrap_angle
+from collabslam.geometry import Pose2D, compose, wrap_angle
 from collabslam.grid import OccupancyGrid
 from collabslam.io.config import check_bounds, read_config
 from collabslam.nav import astar, costmap
@@ -147,6 +150,12 @@ def in_scan_view(obs: Observation, bearing: float) -> bool:
     return float(a[0]) - 1e-9 <= wrap_angle(bearing) <= float(a[-1]) + 1e-9
 
 
+def _place(frame: Pose2D, point: tuple[float, float]) -> tuple[float, float]:
+    c, s = math.cos(frame.theta), math.sin(frame.theta)
+    x, y = point
+    return frame.x + c * x - s * y, frame.y + s * x + c * y
+
+
 def covering(
     grid: OccupancyGrid, points: list[tuple[float, float]], margin: float
 ) -> OccupancyGrid:
@@ -190,6 +199,7 @@ class TacticsController:
         self._spin_until = -math.inf
         self._escorting = False
         self._failed: tuple[float, float] | None = None
+        self._frame = Pose2D()  # T_plan_own of the path being followed
         self.mode = "explore"
 
     @property
@@ -300,8 +310,11 @@ class TacticsController:
         elif t - t0 > cfg.stuck_s:
             self._goal = None
             return None
-        if t - self._planned_t >= cfg.replan_s or (
-            self._goal is not None and math.dist(goal, self._goal) > cfg.moved_m
+        frame = Pose2D() if obs.team is None else obs.team.transform
+        if (
+            t - self._planned_t >= cfg.replan_s
+            or (self._goal is not None and math.dist(goal, self._goal) > cfg.moved_m)
+            or (self._goal is not None and frame != self._frame)  # merged, re-fit or dropped
         ):
             self._plan(obs, pose, goal)  # (a failed plan is retried after replan_s)
         elif self._goal is None and self._planned_t < t - 1e-9 and self._fresh_goal(goal):
@@ -313,7 +326,7 @@ class TacticsController:
             if abs(bearing) > 0.4 or ahead < 0.6:
                 return self._face(bearing if ahead >= 0.6 else bearing + math.pi / 2)
             return self._face(bearing, cfg.follow.max_speed)
-        cmd = self.follower.step(pose)
+        cmd = self.follower.step(compose(self._frame, pose))  # the path's frame
         if cmd.status is FollowStatus.ARRIVED:
             self._planned_t = -math.inf
             return 0.0, 0.0
@@ -331,13 +344,24 @@ class TacticsController:
         self._planned_t = obs.t
         self._failed = goal
         self._goal = None
-        if obs.slam is None:
+        team = obs.team
+        if obs.slam is None and team is None:
             return
         cfg = self.config
+        # the team map (team frame) once this robot is merged into it, else its own map
+        self._frame = Pose2D() if team is None else team.transform
+        start = compose(self._frame, pose)
+        end = _place(self._frame, goal)
         try:
-            grid = covering(obs.slam.grid(), [(pose.x, pose.y), goal], cfg.max_snap_m + 1.0)
-            cm = costmap.build(grid, cfg.costmap)
-            result = astar.plan(cm, (pose.x, pose.y), goal, smooth=True, max_snap_m=cfg.max_snap_m)
+            base = team.map.grid() if team is not None else obs.slam.grid()  # type: ignore[union-attr]
+            grid = covering(base, [(start.x, start.y), end], cfg.max_snap_m + 1.0)
+            if team is not None and grid is base:  # one costmap for the team per map version
+                cm = team.cache.get(
+                    ("tactics-costmap", cfg.costmap), lambda: costmap.build(grid, cfg.costmap)
+                )
+            else:
+                cm = costmap.build(grid, cfg.costmap)
+            result = astar.plan(cm, (start.x, start.y), end, smooth=True, max_snap_m=cfg.max_snap_m)
         except CollabslamError:
             return
         self.follower.set_path(result.path[1:] if len(result.path) > 1 else result.path)

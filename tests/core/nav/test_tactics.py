@@ -179,3 +179,19 @@ def test_tactics_turns_on_an_enemy_behind_it_and_shoots_back(tmp_path: Path) -> 
     shots = [r for r in log.read_records(tmp_path / "run" / "log.jsonl") if r["type"] == "shot"]
     assert shots[0]["shooter"] == "red_0"
     assert any(r["shooter"] == "blue_0" and r["target"] == "red_0" for r in shots)
+
+
+class SmallMap:
+    """Only 2 x 2 m around the robot known (free); everything else not in the map."""
+
+    def grid(self) -> OccupancyGrid:
+        return OccupancyGrid(np.zeros((40, 40), np.int8), 0.05, Pose2D(-1.0, -1.0, 0.0))
+
+
+def test_a_target_beyond_the_robots_map_is_still_planned_to() -> None:
+    c = tactics()
+    far = EnemyReport("red_0", 6.0, 2.0, 1.0, "blue_0")
+    o = replace(obs(view(far)), slam=SmallMap())
+    c.command(o)
+    assert c.mode == "approach"
+    assert c.follower.path[-1] == pytest.approx((6.0, 2.0), abs=0.1)
