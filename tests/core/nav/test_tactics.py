@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import TypeVar, cast
 
 import numpy as np
 import pytest
@@ -20,10 +22,12 @@ from collabslam.nav.tactics import (
     in_scan_view,
 )
 from collabslam.nav.wander import WanderShootController
-from collabslam.robot import EnemyReport, GameView, Observation, Teammate
+from collabslam.robot import EnemyReport, GameView, Observation, Teammate, TeamView
 from collabslam.sim import loop as sim
 from collabslam.sim import scenario
 from tests.helpers.nav import ANGLES, MAX_RANGE
+
+T = TypeVar("T")
 
 
 class FreeMap:
@@ -195,3 +199,37 @@ def test_a_target_beyond_the_robots_map_is_still_planned_to() -> None:
     c.command(o)
     assert c.mode == "approach"
     assert c.follower.path[-1] == pytest.approx((6.0, 2.0), abs=0.1)
+
+
+class BigMap:
+    """A known, empty 16 x 16 m team map."""
+
+    def grid(self) -> OccupancyGrid:
+        return OccupancyGrid(np.zeros((320, 320), np.int8), 0.05, Pose2D(-8.0, -8.0, 0.0))
+
+
+class DictCache:
+    def __init__(self) -> None:
+        self.built: dict[object, object] = {}
+
+    def get(self, key: object, build: Callable[[], T]) -> T:
+        if key not in self.built:
+            self.built[key] = build()
+        return cast(T, self.built[key])
+
+
+def test_on_a_team_map_the_path_is_planned_in_the_team_frame_with_the_shared_costmap() -> None:
+    # the robot's own frame sits at (2, 1) rotated 90 degrees in the team frame
+    frame = Pose2D(2.0, 1.0, math.pi / 2)
+    cache = DictCache()
+    team = TeamView("blue", 1, BigMap(), frame, cache)
+    c = tactics()
+    far = EnemyReport("red_0", 4.0, 0.0, 1.0, "blue_0")  # own frame: 4 m ahead
+    o = replace(obs(view(far)), team=team)
+    c.command(o)
+    assert c.mode == "approach"
+    # 4 m ahead in the own frame is (2, 5) in the team frame
+    assert c.follower.path[-1] == pytest.approx((2.0, 5.0), abs=0.1)
+    assert len(cache.built) == 1  # the costmap, for teammates to reuse
+    v, _ = c.command(replace(o, t=1.1))
+    assert v >= 0.0
