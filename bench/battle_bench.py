@@ -123,6 +123,21 @@ def play(matchup: str, seed: int, duration: float, path: str) -> Played:
     return Played(matchup, seed, winner, g.t_end, g.shots, g.hits, box[0], result.cpu_s)
 
 
+def cost_ab(path: str, duration: float, seed: int) -> tuple[float, float]:
+    """CPU seconds of the same run without and with a game: every robot on Algorithm 3 and
+    a game whose hits take almost nothing (nobody is eliminated), so both runs drive the
+    same (the game draws from its own stream) and differ only by the game layer."""
+    base = scen.load(path).with_overrides(seed=seed, duration=duration)
+    assert base.game is not None
+    plain = replace(base, game=None)
+    played = replace(base, game=replace(base.game, damage=1e-6, teams=None))
+    out = []
+    for s in (plain, played):
+        with tempfile.TemporaryDirectory() as tmp:
+            out.append(sim.run(s, tmp, overwrite=True).cpu_s)
+    return out[0], out[1]
+
+
 def table(games: list[Played]) -> str:
     rows = [
         "| match-up (A vs B) | games | A wins | B wins | draws | A win rate | "
@@ -144,6 +159,18 @@ def table(games: list[Played]) -> str:
     return "\n".join(rows)
 
 
+def summarise(games: list[Played], duration: float) -> None:
+    print(table(games))
+    within = sum(g.t_end < duration - 1e-6 for g in games)
+    print(f"games ended before the {duration:g} s limit: {within}/{len(games)}")
+    cpu = sum(g.cpu_s for g in games)
+    game_cpu = sum(g.game_cpu_s for g in games)
+    print(
+        f"game layer: {game_cpu:.2f} s of {cpu:.1f} s run CPU time "
+        f"({100 * game_cpu / cpu:.2f} % of the simulation)"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -153,6 +180,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--matchups", nargs="+", default=list(MATCHUPS), choices=list(MATCHUPS))
     ap.add_argument("--scenario", default=str(SCENARIO))
     ap.add_argument("--json", help="also write every game to this JSON file")
+    ap.add_argument(
+        "--cost", type=float, default=0.0, help="also time S s without / with a game (A/B)"
+    )
     args = ap.parse_args(argv)
     jobs = [
         (m, seed, args.duration, args.scenario)
@@ -161,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     games: list[Played] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        for g in pool.map(play, *zip(*jobs, strict=True)):
+        for g in pool.map(play, *zip(*jobs, strict=True)) if jobs else ():
             games.append(g)
             print(
                 f"{g.matchup} seed {g.seed}: winner {g.winner or 'draw'} at {g.t_end:g} s, "
@@ -169,15 +199,15 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-    print(table(games))
-    within = sum(g.t_end < args.duration - 1e-6 for g in games)
-    print(f"games ended before the {args.duration:g} s limit: {within}/{len(games)}")
-    cpu = sum(g.cpu_s for g in games)
-    game_cpu = sum(g.game_cpu_s for g in games)
-    print(
-        f"game layer: {game_cpu:.2f} s of {cpu:.1f} s run CPU time "
-        f"({100 * game_cpu / cpu:.2f} % of the simulation)"
-    )
+    if games:
+        summarise(games, args.duration)
+    if args.cost > 0:
+        cost_ab(args.scenario, 1.0, args.seed0)  # warm numba's caches
+        plain, played = cost_ab(args.scenario, args.cost, args.seed0)
+        print(
+            f"A/B, {args.cost:g} s, all robots exploring: {plain:.2f} s CPU without a game, "
+            f"{played:.2f} s with ({100 * (played - plain) / plain:+.1f} %)"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps([asdict(g) for g in games], indent=1) + "\n")
     return 0
