@@ -184,10 +184,10 @@ def main(argv: list[str] | None = None) -> int:
         "--cost", type=float, default=0.0, help="also time S s without / with a game (A/B)"
     )
     args = ap.parse_args(argv)
-    jobs = [
+    jobs = [  # seed by seed, so a run cut short has every match-up on the same seeds
         (m, seed, args.duration, args.scenario)
-        for m in args.matchups
         for seed in range(args.seed0, args.seed0 + args.seeds)
+        for m in args.matchups
     ]
     games: list[Played] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
