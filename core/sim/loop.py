@@ -508,7 +508,7 @@ def run(
                 scanned = state.scan_due(t)
                 found = state.sense(t, poses) if scanned else []
                 if state.team is not None:
-                    state.team.update(t, poses, found)
+                    state.team.update(t, poses, found, state.slam_poses)
                 writer.write_block(state.records(t, step, poses, scanned, found))
                 written, committed = step, len(state.detections)
                 if hooks.on_tick is not None or hooks.stop is not None:
@@ -524,6 +524,8 @@ def run(
                     if hooks.on_tick is not None:
                         hooks.on_tick(tick_state)
                     if hooks.stop is not None and hooks.stop(tick_state):
+                        if state.team is not None:
+                            state.team.stopped = True
                         break
                 if map_every > 0 and t + 1e-9 >= next_map:
                     state.write_maps(run_dir)
