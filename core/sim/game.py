@@ -213,6 +213,13 @@ class Game:
         self._from_team = [invert(s) for s in self.starts]
         self.aims = [c if isinstance(c, Aiming) else None for c in controllers]
         self.share = {t: cfg.team(t).share_reports for t in playing_teams}
+        self._groups = [
+            f"team:{team}" if self.share.get(team, True) else f"robot:{name}"
+            for team, name in zip(self.teams, self.names, strict=True)
+        ]
+        self._team_ids = np.array(
+            [playing_teams.index(t) if t in playing_teams else -1 for t in self.teams]
+        )
         self.gun = DetectorConfig(
             fov=math.radians(cfg.fov_deg), max_range=cfg.range, tolerance=tolerance
         )
@@ -242,8 +249,7 @@ class Game:
 
     def _group(self, i: int) -> str:
         """Who shares robot ``i``'s reports: its team, or only itself."""
-        team = self.teams[i]
-        return f"team:{team}" if self.share.get(team, True) else f"robot:{self.names[i]}"
+        return self._groups[i]
 
     def view(self, i: int, t: float) -> GameView | None:
         """Robot ``i``'s :class:`~collabslam.robot.GameView` at ``t`` (None for a robot not
@@ -326,6 +332,12 @@ class Game:
         cfg = self.config
         ready = self.alive & (t - self.last_shot >= cfg.cooldown - 1e-9)
         if not ready.any():
+            return []
+        # no enemy in play within range of a ready robot: no shot (skips the beam test)
+        near = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
+        enemy = self._team_ids[:, None] != self._team_ids[None, :]
+        slack = cfg.range + abs(self.mount_x) + 1e-6
+        if not (ready[:, None] & self.alive[None, :] & enemy & (near <= slack)).any():
             return []
         seen, distance, _ = visible(
             sensor_poses(poses, self.mount_x),
