@@ -4,7 +4,7 @@ way), with the topic and frames chosen automatically; TUM trajectories.
 A reader returns a :class:`ScanRecords` object -- what :func:`collabslam.io.bag.read_scans`
 returns (:class:`~collabslam.io.bag.BagScans`): ``scans`` (each with ``stamp``, ``odom``,
 ``ranges``, ``angles``), ``laser_pose``, ``range_max``. :data:`READERS` maps file kinds to
-readers; a CARMEN reader returning the same record type is one more line there.
+readers; CARMEN logs are read by :func:`read_carmen` (core/io/carmen.py).
 
 Automatic choices for bags (each printed by the CLI):
 
@@ -205,10 +205,24 @@ def read_bag(path: Path, options: SourceOptions) -> Loaded:
     return Loaded(records, choice.notes)
 
 
-#: Readers of laser records by file ending ("/" = a folder, i.e. a ROS 2 bag). A CARMEN
-#: reader (core/io/carmen.py, returning BagScans) is one more line:
-#: ``((".log", ".log.gz", ".clf"), lambda p, _o: Loaded(carmen.read_scans(p))),``
-READERS: tuple[tuple[tuple[str, ...], Reader], ...] = (((".bag", ".mcap", ".db3", "/"), read_bag),)
+def read_carmen(path: Path, options: SourceOptions) -> Loaded:
+    """A CARMEN log's laser records (``FLASER``, ``ROBOTLASER1``, ``RAWLASER1``) with the
+    log's own odometry; ``options.scan_topic`` names the laser message (default: the first
+    present). Frame names do not apply: a CARMEN log has one robot and one laser."""
+    from collabslam.io import carmen
+
+    records = carmen.read_scans(path, message=options.scan_topic)
+    notes = [f"scans: {records.topic} ({len(records.scans)} records of a CARMEN log)"]
+    if options.odom_frame is not None or options.base_frame is not None:
+        notes.append("frame names ignored: a CARMEN log carries its odometry in its records")
+    return Loaded(records, tuple(notes))
+
+
+#: Readers of laser records by file ending ("/" = a folder, i.e. a ROS 2 bag).
+READERS: tuple[tuple[tuple[str, ...], Reader], ...] = (
+    ((".bag", ".mcap", ".db3", "/"), read_bag),
+    ((".log", ".log.gz", ".clf", ".clf.gz", ".carmen", ".carmen.gz"), read_carmen),
+)
 
 
 def reader_for(path: Path) -> Reader | None:
@@ -234,7 +248,7 @@ def read_records(path: Path, options: SourceOptions) -> Loaded:
     if reader is None:
         raise RenderError(
             "not a run log (.jsonl), a ROS bag (.bag, .mcap, .db3, a ROS 2 bag folder) or "
-            "another kind of laser log render reads",
+            "a CARMEN log (.log, .clf, gzipped or not)",
             path=path,
         )
     return reader(path, options)

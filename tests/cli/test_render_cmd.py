@@ -184,3 +184,43 @@ def test_real_bag_in_its_odometry_frame(tmp_path: Path) -> None:
     assert "scans: /base_scan (1640 messages" in result.stderr
     assert "odometry: odom -> base_link" in result.stderr
     assert read_image(out, cv2.IMREAD_COLOR).shape == (180, 320, 3)
+
+
+def _carmen_square(path: Path) -> Path:
+    """A CARMEN log of a robot driving 2 m along x inside a 4 m square room (FLASER, 181
+    beams over 180 degrees, odometry in the records)."""
+    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
+    lines = []
+    for k in range(21):
+        x = -1.0 + 0.1 * k
+        # distance to the walls x = +-2, y = +-2 along each beam (robot heading +x)
+        c, s = np.cos(angles), np.sin(angles)
+        with np.errstate(divide="ignore"):
+            tx = np.where(c > 0, (2.0 - x) / c, np.inf)
+            ty = np.where(s > 0, 2.0 / s, np.where(s < 0, -2.0 / s, np.inf))
+        r = np.minimum(tx, ty)
+        ranges = " ".join(f"{v:.3f}" for v in r)
+        t = 10.0 + 0.5 * k
+        lines.append(f"FLASER 181 {ranges} {x:.3f} 0 0 {x:.3f} 0 0 {t:.3f} host {t:.3f}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_png_of_a_carmen_log(tmp_path: Path) -> None:
+    log = _carmen_square(tmp_path / "square.log")
+    out = tmp_path / "square.png"
+    result = runner.invoke(app, ["render", str(log), "-o", str(out), *SMALL])
+    assert result.exit_code == 0, result.output
+    assert "scans: FLASER (21 records of a CARMEN log)" in result.stderr
+    img = read_image(out, cv2.IMREAD_COLOR)
+    assert img.shape == (180, 320, 3)
+    # the room's walls are drawn: some pixels of the map colour, not only background
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 5
+
+
+def test_carmen_log_without_lasers_is_one_line(tmp_path: Path) -> None:
+    log = tmp_path / "odom.log"
+    log.write_text("ODOM 0 0 0 0 0 0 0 host 0\n")
+    result = runner.invoke(app, ["render", str(log), "-o", str(tmp_path / "x.png")])
+    one_error_line(result, "no FLASER")
+    assert not (tmp_path / "x.png").exists()
