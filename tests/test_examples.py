@@ -1,7 +1,8 @@
 """The console examples of README.md and docs/ are run and compared with what they show
 (tests/helpers/examples.py: whitespace and table boxes ignored, timings masked, ``...``
-elides). The quick ones run here; the full check (the 300 s demo run and the videos, a few
-minutes) is ``python -m tests.helpers.examples README.md docs/*.md``, which CI runs."""
+elides). The quick ones run here; the full check (the demo runs, videos and whole studies,
+several minutes) is ``python -m tests.helpers.examples README.md docs/*.md``, run by hand
+after a change that moves figures (README, Development)."""
 
 from __future__ import annotations
 
