@@ -12,7 +12,9 @@ What is read
   absent = unchanged since the last tick that had them).
 - ``scan``, ``detection``, ``merge`` (``team``, ``robot``, ``pair``, ``old``, ``new``,
   ``omega``, ``source``, ``reason``) and ``summary``. Other types the reader accepts (the
-  battle mode's ``shot``, ``hit``, ``health``) are counted and otherwise ignored.
+  battle mode's ``shot`` and ``health``) are read as events; a ``hit`` record repeats what
+  its ``shot`` (``hit: true``) and the next ``health`` say, and other kinds are counted and
+  named in a note.
 
 An unfinished log (no ``summary``: a run still going, or killed) and a log whose last line
 was cut mid-way are read up to their last full line and say so in :attr:`Run.notes`; a log
@@ -117,6 +119,26 @@ class DetectionEvent:
 
 
 @dataclass(frozen=True, slots=True)
+class ShotEvent:
+    """A battle-mode shot at time t from ``shooter`` at ``target``; ``hit`` whether it hit."""
+
+    t: float
+    shooter: str
+    target: str
+    hit: bool
+
+
+@dataclass(frozen=True, slots=True)
+class HealthEvent:
+    """A robot's health from time t on (``eliminated``: out of the game)."""
+
+    t: float
+    robot: str
+    health: float
+    eliminated: bool
+
+
+@dataclass(frozen=True, slots=True)
 class MergeEvent:
     """A map merge event of collaborative exploration (``old``/``new``: the merged map's
     transform before and after, None when there was none; ``new`` None = rejected)."""
@@ -171,9 +193,22 @@ class Run:
     team_maps: dict[str, OccupancyGrid]
     #: A summary line ends the log.
     finished: bool
-    #: Counts of record types read but not drawn (shot, hit, health).
+    #: Counts of record types read but not drawn.
     ignored: dict[str, int]
     notes: tuple[str, ...] = field(default=())
+    #: Battle mode: shots and health changes, in time order.
+    shots: tuple[ShotEvent, ...] = field(default=())
+    health: tuple[HealthEvent, ...] = field(default=())
+
+    def health_at(self, robot: str, t: float) -> HealthEvent | None:
+        """The last health record of ``robot`` at or before ``t`` (None: no game, or none yet)."""
+        last = None
+        for h in self.health:
+            if h.t > t:
+                break
+            if h.robot == robot:
+                last = h
+        return last
 
     @property
     def names(self) -> list[str]:
@@ -341,6 +376,8 @@ class _Builder:
         }
         self.detections: list[DetectionEvent] = []
         self.merges: list[MergeEvent] = []
+        self.shots: list[ShotEvent] = []
+        self.health: list[HealthEvent] = []
         self.ignored: dict[str, int] = {}
         self.finished = False
 
@@ -367,6 +404,15 @@ class _Builder:
                     source=str(record.get("source", "")), reason=str(record.get("reason", "")),
                 )
             )  # fmt: skip
+        elif kind == "shot":
+            self.shots.append(ShotEvent(float(record["t"]), str(record["shooter"]),
+                                        str(record["target"]), bool(record["hit"])))  # fmt: skip
+        elif kind == "health":
+            self.health.append(HealthEvent(float(record["t"]), str(record["robot"]),
+                                           float(record["health"]),
+                                           bool(record.get("eliminated", False))))  # fmt: skip
+        elif kind == "hit":
+            pass  # the shot's ``hit`` and the next health record carry it
         elif kind == "summary":
             self.finished = True
         else:
@@ -482,6 +528,8 @@ class _Builder:
             finished=self.finished,
             ignored=dict(self.ignored),
             notes=tuple(notes),
+            shots=tuple(self.shots),
+            health=tuple(self.health),
         )
 
 

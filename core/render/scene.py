@@ -62,6 +62,16 @@ class MapMode(str, enum.Enum):
     NONE = "none"
 
 
+#: Battle mode's colours (RGB): a hit's ring, a miss's line, health bar levels.
+SHOT_HIT: RGB = (214, 39, 40)
+SHOT_MISS: RGB = (150, 150, 150)
+HEALTH_OK: RGB = (44, 160, 44)
+HEALTH_LOW: RGB = (255, 140, 0)
+HEALTH_CRITICAL: RGB = (214, 39, 40)
+#: A bar's full length when a robot's first health record is missing.
+HEALTH_FULL = 100.0
+
+
 @dataclass(frozen=True, slots=True)
 class RenderOptions:
     """What a frame shows and how large it is.
@@ -72,6 +82,7 @@ class RenderOptions:
     trail_s : seconds of trail behind each robot (0: none; inf: the whole run).
     detection_hold_s : how long a detection line stays, s.
     merge_flash_s : how long a merge event is flashed, s.
+    shot_hold_s : how long a battle-mode shot line stays, s.
     estimates : also draw each robot's own pose estimate (hollow).
     title : the legend's first line (default: the source's name).
     """
@@ -83,6 +94,7 @@ class RenderOptions:
     trail_s: float = 30.0
     detection_hold_s: float = 1.0
     merge_flash_s: float = 3.0
+    shot_hold_s: float = 0.5
     estimates: bool = False
     title: str | None = None
 
@@ -91,7 +103,7 @@ class RenderOptions:
             raise RenderError(f"frame size {self.width}x{self.height} is below 160x120")
         if self.width * self.height > 4096 * 4096:
             raise RenderError(f"frame size {self.width}x{self.height} is above 4096x4096 pixels")
-        for name in ("trail_s", "detection_hold_s", "merge_flash_s"):
+        for name in ("trail_s", "detection_hold_s", "merge_flash_s", "shot_hold_s"):
             if not getattr(self, name) >= 0:
                 raise RenderError(f"{name} must be >= 0, got {getattr(self, name)}")
 
@@ -405,6 +417,7 @@ class RunScene:
                 first = run.tick_at(t - opts.trail_s) if math.isfinite(opts.trail_s) else 0
                 draw.draw_polyline(img, view, r.true[first : tick + 1, :2], colour, thickness=2)
         self._draw_detections(img, t)
+        self._draw_shots(img, t)
         flashes = [m for m in run.merges if t - opts.merge_flash_s < m.t <= t]
         self._draw_merge_lines(img, flashes, tick)
         for r, colour in zip(run.robots, self.colours, strict=True):
@@ -413,6 +426,7 @@ class RunScene:
                 if est is not None:
                     draw.draw_robot(img, view, est, r.radius, colour, hollow=True)
             draw.draw_robot(img, view, _xyt(r.true[tick]), r.radius, colour)
+        self._draw_health(img, t, tick)
         if flashes:
             m = flashes[-1]
             colour = self.team_colours.get(m.team, draw.DARK)
@@ -488,6 +502,57 @@ class RunScene:
             draw.draw_markers(img, self.layout.view, b[None], colour, kind=draw.Marker.RING,
                               size_px=9, thickness=2)  # fmt: skip
 
+    def _draw_shots(self, img: Image, t: float) -> None:
+        """Battle mode: a line from shooter to target for ``shot_hold_s`` after each shot, in
+        the shooter's colour with a red ring on the target when it hit, thin grey when not."""
+        run = self.run
+        hold = self.options.shot_hold_s
+        if hold <= 0 or not run.shots:
+            return
+        index = {name: k for k, name in enumerate(run.names)}
+        for s in run.shots:
+            if not (t - hold < s.t <= t) or s.shooter not in index or s.target not in index:
+                continue
+            tick = run.tick_at(s.t)
+            a = run.robots[index[s.shooter]].true[tick, :2]
+            b = run.robots[index[s.target]].true[tick, :2]
+            if s.hit:
+                colour = self.colours[index[s.shooter]]
+                draw.draw_segments(img, self.layout.view, a[None], b[None], colour, thickness=3)
+                draw.draw_markers(img, self.layout.view, b[None], SHOT_HIT, kind=draw.Marker.RING,
+                                  size_px=12, thickness=3)  # fmt: skip
+            else:
+                draw.draw_segments(img, self.layout.view, a[None], b[None], SHOT_MISS, thickness=1)
+
+    def _draw_health(self, img: Image, t: float, tick: int) -> None:
+        """Battle mode: a health bar above each robot (green above half, orange, red below a
+        quarter, on a dark track), and a cross on an eliminated robot."""
+        run = self.run
+        if not run.health:
+            return
+        view = self.layout.view
+        for r in run.robots:
+            h = run.health_at(r.name, t)
+            if h is None:
+                continue
+            x, y = float(r.true[tick, 0]), float(r.true[tick, 1])
+            if h.eliminated:
+                draw.draw_markers(img, view, np.array([[x, y]]), draw.DARK,
+                                  kind=draw.Marker.CROSS, size_px=10, thickness=3)  # fmt: skip
+                continue
+            half = max(r.radius, 0.15)
+            lift = r.radius + 0.15
+            left = np.array([[x - half, y + lift]])
+            right = np.array([[x + half, y + lift]])
+            # full length: the robot's health when the game started (its first record)
+            full = next((e.health for e in run.health if e.robot == r.name), HEALTH_FULL)
+            frac = min(max(h.health / full, 0.0), 1.0) if full > 0 else 0.0
+            colour = HEALTH_OK if frac > 0.5 else HEALTH_LOW if frac > 0.25 else HEALTH_CRITICAL
+            draw.draw_segments(img, view, left, right, draw.DARK, thickness=6)
+            if frac > 0:
+                end = np.array([[x - half + 2 * half * frac, y + lift]])
+                draw.draw_segments(img, view, left, end, colour, thickness=4)
+
     def _draw_merge_lines(self, img: Image, flashes: Sequence[MergeEvent], tick: int) -> None:
         run = self.run
         index = {name: k for k, name in enumerate(run.names)}
@@ -516,6 +581,9 @@ class RunScene:
             lines.append(E(f"detections: {sum(1 for d in run.detections if d.t <= t)}"))
         if run.merges:
             lines.append(E(f"merge events: {sum(1 for m in run.merges if m.t <= t)}"))
+        if run.shots:
+            fired = [s for s in run.shots if s.t <= t]
+            lines.append(E(f"shots: {len(fired)}, hits: {sum(s.hit for s in fired)}"))
         if not run.finished:
             lines.append(E("log unfinished", (200, 30, 30)))
         source = {
@@ -539,6 +607,10 @@ class RunScene:
             key.append(E("detection", draw.DARK, S.LINE))
         if run.merges:
             key.append(E("merge (flashed)", draw.DARK, S.LINE))
+        if run.shots:
+            key.append(E("shot (hit: ring)", SHOT_HIT, S.LINE))
+        if run.health:
+            key.append(E("health / out (cross)", HEALTH_OK, S.LINE))
         if any(r.paths for r in run.robots):
             key.append(E("planned path", (150, 150, 150), S.LINE))
         if self._has_goals:

@@ -45,7 +45,7 @@ def test_png_of_a_run(tmp_path: Path, log: Path) -> None:
     assert result.exit_code == 0, result.output
     img = read_image(out, cv2.IMREAD_COLOR)
     assert img.shape == (180, 320, 3)
-    assert "1 frame at 320x180" in result.stderr and "shot (1)" in result.stderr
+    assert "1 frame at 320x180" in result.stderr and "not drawn" not in result.stderr
     at = tmp_path / "t1.png"
     assert (
         runner.invoke(app, ["render", str(log), "-o", str(at), "--time", "1", *SMALL]).exit_code

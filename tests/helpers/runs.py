@@ -7,7 +7,8 @@ A 10 x 6 m box room (0.05 m cells, origin (-1, -1)), two robots driving straight
 ``collab``, both robots are in team ``blue`` and the collaborative-exploration fields are
 logged too: from ``merge_t`` on, both robots log a ``team_pose`` in team frame = a's start
 frame, a ``merge`` event at
-``merge_t``, a goal, a path that changes twice, and battle-mode ``shot`` records.
+``merge_t``, a goal, a path that changes twice, and battle-mode ``shot`` / ``hit`` / ``health``
+records.
 """
 
 from __future__ import annotations
@@ -167,7 +168,16 @@ def write_run(
                     "old": None, "new": {"x": 7.0, "y": 2.0, "theta": math.pi}, "omega": 0.97,
                     "source": "rendezvous", "reason": "",
                 })  # fmt: skip
-                block.append({"type": "shot", "t": t, "robot": "a", "heading": 0.0})
+                block.append({"type": "shot", "t": t, "shooter": "a", "target": "b",
+                              "range": 3.0, "p_hit": 0.6, "hit": True})  # fmt: skip
+                block.append({"type": "hit", "t": t, "shooter": "a", "target": "b",
+                              "damage": 25.0, "health": 75.0})  # fmt: skip
+                block.append({"type": "health", "t": t, "robot": "b", "team": "blue",
+                              "health": 75.0, "eliminated": False})  # fmt: skip
+            if collab and step == 0:
+                for n in STARTS:
+                    block.append({"type": "health", "t": t, "robot": n, "team": "blue",
+                                  "health": 100.0, "eliminated": False})  # fmt: skip
             log.write_block(block)
         if summary:
             log.write_block([{"type": "summary", "t": round(steps * DT, 6), "ticks": steps,

@@ -46,7 +46,12 @@ def test_collaboration_fields(tmp_path: Path) -> None:
     (m,) = run.merges
     assert m.pair == ("a", "b") and m.accepted and m.omega == pytest.approx(0.97)
     assert m.new == Pose2D(7.0, 2.0, math.pi) and m.old is None and m.source == "rendezvous"
-    assert run.ignored == {"shot": 1} and any("shot (1)" in n for n in run.notes)
+    assert run.ignored == {} and not any("not drawn" in n for n in run.notes)
+    (shot,) = run.shots
+    assert (shot.shooter, shot.target, shot.hit) == ("a", "b", True) and shot.t == m.t
+    b0, b1 = run.health_at("b", 0.0), run.health_at("b", m.t)
+    assert b0 is not None and b0.health == 100.0 and b1 is not None and b1.health == 75.0
+    assert run.health_at("b", m.t - 0.05) == b0
     # the team frame is a's start frame: true * inverse(team pose) for every sample
     frame = run.team_frame("blue")
     assert frame is not None

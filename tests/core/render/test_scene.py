@@ -171,3 +171,53 @@ def test_scan_scene_draws_the_odometry_and_a_trajectory() -> None:
     assert slam_line_at(early, 1.5) and not slam_line_at(early, 3.0)
     assert scene.raster.scans == 11 and scene.raster.occupied.any()  # restarted for 1.0 s
     assert clear_range(rec) <= runs.MAX_RANGE
+
+
+def _count(img: np.ndarray, colour: tuple[int, int, int], view_width: int) -> int:
+    """Pixels of ``colour`` in the map view (left of the legend panel, whose key has the
+    same colours)."""
+    view = img[:, :view_width]
+    return int(np.count_nonzero(np.all(view == np.array(colour, np.uint8), axis=2)))
+
+
+def test_battle_shots_and_health_bars_are_drawn(tmp_path: Path) -> None:
+    import dataclasses
+
+    from collabslam.render import scene as scenes
+
+    run = read_run(runs.write_run(tmp_path, duration=3.0, collab=True, merge_t=2.0))
+    (shot,) = run.shots
+    plain = dataclasses.replace(run, shots=(), health=())
+    vw = RunScene(run, SMALL).layout.view_width
+    at_shot = RunScene(run, SMALL).frame(shot.t)
+    without = RunScene(plain, SMALL).frame(shot.t)
+    # the hit's red ring on the target, and the health bars (green: b at 75 of 100, a full)
+    assert _count(at_shot, scenes.SHOT_HIT, vw) > _count(without, scenes.SHOT_HIT, vw) + 20
+    assert _count(at_shot, scenes.HEALTH_OK, vw) > _count(without, scenes.HEALTH_OK, vw) + 20
+    # the shot line is gone once shot_hold_s has passed; the bars stay
+    later = RunScene(run, SMALL).frame(shot.t + 0.8)
+    later_plain = RunScene(plain, SMALL).frame(shot.t + 0.8)
+    assert _count(later, scenes.SHOT_HIT, vw) <= _count(later_plain, scenes.SHOT_HIT, vw)
+    assert _count(later, scenes.HEALTH_OK, vw) > _count(later_plain, scenes.HEALTH_OK, vw) + 20
+
+
+def test_an_eliminated_robot_gets_a_cross_not_a_bar(tmp_path: Path) -> None:
+    import dataclasses
+
+    from collabslam.render import scene as scenes
+    from collabslam.render.run import HealthEvent
+
+    run = read_run(runs.write_run(tmp_path, duration=3.0, collab=True, merge_t=2.0))
+    out = dataclasses.replace(
+        run,
+        health=(
+            HealthEvent(0.0, "a", 100.0, False),
+            HealthEvent(0.0, "b", 100.0, False),
+            HealthEvent(1.0, "b", 0.0, True),
+        ),  # fmt: skip
+    )
+    before, after = RunScene(out, SMALL).frame(0.5), RunScene(out, SMALL).frame(1.5)
+    vw = RunScene(out, SMALL).layout.view_width
+    # one bar fewer after b is out
+    assert _count(after, scenes.HEALTH_OK, vw) < _count(before, scenes.HEALTH_OK, vw)
+    assert out.health_at("b", 1.5) == HealthEvent(1.0, "b", 0.0, True)
