@@ -34,7 +34,7 @@ from __future__ import annotations
 import enum
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -485,19 +485,28 @@ class RunScene:
             starts = np.broadcast_to(polygon[0], ends.shape)
             draw.draw_segments(img, self.layout.view, starts, ends, colour, alpha=0.3)
 
-    def _draw_detections(self, img: Image, t: float) -> None:
-        run = self.run
-        hold = self.options.detection_hold_s
+    def _recent_pairs(
+        self, events: Iterable[tuple[float, str, str]], t: float, hold: float
+    ) -> Iterator[tuple[int, int, FloatArray, FloatArray]]:
+        """For the events (time, from robot, to robot) of the last ``hold`` seconds before
+        ``t``: (the event's index, the from robot's index, both robots' true positions at
+        the event's time); events naming an unknown robot are skipped."""
         if hold <= 0:
             return
+        run = self.run
         index = {name: k for k, name in enumerate(run.names)}
-        for d in run.detections:
-            if not (t - hold < d.t <= t) or d.detector not in index or d.target not in index:
+        for j, (te, src, dst) in enumerate(events):
+            if not (t - hold < te <= t) or src not in index or dst not in index:
                 continue
-            tick = run.tick_at(d.t)
-            a = run.robots[index[d.detector]].true[tick, :2]
-            b = run.robots[index[d.target]].true[tick, :2]
-            colour = self.colours[index[d.detector]]
+            tick = run.tick_at(te)
+            yield (j, index[src], run.robots[index[src]].true[tick, :2],
+                   run.robots[index[dst]].true[tick, :2])  # fmt: skip
+
+    def _draw_detections(self, img: Image, t: float) -> None:
+        hold = self.options.detection_hold_s
+        pairs = ((d.t, d.detector, d.target) for d in self.run.detections)
+        for _, k, a, b in self._recent_pairs(pairs, t, hold):
+            colour = self.colours[k]
             draw.draw_segments(img, self.layout.view, a[None], b[None], colour, thickness=2)
             draw.draw_markers(img, self.layout.view, b[None], colour, kind=draw.Marker.RING,
                               size_px=9, thickness=2)  # fmt: skip
@@ -505,19 +514,11 @@ class RunScene:
     def _draw_shots(self, img: Image, t: float) -> None:
         """Battle mode: a line from shooter to target for ``shot_hold_s`` after each shot, in
         the shooter's colour with a red ring on the target when it hit, thin grey when not."""
-        run = self.run
-        hold = self.options.shot_hold_s
-        if hold <= 0 or not run.shots:
-            return
-        index = {name: k for k, name in enumerate(run.names)}
-        for s in run.shots:
-            if not (t - hold < s.t <= t) or s.shooter not in index or s.target not in index:
-                continue
-            tick = run.tick_at(s.t)
-            a = run.robots[index[s.shooter]].true[tick, :2]
-            b = run.robots[index[s.target]].true[tick, :2]
-            if s.hit:
-                colour = self.colours[index[s.shooter]]
+        shots = self.run.shots
+        pairs = ((s.t, s.shooter, s.target) for s in shots)
+        for j, k, a, b in self._recent_pairs(pairs, t, self.options.shot_hold_s):
+            if shots[j].hit:
+                colour = self.colours[k]
                 draw.draw_segments(img, self.layout.view, a[None], b[None], colour, thickness=3)
                 draw.draw_markers(img, self.layout.view, b[None], SHOT_HIT, kind=draw.Marker.RING,
                                   size_px=12, thickness=3)  # fmt: skip
