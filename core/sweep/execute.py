@@ -124,17 +124,24 @@ class DaskExecutor:
         processes: bool = True,
         timeout_s: float = CONNECT_TIMEOUT_S,
     ) -> None:
+        # the arguments first: a bad one is named whether or not Dask is installed
+        if (address is None) == (local is None):
+            raise SweepError("a Dask executor needs a scheduler address or a worker count")
+        if local is not None and local < 1:
+            raise SweepError(f"Dask workers must be >= 1, got {local}", key="dask_local")
+        if address is not None and not address.startswith(
+            ("tcp://", "tls://", "inproc://", "ucx://")
+        ):
+            raise SweepError(
+                f"scheduler address {address!r} must look like tcp://HOST:PORT", key="scheduler"
+            )
         try:
             import distributed
         except ImportError:
             raise SweepError(DASK_MISSING) from None
         self._cluster: Any = None
         self.client: Any = None
-        if (address is None) == (local is None):
-            raise SweepError("a Dask executor needs a scheduler address or a worker count")
         if local is not None:
-            if local < 1:
-                raise SweepError(f"Dask workers must be >= 1, got {local}", key="dask_local")
             import dask
 
             # the workers' statistical profiler samples every thread's stack every 10 ms
@@ -161,11 +168,6 @@ class DaskExecutor:
             target: Any = self._cluster
         else:
             assert address is not None
-            if not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-                raise SweepError(
-                    f"scheduler address {address!r} must look like tcp://HOST:PORT",
-                    key="scheduler",
-                )
             self.name = f"dask:{address}"
             target = address
             _reachable(address, timeout_s)
