@@ -218,15 +218,17 @@ def read_carmen(path: Path, options: SourceOptions) -> Loaded:
     return Loaded(records, tuple(notes))
 
 
-#: Readers of laser records by file ending ("/" = a folder, i.e. a ROS 2 bag).
-READERS: tuple[tuple[tuple[str, ...], Reader], ...] = (
-    ((".bag", ".mcap", ".db3", "/"), read_bag),
-    ((".log", ".log.gz", ".clf", ".clf.gz", ".carmen", ".carmen.gz"), read_carmen),
-)
+#: Readers of bags by file ending ("/" = a folder, i.e. a ROS 2 bag). CARMEN logs are
+#: recognised by :func:`collabslam.io.scans.is_carmen`, the rule ``slam`` uses.
+READERS: tuple[tuple[tuple[str, ...], Reader], ...] = (((".bag", ".mcap", ".db3", "/"), read_bag),)
 
 
 def reader_for(path: Path) -> Reader | None:
     """The reader of a laser-record file, or None if no reader takes that kind of file."""
+    from collabslam.io.scans import is_carmen
+
+    if not path.is_dir() and is_carmen(path):
+        return read_carmen
     name = path.name.lower()
     for endings, reader in READERS:
         if ("/" in endings and path.is_dir()) or any(name.endswith(e) for e in endings if e != "/"):
