@@ -77,21 +77,18 @@ def cross_counts(
     transform ``dt_a``): [overlap, agr, dis, walls_in_overlap, walls_matched,
     walls_contradicting]; a wall matches within ``match`` cells of A's walls and
     contradicts on A's free cells farther than ``clear`` from them. (Compiled.)"""
-    return np.asarray(
-        _cross_counts(
-            cls_a,
-            dt_a,
-            np.ascontiguousarray(pts[:, 0]),
-            np.ascontiguousarray(pts[:, 1]),
-            np.ascontiguousarray(cls_pts),
-            math.cos(m.theta),
-            math.sin(m.theta),
-            m.x,
-            m.y,
-            match,
-            clear,
-        ),
-        dtype=np.int64,
+    return _cross_counts(
+        cls_a,
+        dt_a,
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        np.ascontiguousarray(cls_pts),
+        math.cos(m.theta),
+        math.sin(m.theta),
+        m.x,
+        m.y,
+        match,
+        clear,
     )
 
 
