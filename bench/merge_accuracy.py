@@ -41,15 +41,7 @@ from collabslam.merge.methods import MergeMethod
 from collabslam.merge.pair import merge_pair
 from collabslam.merge.types import PairResult, SearchConfig, Thresholds
 
-WORLDS = (
-    "seed_meeting",
-    "seed_lgfloor",
-    "aws_warehouse_005",
-    "stage_hospital_section",
-    "stage_cave",
-    "stage_autolab",
-    "stage_simple_rooms",
-)
+WORLDS = evaluation.TUNED_WORLDS
 OVERLAPS = (0.3, 0.5, 0.7)
 METHODS = ("hough", "features")
 TARGETS = {0.3: 0.80, 0.5: 0.95, 0.7: 0.95}

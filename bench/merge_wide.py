@@ -63,20 +63,12 @@ from collabslam.io import hints as hintsio
 from collabslam.io import mapio
 from collabslam.merge import evaluation, floorplans, logpairs
 from collabslam.merge.decision import distorted_reasons
-from collabslam.merge.evaluation import MergeCase
+from collabslam.merge.evaluation import TUNED_WORLDS, MergeCase
 from collabslam.merge.pair import merge_pair
 from collabslam.merge.types import Distorted, PairResult, Thresholds
 
 SHARED = Path("../shared")
-TUNING_WORLDS = (
-    "seed_meeting",
-    "seed_lgfloor",
-    "aws_warehouse_005",
-    "stage_hospital_section",
-    "stage_cave",
-    "stage_autolab",
-    "stage_simple_rooms",
-)
+TUNING_WORLDS = TUNED_WORLDS
 OVERLAPS = (0.3, 0.5, 0.7)
 PLAN_SEEDS = (0, 1, 2, 3, 4)
 SIM_WORLDS = ("office", "rooms_0", "loop_0", "rooms_2", "loop_2", "cubicles_2", "double_3")

@@ -48,6 +48,17 @@ from collabslam.raycast import cast_rays_many
 FloatArray = NDArray[np.float64]
 BoolGrid = NDArray[np.bool_]
 
+#: The public maps (../shared/maps stems) of the merge's own evaluation, the maps its
+#: constants were tuned on; the widened evaluation keeps them on its tuning side.
+TUNED_WORLDS = (
+    "seed_meeting",
+    "seed_lgfloor",
+    "aws_warehouse_005",
+    "stage_hospital_section",
+    "stage_cave",
+    "stage_autolab",
+    "stage_simple_rooms",
+)
 #: A merge is a success when B's occupied cells move at most this far (RMS, cells).
 SUCCESS_CELLS = 3.0
 #: Sub-pixel bits for cv2.fillPoly: scan polygons are drawn to 1/16 of a cell.
