@@ -60,6 +60,10 @@ class TacticsConfig:
 
     Attributes
     ----------
+    close_m : with the target in sight, the robot drives toward it (facing it) until it is
+        this close, where a hit is likelier (0 = it stands where it first saw it); it
+        closes only along a clear line, and never nearer than ``close_m``.
+    close_speed : its speed while closing, m/s.
     engage_m : distance at which the robot stops approaching (with a clear beam) and faces
         the target; keep it below the game's ``range`` (hits are likelier close up).
     replan_s : replanning period while approaching.
@@ -81,6 +85,8 @@ class TacticsConfig:
     explore : Algorithm 3, used while no enemy is reported.
     """
 
+    close_m: float = field(default=2.0, metadata={"ge": 0.0})
+    close_speed: float = field(default=0.3, metadata={"gt": 0.0})
     engage_m: float = field(default=3.0, metadata={"gt": 0.0})
     replan_s: float = field(default=1.5, metadata={"gt": 0.0})
     moved_m: float = field(default=0.7, metadata={"gt": 0.0})
@@ -255,7 +261,11 @@ class TacticsController:
             self.mode = "retreat"
             # back away (the LIDAR does not see behind: the body's bumper is the physics')
             return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
-        if sight or (d <= cfg.engage_m and not in_scan_view(obs, bearing)):
+        if sight:
+            self.mode = "engage"
+            self._goal = None
+            return self._face(bearing, self._closing(obs, d, bearing))
+        if d <= cfg.engage_m and not in_scan_view(obs, bearing):
             self.mode = "engage"
             self._goal = None
             return self._face(bearing)
@@ -269,6 +279,15 @@ class TacticsController:
             self._lost[rep.target] = rep.t
             return self.explorer.command(obs)
         return cmd
+
+    def _closing(self, obs: Observation, d: float, bearing: float) -> float:
+        """Speed toward a target in sight ``d`` m away: ``close_speed`` while farther than
+        ``close_m``, facing it, with nothing but the target in the corridor ahead."""
+        cfg = self.config
+        if cfg.close_m <= 0.0 or d <= cfg.close_m or abs(bearing) > 0.35:
+            return 0.0
+        ahead = free_ahead(obs.ranges, obs.angles, obs.max_range, 0.3)
+        return cfg.close_speed if ahead >= min(d - 0.6, obs.max_range - 0.1) else 0.0
 
     def _escort(self, obs: Observation, game: GameView) -> tuple[float, float]:
         """No enemy to go for: explore, or keep near the team's leader (the teammate with

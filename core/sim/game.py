@@ -14,15 +14,19 @@ Two or more teams play (:class:`~collabslam.sim.scenario.GameConfig`). The loop 
 
 **Enemy reports.** A detection of an enemy by a robot still in play becomes a report: the
 target's position from the detector's own pose estimate (SLAM, else odometry) and the
-measured range and bearing, in the *team frame*. Here the team frame is the frame of the
-known starting layout (the simulator's map frame): each robot places its own frame in it by
-its start pose, as a team that sets out from a surveyed base does. A report therefore
-carries the reporter's pose error, and each receiver gets it back in its own frame
-(``EnemyReport`` x, y). With ``share_reports`` a report reaches the whole team (and
-teammates share where they believe they are, :class:`~collabslam.robot.Teammate`), otherwise
-only the robot that made it. A report is kept until a newer one of the same enemy arrives
-and is shown while younger than ``report_ttl`` seconds; reports of eliminated robots are
-dropped (an elimination is seen by everyone).
+measured range and bearing, in the detector's own frame, and in the *team frame* when the
+detector has one: the frame of its team's map (its first robot's start frame), reached
+through the transform the team map service adopted for the detector (``T_team_own``; only
+for a team with a ``team_map`` service). Robots do not know each other's starts, so the
+team frame is the only frame teammates share. The rule for a receiver: its own reports it
+always uses (own frame); a teammate's report it uses only when the report was put in the
+team frame *and* the receiver is merged itself (it gets it back through the inverse of its
+own adopted transform); otherwise it cannot place it. So a team without a team map, or a
+robot not yet merged, knows only what it saw itself. With ``share_reports`` off nobody gets
+a teammate's report. The freshest placeable report of each enemy is shown while younger
+than ``report_ttl`` seconds; reports of eliminated robots are dropped (an elimination is
+seen by everyone). Teammates' positions (:class:`~collabslam.robot.Teammate`) follow the
+same rule: shared in the team frame, seen by merged teammates.
 
 **Shots** happen on scan ticks. A robot in play whose cooldown has run out fires when an
 enemy in play is in its gun's view: within ``range`` of the sensor and ``fov_deg`` of the
@@ -171,10 +175,10 @@ class GameResult:
 @dataclass(frozen=True, slots=True)
 class _Report:
     target: str
-    x: float  # team frame
-    y: float
+    own: tuple[float, float]  # the reporter's own frame
+    team: tuple[float, float] | None  # the team frame (None: the reporter was not merged)
     t: float
-    reporter: str
+    reporter: int
 
 
 class Game:
@@ -182,10 +186,10 @@ class Game:
 
     Parameters
     ----------
-    scenario : with a ``game`` section. starts : each robot's true start pose (its own
-    frame placed in the team frame). controllers : the robots' controllers (asked for
-    :class:`~collabslam.robot.Aiming` targets). tolerance : the line-of-sight slack of
-    Algorithm 1 (metres), the same as the detections'.
+    scenario : with a ``game`` section. starts : each robot's true start pose in the map
+    (used only to score coverage, never to place reports). controllers : the robots'
+    controllers (asked for :class:`~collabslam.robot.Aiming` targets). tolerance : the
+    line-of-sight slack of Algorithm 1 (metres), the same as the detections'.
     """
 
     def __init__(
@@ -230,8 +234,12 @@ class Game:
         self.dealt = np.zeros(len(self.names))
         self.taken = np.zeros(len(self.names))
         self.team_hits: dict[str, dict[str, int]] = {t: {} for t in playing_teams}
-        self.reports: dict[str, dict[str, _Report]] = {}
-        self.positions = [(s.x, s.y) for s in self.starts]  # team frame, as each believes
+        # per sharing group, per enemy, per reporter: the latest report
+        self.reports: dict[str, dict[str, dict[int, _Report]]] = {}
+        # T_team_own per robot (None: not merged, or its team has no team map)
+        self.transforms: list[Pose2D | None] = [None] * len(self.names)
+        # each robot's position in the team frame as it believes (None: no team frame)
+        self.positions: list[tuple[float, float] | None] = [None] * len(self.names)
         self._mates = [
             [j for j in range(len(self.names)) if j != i and self.teams[j] == self.teams[i]]
             for i in range(len(self.names))
@@ -257,13 +265,7 @@ class Game:
         if not self.playing[i]:
             return None
         cfg = self.config
-        enemies: list[EnemyReport] = []
-        to_own = self._from_team[i]
-        for rep in self.reports.get(self._group(i), {}).values():
-            if t - rep.t > cfg.report_ttl + 1e-9:
-                continue
-            x, y = _place(to_own, rep.x, rep.y)
-            enemies.append(EnemyReport(rep.target, x, y, rep.t, rep.reporter))
+        enemies = self._placed(i, t)
         return GameView(
             team=self.teams[i],
             health=float(self.health[i]),
@@ -271,18 +273,44 @@ class Game:
             cooldown_left=max(0.0, cfg.cooldown - (t - float(self.last_shot[i]))),
             fire_range=cfg.range,
             fire_fov=math.radians(cfg.fov_deg),
-            enemies=tuple(sorted(enemies, key=lambda e: e.target)),
+            enemies=enemies,
             team_hits=dict(self.team_hits[self.teams[i]]),
             teammates=self._teammates(i),
         )
 
+    def _placed(self, i: int, t: float) -> tuple[EnemyReport, ...]:
+        """Robot ``i``'s enemy reports in its own frame: the freshest of each enemy that it
+        can place (its own, or a teammate's in the team frame while ``i`` is merged)."""
+        ttl = self.config.report_ttl + 1e-9
+        frame = self.transforms[i]
+        to_own = None if frame is None else invert(frame)
+        out: list[EnemyReport] = []
+        for target, by in sorted(self.reports.get(self._group(i), {}).items()):
+            best: tuple[float, float, float, str] | None = None
+            for reporter, rep in by.items():
+                if t - rep.t > ttl or (best is not None and rep.t <= best[2]):
+                    continue
+                if reporter == i:
+                    x, y = rep.own
+                elif rep.team is not None and to_own is not None:
+                    x, y = _place(to_own, *rep.team)
+                else:
+                    continue  # a teammate's report this robot cannot place
+                best = (x, y, rep.t, self.names[reporter])
+            if best is not None:
+                out.append(EnemyReport(target, *best))
+        return tuple(out)
+
     def _teammates(self, i: int) -> tuple[Teammate, ...]:
-        if not self.share.get(self.teams[i], True):
+        frame = self.transforms[i]
+        if not self.share.get(self.teams[i], True) or frame is None:
             return ()
+        to_own = invert(frame)
         out = []
         for j in self._mates[i]:
-            if self.alive[j]:
-                x, y = _place(self._from_team[i], *self.positions[j])
+            where = self.positions[j]
+            if self.alive[j] and where is not None:
+                x, y = _place(to_own, *where)
                 out.append(Teammate(self.names[j], x, y, float(self.health[j])))
         return tuple(out)
 
@@ -294,14 +322,20 @@ class Game:
         detections: Sequence[Detection],
         scanned: bool,
         own_poses: Sequence[Pose2D] | None = None,
+        transforms: Sequence[Pose2D | None] | None = None,
     ) -> list[dict[str, Any]]:
         """Reports, shots and hits of the tick at ``t`` (on scan ticks); its log records.
-        ``own_poses`` are the robots' pose estimates in their own frames (shared with
-        teammates as :class:`~collabslam.robot.Teammate`)."""
+        ``own_poses`` are the robots' pose estimates in their own frames, ``transforms``
+        their adopted team transforms ``T_team_own`` (None: not merged; the argument None:
+        no team map at all); together they place reports and positions in the team frame
+        (shared with teammates as :class:`~collabslam.robot.Teammate`)."""
         self.t = t
+        if transforms is not None:
+            self.transforms = list(transforms)
         if own_poses is not None:
             for i, p in enumerate(own_poses):
-                self.positions[i] = _place(self.starts[i], p.x, p.y)
+                tf = self.transforms[i]
+                self.positions[i] = None if tf is None else _place(tf, p.x, p.y)
         out: list[dict[str, Any]] = []
         if not self._started:
             self._started = True
@@ -324,9 +358,11 @@ class Game:
             i, j = index[d.detector], index[d.target]
             if not (self.alive[i] and self.alive[j]) or self.teams[i] == self.teams[j]:
                 continue
-            x, y = _place(self.starts[i], *report_point(d, self.mount_x))
+            own = report_point(d, self.mount_x)
+            tf = self.transforms[i]
+            team = None if tf is None else _place(tf, *own)
             group = self.reports.setdefault(self._group(i), {})
-            group[d.target] = _Report(d.target, x, y, d.t, d.detector)
+            group.setdefault(d.target, {})[i] = _Report(d.target, own, team, d.t, i)
 
     def _shoot(self, t: float, poses: FloatArray, scans: FloatArray) -> list[dict[str, Any]]:
         cfg = self.config

@@ -408,7 +408,12 @@ class _Run:
                 s if s is not None else o.pose
                 for s, o in zip(self.slam_poses, self.odoms, strict=True)
             ]
-            out += self.game.step(t, poses, self.scan, found, scanned, own)
+            frames = (
+                None
+                if self.team is None
+                else [self.team.service.transform(i) for i in range(len(self.names))]
+            )
+            out += self.game.step(t, poses, self.scan, found, scanned, own, frames)
         if self.team is not None:
             self.team.add_records(out, self.controllers, self.slam_poses)
         return out

@@ -16,7 +16,7 @@ from collabslam.errors import ScenarioError
 from collabslam.geometry import Pose2D
 from collabslam.io import log
 from collabslam.io.hints import Detection
-from collabslam.robot import ControllerContext, GameView, Observation
+from collabslam.robot import ControllerContext, Observation
 from collabslam.sim import game, scenario
 from collabslam.sim import loop as sim
 
@@ -138,33 +138,95 @@ def test_a_robot_in_the_line_blocks_the_shot(tmp_path: Path) -> None:
     assert {r["target"] for r in shots if r["shooter"] == "b"} == {"c"}
 
 
-def _reports(share: bool, tmp_path: Path) -> list[GameView]:
-    robots = [
-        {"name": "a", "team": "blue", "start": [2.5, 7.1, 0.0]},
-        {"name": "c", "team": "blue", "start": [1.5, 7.1, math.pi]},  # looks west, sees no one
-        {"name": "b", "team": "red", "start": [5.0, 7.1, math.pi]},
-    ]
-    game_section = {
-        "damage": 1.0,
-        "teams": {"blue": {"share_reports": share}, "red": {}},
-    }
-    seen: dict[str, list[Observation]] = {}
-    sim.run(make(robots, duration=1.0, game=game_section), tmp_path / str(share), hooks=still(seen))
-    views = [o.game for o in seen["c"]]
-    assert all(v is not None for v in views)
-    return [v for v in views if v is not None]
+TRIO = [
+    {"name": "a", "team": "blue", "start": [2.5, 7.1, 0.0]},
+    {"name": "c", "team": "blue", "start": [1.5, 7.1, math.pi]},  # looks west, sees no one
+    {"name": "b", "team": "red", "start": [5.0, 7.1, math.pi]},
+]
+# c's own frame in the team frame (a's start frame): 1 m west of a, facing west
+T_C = Pose2D(-1.0, 0.0, math.pi)
 
 
-def test_reports_reach_teammates_in_their_own_frame_only_when_shared(tmp_path: Path) -> None:
-    shared = _reports(True, tmp_path)
-    last = shared[-1]
-    assert [e.target for e in last.enemies] == ["b"]
-    rep = last.enemies[0]
-    assert rep.reporter == "a"
+def _trio(share: bool = True) -> game.Game:
+    section = {"damage": 1.0, "teams": {"blue": {"share_reports": share}, "red": {}}}
+    s = make(TRIO, game=section)
+    starts = [Pose2D(2.5, 7.1, 0.0), Pose2D(1.5, 7.1, math.pi), Pose2D(5.0, 7.1, math.pi)]
+    return game.Game(s, starts, [], tolerance=0.05)
+
+
+def _tell(
+    state: game.Game,
+    t: float,
+    detections: list[Detection],
+    frames: list[Pose2D | None] | None,
+    own: list[Pose2D] | None = None,
+) -> None:
+    poses, scans = np.zeros((3, 3)), np.full((3, 180), np.inf)
+    state.step(t, poses, scans, detections, scanned=False, own_poses=own, transforms=frames)
+
+
+def test_a_teammates_report_goes_through_both_adopted_team_transforms() -> None:
+    state = _trio()
+    _tell(state, 0.0, [Detection(0.0, "a", "b", 2.5, 0.0, Pose2D())], [Pose2D(), T_C, None])
+    ax, ay = game.report_point(Detection(0.0, "a", "b", 2.5, 0.0, Pose2D()), state.mount_x)
+    c, a = state.view(1, 0.1), state.view(0, 0.1)
+    assert c is not None and a is not None
+    (rep,) = c.enemies
+    assert (rep.target, rep.reporter) == ("b", "a")
     # b is 3.5 m east of c, which faces west: straight behind c in c's own frame
-    assert (rep.x, rep.y) == pytest.approx((-3.5, 0.0), abs=0.1)
-    assert last.health == 100.0 and last.fire_range == 5.0
-    assert _reports(False, tmp_path)[-1].enemies == ()
+    assert (rep.x, rep.y) == pytest.approx((-(ax + 1.0), -ay), abs=1e-9)
+    assert [(e.x, e.y) for e in a.enemies] == [(ax, ay)]  # its own, in its own frame
+
+
+def test_a_report_is_not_placed_by_a_robot_without_the_team_frame() -> None:
+    det = [Detection(0.0, "a", "b", 2.5, 0.0, Pose2D())]
+    for frames in ([Pose2D(), None, None], [None, T_C, None], None):
+        state = _trio()
+        _tell(state, 0.0, det, frames)
+        c, a = state.view(1, 0.1), state.view(0, 0.1)
+        assert c is not None and c.enemies == ()  # c, or the reporter a, is not merged
+        assert a is not None and [e.target for e in a.enemies] == ["b"]
+    state = _trio(share=False)  # merged, but the team does not share reports
+    _tell(state, 0.0, det, [Pose2D(), T_C, None])
+    c = state.view(1, 0.1)
+    assert c is not None and c.enemies == () and c.teammates == ()
+
+
+def test_a_robot_keeps_its_own_report_when_a_newer_one_cannot_be_placed() -> None:
+    state = _trio()
+    mine = Detection(0.0, "c", "b", 1.0, 0.5, Pose2D())
+    _tell(state, 0.0, [mine], [Pose2D(), None, None])
+    _tell(state, 0.5, [Detection(0.5, "a", "b", 2.5, 0.0, Pose2D())], [Pose2D(), None, None])
+    c = state.view(1, 0.6)
+    assert c is not None and [(e.reporter, e.t) for e in c.enemies] == [("c", 0.0)]
+    _tell(state, 0.7, [], [Pose2D(), T_C, None])  # c merged: a's newer report is placed
+    c = state.view(1, 0.8)
+    assert c is not None and [(e.reporter, e.t) for e in c.enemies] == [("a", 0.5)]
+
+
+def test_teammates_positions_are_shared_in_the_team_frame() -> None:
+    state = _trio()
+    own = [Pose2D(1.0, 0.0, 0.0), Pose2D(), Pose2D()]
+    _tell(state, 0.0, [], [Pose2D(), T_C, None], own)
+    c = state.view(1, 0.1)
+    assert c is not None
+    (mate,) = c.teammates
+    assert mate.name == "a" and (mate.x, mate.y) == pytest.approx((-2.0, 0.0), abs=1e-9)
+    _tell(state, 0.1, [], [Pose2D(), None, None], own)
+    c = state.view(1, 0.2)
+    assert c is not None and c.teammates == ()
+
+
+def test_without_a_team_map_teammates_reports_stay_with_the_reporter(tmp_path: Path) -> None:
+    seen: dict[str, list[Observation]] = {}
+    section = {"damage": 1.0}
+    sim.run(make(TRIO, duration=1.0, game=section), tmp_path / "run", hooks=still(seen))
+    views = [o.game for o in seen["c"]] + [o.game for o in seen["a"]]
+    assert all(v is not None for v in views)
+    c_last, a_last = seen["c"][-1].game, seen["a"][-1].game
+    assert c_last is not None and c_last.enemies == () and c_last.teammates == ()
+    assert a_last is not None and [e.target for e in a_last.enemies] == ["b"]
+    assert c_last.health == 100.0 and c_last.fire_range == 5.0
 
 
 def test_reports_age_out(tmp_path: Path) -> None:
