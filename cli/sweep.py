@@ -336,6 +336,12 @@ def _report(result: SweepResult, spec: Spec, *, json_out: bool, quiet: bool) -> 
     merge = summary.merge_summary(rows)
     grid_keys = [k for k, _ in spec.sim_grid]
     sim = summary.sim_summary(rows, grid_keys)
+    battle = summary.battle_summary(
+        rows,
+        grid_keys,
+        {name: dict(c.sides) for name, c in spec.sim_cases.items()},
+        limit=spec.sim_duration,
+    )
     head = {
         "out": str(result.out_dir),
         "executor": result.executor,
@@ -349,7 +355,7 @@ def _report(result: SweepResult, spec: Spec, *, json_out: bool, quiet: bool) -> 
         "notes": list(result.notes),
     }
     if json_out:
-        emit_json({**head, "merge": merge, "simulate": sim})
+        emit_json({**head, "merge": merge, "simulate": sim, "battle": battle})
         return
     err = console(stderr=True)
     for note in result.notes:
@@ -417,6 +423,39 @@ def _report(result: SweepResult, spec: Spec, *, json_out: bool, quiet: bool) -> 
                 _fmt(s["t95_s_mean"], 1),
                 _fmt(s["coverage_final_mean"]),
                 _fmt(s["real_time_factor_mean"], 1),
+            )
+        con.print(t)
+    if battle:
+        keys = [k for k in grid_keys if k not in ("seed", "case")]
+        t = Table(
+            title="battle tournament (both cases of a match-up together)",
+            box=box.SIMPLE_HEAD,
+            padding=(0, 1),
+        )
+        for c in [
+            *keys,
+            "match-up (A vs B)",
+            "games",
+            "A wins",
+            "B wins",
+            "draws",
+            "A win rate",
+            "median t_end s",
+            "ended",
+        ]:
+            t.add_column(c, justify="left" if c.startswith("match") else "right")
+        for b in battle:
+            wins = list(b["wins"].values()) + [0, 0]
+            t.add_row(
+                *(str(b[k]) for k in keys),
+                b["matchup"],
+                str(b["games"]),
+                str(wins[0]),
+                str(sum(wins[1:])),
+                str(b["draws"]),
+                f"{b['win_rate']:.0%}",
+                _fmt(b["t_end_median"], 0),
+                f"{b['ended_before_limit']}/{b['games']}",
             )
         con.print(t)
     err.print(

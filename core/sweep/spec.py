@@ -12,7 +12,10 @@ A specification has up to two studies (docs/sweep.md gives the full schema):
 - ``simulate``: a grid over scenario fields (``robots``: the first K robots of the base
   scenario; ``map``; ``seed``; ``duration``; any other key is a dotted path into the
   scenario mapping, e.g. ``team_map.coordination``), each cell one headless run whose
-  metrics.json becomes a row.
+  metrics.json becomes a row. Named ``cases`` set several scenario keys together (a
+  battle match-up: both teams' controllers and who shares maps); the grid key ``case``
+  runs them (every case when the grid does not name it), and a case's ``sides`` name the
+  side each team plays, so the summary can count wins per side (a tournament).
 
 Every key is checked by the project's configuration reader, so a typo reads like a
 scenario's: ``sweep.yaml: merge.grid.hypotheses_max: unknown key (did you mean
@@ -42,7 +45,7 @@ from collabslam.io.config import read_config
 from collabslam.io.textio import load_yaml
 
 #: Keys of a simulation grid that are not dotted scenario paths.
-SIM_SPECIAL = ("robots", "map")
+SIM_SPECIAL = ("robots", "map", "case")
 _RANGE = re.compile(r"^\s*(\d+)\s*\.\.\s*(\d+)\s*$")
 _FRACTION = re.compile(r"^\s*theta_r\s*/\s*(\d+(?:\.\d+)?)\s*$")
 
@@ -83,11 +86,23 @@ class MergeStudy:
 
 
 @dataclass(frozen=True, slots=True)
+class CaseSpec:
+    """A named set of scenario values applied together (``simulate.cases.<name>``)."""
+
+    #: dotted scenario keys and their values
+    set: Mapping[str, Any] = field(default_factory=dict)
+    #: battle mode: the side (a label) each team of the game plays in this case
+    sides: Mapping[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
 class SimStudy:
     scenario: str = ""
     #: simulated seconds of every run (a ``duration`` grid key overrides it)
     duration: float | None = field(default=None, metadata={"gt": 0.0})
     grid: Mapping[str, Any] = field(default_factory=dict)
+    #: named sets of scenario values, run by the grid key ``case``
+    cases: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,6 +145,8 @@ class Spec:
     sim_grid: tuple[tuple[str, tuple[Any, ...]], ...]
     source: Path | None = None
     base: Path = Path(".")
+    #: the simulation study's named cases (grid key ``case``)
+    sim_cases: Mapping[str, CaseSpec] = field(default_factory=dict)
 
     @property
     def has_merge(self) -> bool:
@@ -162,6 +179,16 @@ class Spec:
                 "scenario": str(self.sim_scenario),
                 "duration": self.sim_duration,
                 "grid": {k: list(v) for k, v in self.sim_grid},
+                **(
+                    {
+                        "cases": {
+                            n: {"set": dict(c.set), "sides": dict(c.sides)}
+                            for n, c in self.sim_cases.items()
+                        }
+                    }
+                    if self.sim_cases
+                    else {}
+                ),
             },
         }
 
@@ -252,12 +279,14 @@ def parse(data: Any, *, base: Path, source: Path | None = None) -> Spec:
     sim_scenario: Path | None = None
     sim_grid: tuple[tuple[str, tuple[Any, ...]], ...] = ()
     duration: float | None = None
+    cases: dict[str, CaseSpec] = {}
     if doc.simulate is not None:
         if not doc.simulate.scenario:
             raise fail("simulate.scenario", "is required (the base scenario file)")
         sim_scenario = base / doc.simulate.scenario
         duration = doc.simulate.duration
-        sim_grid = _sim_grid(doc.simulate.grid, base, fail)
+        cases = _cases(doc.simulate.cases, source, fail)
+        sim_grid = _sim_grid(doc.simulate.grid, base, fail, cases)
     return Spec(
         name=doc.name,
         seed=doc.seed,
@@ -271,6 +300,7 @@ def parse(data: Any, *, base: Path, source: Path | None = None) -> Spec:
         sim_grid=sim_grid,
         source=source,
         base=base,
+        sim_cases=cases,
     )
 
 
@@ -383,9 +413,32 @@ def _epsilons(values: Sequence[Any], fail: Any) -> tuple[tuple[str, float | None
     return tuple(out)
 
 
+def _cases(data: Mapping[str, Any], source: Path | None, fail: Any) -> dict[str, CaseSpec]:
+    """The named cases, each read by the configuration reader."""
+    out: dict[str, CaseSpec] = {}
+    for name, item in data.items():
+        where = f"simulate.cases.{name}"
+        if not isinstance(name, str) or not name:
+            raise fail("simulate.cases", f"case names must be non-empty strings, got {name!r}")
+        case = read_config(CaseSpec, item, where=where, source=source, error=SweepError)
+        for key in case.set:
+            if not isinstance(key, str) or not key or key.startswith(".") or key.endswith("."):
+                raise fail(f"{where}.set", f"{key!r} must be a scenario key (dotted if nested)")
+            if key.split(".")[0] in ("robots", "seed"):
+                raise fail(f"{where}.set", f"{key!r}: robots and seed are grid keys, not case keys")
+        for team, label in case.sides.items():
+            if not isinstance(label, str) or not label:
+                raise fail(f"{where}.sides.{team}", f"must be a side's name, got {label!r}")
+        out[name] = case
+    return out
+
+
 def _sim_grid(
-    grid: Mapping[str, Any], base: Path, fail: Any
+    grid: Mapping[str, Any], base: Path, fail: Any, cases: Mapping[str, CaseSpec] | None = None
 ) -> tuple[tuple[str, tuple[Any, ...]], ...]:
+    cases = cases or {}
+    if cases and "case" not in grid:
+        grid = {"case": list(cases), **grid}  # every case, first
     out = []
     for key, values in grid.items():
         where = f"simulate.grid.{key}"
@@ -404,6 +457,11 @@ def _sim_grid(
                 if not isinstance(v, str):
                     raise fail(where, f"maps must be file paths, got {v!r}")
             values = [str(base / v) for v in values]
+        if key == "case":
+            for v in values:
+                if v not in cases:
+                    known = ", ".join(cases) or "none defined in simulate.cases"
+                    raise fail(where, f"unknown case {v!r}; cases: {known}")
         out.append((key, tuple(values)))
     return tuple(out)
 

@@ -137,3 +137,75 @@ def sim_summary(rows: Sequence[dict[str, Any]], grid_keys: Sequence[str]) -> lis
         rec["has_coverage"] = any(coverage_teams(r) for r in group)
         out.append(rec)
     return out
+
+
+def battle_summary(
+    rows: Sequence[dict[str, Any]],
+    grid_keys: Sequence[str],
+    sides: dict[str, dict[str, str]],
+    *,
+    limit: float | None = None,
+) -> list[dict[str, Any]]:
+    """A tournament's table: battle-mode rows (``game.winner`` in the row) grouped by
+    match-up, the side labels of the row's case (``sides[case]``: team to side; a team
+    without one plays as itself) in the case's order, and by the grid keys other than
+    ``seed`` and ``case``, so the two cases of one match-up with the sides swapped add
+    up. Per group: games, wins per side (in the match-up's order), draws, the first
+    side's win rate, the median game length and the games that ended before the time
+    limit (the row's ``duration`` when it is a grid key, else ``limit``; ``interrupted``
+    runs are left out).
+
+    >>> rows = [{"study": "simulate", "case": c, "game.winner": w, "game.t_end": t,
+    ...          "game.teams_left.blue": 0, "game.teams_left.red": 1}
+    ...         for c, w, t in [("ab", "blue", 100.0), ("ba", "red", 300.0), ("ba", None, 600.0)]]
+    >>> sides = {"ab": {"blue": "A", "red": "B"}, "ba": {"blue": "B", "red": "A"}}
+    >>> s = battle_summary(rows, ["case", "seed"], sides, limit=600.0)[0]
+    >>> s["matchup"], s["games"], s["wins"], s["draws"], s["t_end_median"]
+    ('A vs B', 3, {'A': 2, 'B': 0}, 1, 300.0)
+    >>> round(s["win_rate"], 3), s["ended_before_limit"]
+    (0.667, 2)
+    """
+    keys = [k for k in grid_keys if k not in ("seed", "case")]
+    groups: dict[tuple[Any, ...], list[tuple[dict[str, str], dict[str, Any]]]] = {}
+    order: dict[tuple[Any, ...], list[str]] = {}
+    for r in rows:
+        if r.get("study") != "simulate" or "game.t_end" not in r or r.get("interrupted"):
+            continue
+        case_sides = sides.get(str(r.get("case")), {})
+        teams = sorted(k[len("game.teams_left.") :] for k in r if k.startswith("game.teams_left."))
+        label = {t: case_sides.get(t, t) for t in teams}
+        labels = [case_sides[t] for t in case_sides if t in label] + [
+            label[t] for t in teams if t not in case_sides
+        ]
+        key = (*(r.get(k) for k in keys), tuple(sorted(labels)))
+        order.setdefault(key, labels)
+        groups.setdefault(key, []).append((label, r))
+    out = []
+    for key, group in groups.items():
+        labels = order[key]
+        wins = dict.fromkeys(labels, 0)
+        draws = 0
+        ends: list[float] = []
+        within = 0
+        for label, r in group:
+            winner = r.get("game.winner")
+            if winner is None:
+                draws += 1
+            else:
+                wins[label.get(winner, winner)] = wins.get(label.get(winner, winner), 0) + 1
+            t_end = float(r["game.t_end"])
+            ends.append(t_end)
+            end = r.get("duration", limit)
+            within += end is None or t_end < float(end) - 1e-6
+        rec: dict[str, Any] = dict(zip(keys, key[:-1], strict=True))
+        rec.update(
+            matchup=" vs ".join(labels),
+            games=len(group),
+            wins=wins,
+            draws=draws,
+            win_rate=wins[labels[0]] / len(group) if labels else None,
+            t_end_median=statistics.median(ends),
+            ended_before_limit=within,
+        )
+        out.append(rec)
+    return out

@@ -200,9 +200,10 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
 
 def cell_scenario(base: tuple[Path, dict[str, Any]], spec: Spec, cell: Cell) -> Any:
     """The scenario of a simulation cell: the base scenario's mapping with the cell's
-    values set (``robots``: its first K robots; ``map``: a path; other keys dotted into
-    the mapping), the spec's duration, and the seed (the grid's, or the spec's or the
-    scenario's plus the repeat); read by the scenario reader, so every value is checked."""
+    values set (``robots``: its first K robots; ``map``: a path; ``case``: the named
+    case's values; other keys dotted into the mapping), the spec's duration, and the seed
+    (the grid's, or the spec's or the scenario's plus the repeat); read by the scenario
+    reader, so every value is checked."""
     from collabslam.sim import scenario as scen
 
     path, original = base
@@ -214,7 +215,10 @@ def cell_scenario(base: tuple[Path, dict[str, Any]], spec: Spec, cell: Cell) -> 
         seed0 = spec.seed if spec.seed is not None else int(data.get("seed", 0) or 0)
         data["seed"] = seed0 + cell.repeat
     for key, value in params.items():
-        if key == "robots":
+        if key == "case":
+            for dotted, v in spec.sim_cases[value].set.items():
+                _set_dotted(data, dotted, copy.deepcopy(v))
+        elif key == "robots":
             robots = data.get("robots") or []
             if not isinstance(robots, list) or value > len(robots):
                 have = len(robots) if isinstance(robots, list) else 0

@@ -120,7 +120,9 @@ def test_load_reads_paths_relative_to_the_file(tmp_path: Path) -> None:
         sp.load(tmp_path / "missing.yaml")
 
 
-@pytest.mark.parametrize("name", ["sweep_smoke.yaml", "sweep_fig3.yaml", "sweep_collab.yaml"])
+@pytest.mark.parametrize(
+    "name", ["sweep_smoke.yaml", "sweep_fig3.yaml", "sweep_collab.yaml", "sweep_battle.yaml"]
+)
 def test_shipped_sweeps_load_and_name_existing_scenarios(name: str) -> None:
     s = sp.load(Path("scenarios") / name)
     for p in s.pairs:
@@ -133,3 +135,62 @@ def test_shipped_sweeps_load_and_name_existing_scenarios(name: str) -> None:
     if name == "sweep_fig3.yaml":
         assert s.hypotheses == tuple(range(1, 22)) and len(s.epsilon) == 3
         assert [p.stages for p in s.pairs] == [(120.0, 240.0, 420.0)]
+
+
+def _battle(grid: dict[str, object] | None = None) -> sp.Spec:
+    cases = {
+        "ab": {
+            "set": {
+                "game.teams.red.controller": {"type": "wander_shoot"},
+                "team_map": {"teams": ["blue"]},
+            },
+            "sides": {"blue": "tactics+maps", "red": "baseline"},
+        },
+        "ba": {
+            "set": {"game.teams.blue.controller": {"type": "wander_shoot"}},
+            "sides": {"blue": "baseline", "red": "tactics"},
+        },
+    }
+    sim: dict[str, object] = {"scenario": "scenarios/battle_2v2.yaml", "cases": cases}
+    if grid is not None:
+        sim["grid"] = grid
+    return sp.parse({"simulate": sim}, base=Path("."), source=Path("s.yaml"))
+
+
+def test_cases_set_several_scenario_keys_together_and_run_every_case_by_default() -> None:
+    from collabslam.sweep.tasks import cell_scenario
+
+    s = _battle({"seed": [3]})
+    cells = sp.sim_cells(s)
+    assert [c.params for c in cells] == [{"case": "ab", "seed": 3}, {"case": "ba", "seed": 3}]
+    base = sp.base_scenario(s)
+    ab, ba = (cell_scenario(base, s, c) for c in cells)
+    assert ab.team_map is not None and ab.team_map.teams == ("blue",)
+    assert ab.controller_for("red").type == "wander_shoot"
+    assert ab.controller_for("blue").type == "tactics"  # the base scenario's, kept
+    assert ba.team_map is None and ba.controller_for("blue").type == "wander_shoot"
+    assert s.to_json()["simulate"]["cases"]["ab"]["sides"] == {
+        "blue": "tactics+maps",
+        "red": "baseline",
+    }
+    assert [c.params["case"] for c in sp.sim_cells(_battle({"case": ["ba"]}))] == ["ba"]
+
+
+def test_bad_cases_say_which_key() -> None:
+    with pytest.raises(
+        SweepError, match=r"s.yaml: simulate.grid.case: unknown case 'ac'; cases: ab, ba"
+    ):
+        _battle({"case": ["ac"]})
+    with pytest.raises(
+        SweepError, match=r"simulate.cases.x.sets: unknown key \(did you mean 'set'"
+    ):
+        sp.parse(
+            {"simulate": {"scenario": "a.yaml", "cases": {"x": {"sets": {}}}}},
+            base=Path("."),
+            source=Path("s.yaml"),
+        )
+    with pytest.raises(SweepError, match="robots and seed are grid keys"):
+        sp.parse(
+            {"simulate": {"scenario": "a.yaml", "cases": {"x": {"set": {"seed": 1}}}}},
+            base=Path("."),
+        )
