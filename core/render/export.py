@@ -37,6 +37,14 @@ topic                        type                               frame / when
                                                                 measured range and bearing
 ``/merges``                  ``visualization_msgs/msg/          ``world``: a line between
                              MarkerArray``                      the pair and a text
+``/shots``                   ``visualization_msgs/msg/          ``world`` (battle mode): a
+                             MarkerArray``                      line from shooter to
+                                                                target (the shooter's
+                                                                colour on a hit, grey on a
+                                                                miss) and a text, 0.5 s
+``/R/health``                ``std_msgs/msg/Float32``           battle mode: R's health at
+                                                                the start and after every
+                                                                hit (0 = eliminated)
 ===========================  =================================  ==========================
 
 Robot maps are rebuilt from the logged scans at the logged SLAM (else odometry) poses in
@@ -62,17 +70,21 @@ from collabslam.grid import OccupancyGrid
 from collabslam.render import draw
 from collabslam.render.raster import Lattice, ScanRaster
 from collabslam.render.run import Run
+from collabslam.render.scene import SHOT_MISS
 
 WORLD = "world"
 TF = "tf2_msgs/msg/TFMessage"
 SCAN = "sensor_msgs/msg/LaserScan"
 GRID = "nav_msgs/msg/OccupancyGrid"
 MARKERS = "visualization_msgs/msg/MarkerArray"
+FLOAT = "std_msgs/msg/Float32"
 
 #: The Noetic definition of tf2_msgs/TFMessage (not in rosbags' Noetic store).
 _TF2_MSG_ROS1 = "geometry_msgs/TransformStamped[] transforms"
 #: Seconds a merge event's markers stay.
 _MERGE_LIFETIME_S = 3.0
+#: Seconds a shot's markers stay (as long as render draws it).
+_SHOT_LIFETIME_S = 0.5
 
 Progress = Callable[[int, int], None]
 
@@ -392,6 +404,10 @@ def _write(run: Run, sink: _Sink, opts: ExportOptions, progress: Progress | None
         sink.add("/detections", MARKERS)
     if run.merges:
         sink.add("/merges", MARKERS)
+    if run.shots:
+        sink.add("/shots", MARKERS)
+    for name in dict.fromkeys(h.robot for h in run.health):
+        sink.add(f"/{name}/health", FLOAT)
 
     statics = []
     for r in run.robots:
@@ -416,6 +432,12 @@ def _write(run: Run, sink: _Sink, opts: ExportOptions, progress: Progress | None
     by_tick_merge: dict[int, list[Any]] = {}
     for k, ev in enumerate(run.merges):
         by_tick_merge.setdefault(run.tick_at(ev.t), []).append((k, ev))
+    by_tick_shot: dict[int, list[Any]] = {}
+    for k, shot in enumerate(run.shots):
+        by_tick_shot.setdefault(run.tick_at(shot.t), []).append((k, shot))
+    by_tick_health: dict[int, list[Any]] = {}
+    for h in run.health:
+        by_tick_health.setdefault(run.tick_at(h.t), []).append(h)
     index = {r.name: i for i, r in enumerate(run.robots)}
     next_map = t0
     n = len(run.times)
@@ -476,6 +498,25 @@ def _write(run: Run, sink: _Sink, opts: ExportOptions, progress: Progress | None
                                    pose=mid))  # fmt: skip
             if ms:
                 sink.write("/merges", t, m.markers(ms))
+        if tick in by_tick_shot:
+            ms = []
+            for k, shot in by_tick_shot[tick]:
+                if shot.shooter not in index or shot.target not in index:
+                    continue
+                a = run.robots[index[shot.shooter]].true[tick]
+                b = run.robots[index[shot.target]].true[tick]
+                c = m.colour(colours[index[shot.shooter]] if shot.hit else SHOT_MISS)
+                ms.append(m.marker(shot.t, WORLD, "shots", 2 * k, 5,
+                                   points=[m.point(a[0], a[1]), m.point(b[0], b[1])], colour=c,
+                                   scale=(0.06, 0.0, 0.0), lifetime=_SHOT_LIFETIME_S))  # fmt: skip
+                label = f"{shot.shooter} -> {shot.target}: {'hit' if shot.hit else 'miss'}"
+                ms.append(m.marker(shot.t, WORLD, "shots", 2 * k + 1, 9, points=[], colour=c,
+                                   scale=(0.0, 0.0, 0.3), lifetime=_SHOT_LIFETIME_S, text=label,
+                                   pose=Pose2D(float(b[0]), float(b[1]), 0.0)))  # fmt: skip
+            if ms:
+                sink.write("/shots", t, m.markers(ms))
+        for h in by_tick_health.get(tick, ()):
+            sink.write(f"/{h.robot}/health", h.t, m.make(FLOAT, data=h.health))
         last = tick == n - 1
         if rebuilt and (t >= next_map - 1e-9 or last):
             next_map = t + opts.map_every_s

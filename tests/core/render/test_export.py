@@ -21,6 +21,7 @@ ROS1_MD5 = {
     "sensor_msgs/msg/LaserScan": "90c7ef2dc6895d81024acba2ac42f369",
     "nav_msgs/msg/OccupancyGrid": "3381f2d731d4076ec5c71b0759edbe4e",
     "visualization_msgs/msg/MarkerArray": "d155b9ce5188fbaf89745847fd5882d7",
+    "std_msgs/msg/Float32": "73fcbf46b49191e672908e50842a83d4",
 }
 
 
@@ -62,6 +63,7 @@ def test_exported_bag_reads_back(tmp_path: Path, collab_run: Run, ros1: bool) ->
     expected = {
         "/tf_static": 1, "/tf": n_ticks, "/map": 1, "/a/scan": n_ticks, "/b/scan": n_ticks,
         "/a/map": 4, "/b/map": 4, "/team_blue/map": 2, "/detections": 3, "/merges": 1,
+        "/shots": 1, "/a/health": 1, "/b/health": 2,
     }  # fmt: skip
     assert {k: len(v) for k, v in msgs.items()} == expected
     assert {k: n for k, (_, n) in summary.topics.items()} == expected
@@ -135,6 +137,16 @@ def test_exported_bag_reads_back(tmp_path: Path, collab_run: Run, ros1: bool) ->
     assert marker.lifetime.sec == 1 and marker.text == "b -> a"
     _, merges, _ = msgs["/merges"][0]
     assert [m.type for m in merges.markers] == [5, 9] and "omega 0.97" in merges.markers[1].text
+
+    # battle mode: the shot as a line shooter -> target at their true positions, health
+    t_shot, shots, _ = msgs["/shots"][0]
+    line, label = shots.markers
+    assert t_shot == round(2.0 * 1e9) and line.type == 5 and line.header.frame_id == "world"
+    ends = [c for q in line.points for c in (q.x, q.y)]
+    want = [*runs.true_pose("a", 2.0)[:2], *runs.true_pose("b", 2.0)[:2]]
+    assert ends == pytest.approx(want, abs=1e-4)
+    assert label.text == "a -> b: hit" and line.lifetime.nanosec == 500_000_000
+    assert [(t, h.data) for t, h, _ in msgs["/b/health"]] == [(0, 100.0), (round(2e9), 75.0)]
 
     if ros1:
         with_md5 = {c.msgtype: c.digest for _, _, c in (v[0] for v in msgs.values())}
