@@ -64,6 +64,12 @@ class TacticsConfig:
         this close, where a hit is likelier (0 = it stands where it first saw it); it
         closes only along a clear line, and never nearer than ``close_m``.
     close_speed : its speed while closing, m/s.
+    reface_s : without a straight line to close along, it closes along a path on the map
+        while its gun's cooldown has more than this left, then faces the target again.
+    regroup_m : a robot going for a target it does not see waits (facing the report) while
+        a teammate in play is more than this much farther from the target than itself, so
+        the two arrive together and fight two against one (0 = never waits).
+    regroup_s : the longest wait for one target, s.
     engage_m : distance at which the robot stops approaching (with a clear beam) and faces
         the target; keep it below the game's ``range`` (hits are likelier close up).
     replan_s : replanning period while approaching.
@@ -87,6 +93,9 @@ class TacticsConfig:
 
     close_m: float = field(default=2.0, metadata={"ge": 0.0})
     close_speed: float = field(default=0.3, metadata={"gt": 0.0})
+    reface_s: float = field(default=1.5, metadata={"ge": 0.0})
+    regroup_m: float = field(default=1.5, metadata={"ge": 0.0})
+    regroup_s: float = field(default=20.0, metadata={"ge": 0.0})
     engage_m: float = field(default=3.0, metadata={"gt": 0.0})
     replan_s: float = field(default=1.5, metadata={"gt": 0.0})
     moved_m: float = field(default=0.7, metadata={"gt": 0.0})
@@ -206,6 +215,7 @@ class TacticsController:
         self._escorting = False
         self._failed: tuple[float, float] | None = None
         self._frame = Pose2D()  # T_plan_own of the path being followed
+        self._wait: tuple[str, float, float] | None = None  # target, seconds waited, last t
         self.mode = "explore"
 
     @property
@@ -262,9 +272,17 @@ class TacticsController:
             # back away (the LIDAR does not see behind: the body's bumper is the physics')
             return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
         if sight:
+            v = self._closing(obs, d, bearing)
+            if v == 0.0 and d > cfg.close_m > 0.0 and game.cooldown_left > cfg.reface_s:
+                # no straight line to close along: go round on the map while the gun
+                # cools down, and face the target again before it is ready
+                cmd = self._approach(obs, pose, (rep.x, rep.y))
+                if cmd is not None:
+                    self.mode = "close"
+                    return cmd
             self.mode = "engage"
             self._goal = None
-            return self._face(bearing, self._closing(obs, d, bearing))
+            return self._face(bearing, v)
         if d <= cfg.engage_m and not in_scan_view(obs, bearing):
             self.mode = "engage"
             self._goal = None
@@ -273,6 +291,10 @@ class TacticsController:
             self._lost[rep.target] = rep.t  # there (or in plain view), and nothing to see
             self._goal = None
             return self.explorer.command(obs)
+        if self._regroup(obs, game, rep, d):
+            self.mode = "regroup"
+            self._goal = None
+            return self._face(bearing)
         self.mode = "approach"
         cmd = self._approach(obs, pose, (rep.x, rep.y))
         if cmd is None:
@@ -280,13 +302,30 @@ class TacticsController:
             return self.explorer.command(obs)
         return cmd
 
+    def _regroup(self, obs: Observation, game: GameView, rep: EnemyReport, d: float) -> bool:
+        """Whether to wait for a teammate before going for ``rep`` (``d`` m away): at most
+        ``regroup_s`` in all for one target."""
+        cfg = self.config
+        if cfg.regroup_m <= 0.0:
+            return False
+        if self._wait is None or self._wait[0] != rep.target:
+            self._wait = (rep.target, 0.0, obs.t)
+        target, waited, last = self._wait
+        mates = [math.hypot(m.x - rep.x, m.y - rep.y) for m in game.teammates if m.health > 0]
+        wait = bool(mates) and min(mates) > d + cfg.regroup_m and waited < cfg.regroup_s
+        self._wait = (target, waited + (obs.t - last if wait else 0.0), obs.t)
+        return wait
+
     def _closing(self, obs: Observation, d: float, bearing: float) -> float:
         """Speed toward a target in sight ``d`` m away: ``close_speed`` while farther than
-        ``close_m``, facing it, with nothing but the target in the corridor ahead."""
+        ``close_m``, facing it, with nothing but the target in the corridor its body would
+        sweep toward it."""
         cfg = self.config
         if cfg.close_m <= 0.0 or d <= cfg.close_m or abs(bearing) > 0.35:
             return 0.0
-        ahead = free_ahead(obs.ranges, obs.angles, obs.max_range, 0.3)
+        # the corridor its body sweeps along the line to the target
+        half = cfg.explore.explorer.radius + 0.05
+        ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
         return cfg.close_speed if ahead >= min(d - 0.6, obs.max_range - 0.1) else 0.0
 
     def _escort(self, obs: Observation, game: GameView) -> tuple[float, float]:

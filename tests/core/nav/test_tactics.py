@@ -88,6 +88,39 @@ def test_an_enemy_in_sight_is_faced_and_named() -> None:
     assert v == 0.0 and omega > 0.0  # turns left, toward the enemy
 
 
+def test_an_enemy_in_sight_far_off_is_closed_on_only_along_a_clear_line() -> None:
+    c = tactics(close_m=2.0, close_speed=0.3)
+    ahead = EnemyReport("red_0", 4.0, 0.1, 1.0, "blue_1")  # in front, 4 m: drive at it
+    v, _ = c.command(obs(view(ahead)))
+    assert c.mode == "engage" and v == pytest.approx(0.3)
+    near = EnemyReport("red_0", 1.8, 0.0, 1.0, "blue_1")  # within close_m: stand and shoot
+    assert c.command(obs(view(near)))[0] == 0.0
+    side = EnemyReport("red_0", 2.5, 2.5, 1.0, "blue_1")  # 45 degrees off: turn first
+    assert c.command(obs(view(side)))[0] == 0.0
+    box = np.full(len(ANGLES), np.inf)
+    box[np.abs(ANGLES) < 0.15] = 1.5  # something between it and the enemy
+    box[np.abs(ANGLES - 0.025) < 0.01] = np.inf  # (the beam toward the enemy is clear)
+    assert c.command(obs(view(ahead), ranges=box))[0] == 0.0
+    assert tactics(close_m=0.0).command(obs(view(ahead)))[0] == 0.0  # off: it stands
+
+
+def test_the_nearer_robot_waits_for_its_teammate_before_going_in() -> None:
+    far = EnemyReport("red_0", 6.0, 0.0, 1.0, "blue_0")
+    behind = Teammate("blue_0", -4.0, 0.0, 100.0)  # 10 m from the target, this robot 6 m
+    c = tactics(regroup_m=1.5, regroup_s=3.0, escort_m=0.0)
+    v, _ = c.command(obs(view(far, teammates=(behind,))))
+    assert c.mode == "regroup" and v == 0.0
+    close = Teammate("blue_0", -1.0, 0.0, 100.0)  # within 1.5 m more than this one: go
+    c.command(obs(view(far, teammates=(close,)), t=1.1))
+    assert c.mode == "approach"
+    modes = [c.command(obs(view(far, teammates=(behind,)), t=1.2 + 0.5 * k)) and c.mode
+             for k in range(10)]  # fmt: skip
+    assert modes[0] == "regroup" and modes[-1] == "approach"  # waits 3 s at most in all
+    alone = tactics(regroup_m=1.5)
+    alone.command(obs(view(far)))
+    assert alone.mode == "approach"  # no teammate known (not merged): no waiting
+
+
 def test_a_teammates_report_is_approached_through_the_map() -> None:
     c = tactics()
     far = EnemyReport("red_0", 6.0, 0.0, 1.0, "blue_0")
