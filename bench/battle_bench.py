@@ -1,6 +1,6 @@
 """Battle mode tournament: team tactics with map sharing against the wander-and-shoot
-baseline and against the same tactics without map sharing (and tactics with and without
-sharing enemy reports); and the game layer's cost.
+baseline and against the same tactics without map sharing (and map sharing with and
+without sharing enemy reports); and the game layer's cost.
 
 For each seed and match-up, scenarios/battle_2v2.yaml (2 vs 2 in maps/office.yaml, seeded
 random starts for the second robot of each team) is played with the team controllers
@@ -10,9 +10,13 @@ draws, A's win rate, the median game length and the shots and hits per game.
 
 Sides: ``tactics+maps`` is the tactics team with the team map service on for it
 (``team_map: {teams: [<its team>]}``: its robots' SLAM maps merged during the run, planning
-on the team map); ``tactics`` the same controller on each robot's own SLAM map;
-``tactics-reports`` the latter without sharing enemy reports (or positions) in the team;
-``baseline`` is ``wander_shoot``.
+on the team map, and the team frame in which enemy reports and positions are shared);
+``tactics`` the same controller on each robot's own SLAM map (no team frame, so each robot
+keeps its own reports); ``tactics+maps-reports`` the map-sharing team without sharing
+enemy reports (or positions); ``baseline`` is ``wander_shoot``.
+
+``--scenario`` plays another battle scenario (``scenarios/battle_2v2_rooms.yaml``: the
+second map).
 
 Cost: every call the loop makes into the game layer (``Game.step``, ``Game.view``,
 ``Game.result``) is timed (process CPU time) inside the runs, and given as a percentage of
@@ -48,13 +52,13 @@ SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "battle_2v2.ya
 SIDES: dict[str, tuple[str, bool, bool]] = {
     "tactics+maps": ("tactics", True, True),
     "tactics": ("tactics", True, False),
-    "tactics-reports": ("tactics", False, False),
+    "tactics+maps-reports": ("tactics", False, True),
     "baseline": ("wander_shoot", True, False),
 }
 MATCHUPS = {
     "baseline": ("tactics+maps", "baseline"),
     "maps": ("tactics+maps", "tactics"),
-    "reports": ("tactics", "tactics-reports"),
+    "reports": ("tactics+maps", "tactics+maps-reports"),
 }
 
 

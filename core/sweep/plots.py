@@ -208,7 +208,8 @@ def _sim_plots(
         axes.set_xlabel("time (s)")
         axes.set_ylabel("coverage of the reachable free area")
         axes.set_title("Coverage against time (mean over seeds, min-max band)")
-        axes.legend(fontsize=7)
+        if axes.get_legend_handles_labels()[0]:
+            axes.legend(fontsize=7)
         made.append(_save(fig, out / "sim_coverage.png"))
         plt.close(fig)
     else:
@@ -233,7 +234,8 @@ def _sim_plots(
         ax.set_xlabel("robots")
         ax.set_ylabel(ylabel)
         ax.set_xticks(sorted({int(r[x_key]) for r in sim}))
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:  # (no run reached 90 %: an empty plot)
+            ax.legend(fontsize=7)
         made.append(_save(fig, out / name))
         plt.close(fig)
     return made, notes
