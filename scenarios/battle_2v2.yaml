@@ -1,8 +1,9 @@
 # Battle mode, 2 vs 2 in the bundled office (maps/office.yaml, 20 x 15 m): team blue plays
-# the team tactics (explore with Algorithm 3, share enemy reports, focus fire), team red
-# the wander-and-shoot baseline. A robot fires at an enemy in its gun's view (60 degrees,
-# 5 m, in line of sight) every 5 s at most; a hit takes 25 of 100 health. The game ends
-# when one team is out, or after 10 simulated minutes (a draw). Rules: docs/battle.md.
+# the team tactics (explore with Algorithm 3 on the team map, share enemy reports in the
+# team frame, focus fire), team red the wander-and-shoot baseline. A robot fires at an
+# enemy in its gun's view (60 degrees, 5 m, in line of sight) every 5 s at most; a hit
+# takes 25 of 100 health. The game ends when one team is out, or after 10 simulated
+# minutes (a draw). Rules: docs/battle.md.
 map: ../maps/office.yaml
 duration: 600.0
 dt: 0.1
@@ -17,6 +18,9 @@ odometry: {translation_std: 0.02, rotation_std: 0.02, heading_std: 0.01, scale_e
 detection: {range_std: 0.02, bearing_std: 0.01}
 controller: {type: explore}
 slam: {enabled: true}
+# blue's robots merge their maps during the run (collaborative exploration): the team map
+# gives them the team frame in which they share enemy reports and positions
+team_map: {teams: [blue]}
 game:
   health: 100.0
   damage: 25.0

@@ -16,6 +16,9 @@ odometry: {translation_std: 0.02, rotation_std: 0.02, heading_std: 0.01, scale_e
 detection: {range_std: 0.02, bearing_std: 0.01}
 controller: {type: explore}
 slam: {enabled: true}
+# blue's robots merge their maps during the run (collaborative exploration): the team map
+# gives them the team frame in which they share enemy reports and positions
+team_map: {teams: [blue]}
 game:
   health: 100.0
   damage: 25.0
