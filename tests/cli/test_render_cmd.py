@@ -152,10 +152,11 @@ def test_export_writes_a_readable_bag(tmp_path: Path, log: Path, ext: str) -> No
     out = tmp_path / f"run.{ext}"
     result = runner.invoke(app, ["render", str(log), "-o", str(out), "--map-every", "1"])
     assert result.exit_code == 0, result.output
-    assert "messages on 10 topics" in result.stderr and files(tmp_path) == ["run", out.name]
+    assert "messages on 13 topics" in result.stderr and files(tmp_path) == ["run", out.name]
     with AnyReader([out]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts["/a/scan"] == 31 and counts["/team_blue/map"] == 3 and counts["/merges"] == 1
+    assert counts["/shots"] == 1 and counts["/b/health"] == 2  # the run's battle records
 
 
 def test_bag_source(tmp_path: Path) -> None:

@@ -147,7 +147,7 @@ def _battle(grid: dict[str, object] | None = None) -> sp.Spec:
             "sides": {"blue": "tactics+maps", "red": "baseline"},
         },
         "ba": {
-            "set": {"game.teams.blue.controller": {"type": "wander_shoot"}},
+            "set": {"game.teams.blue.controller": {"type": "wander_shoot"}, "team_map": None},
             "sides": {"blue": "baseline", "red": "tactics"},
         },
     }
