@@ -147,3 +147,31 @@ def test_plots_of_both_studies(tmp_path: Path) -> None:
     for p in made:
         assert p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG"
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_battle_summary_adds_up_side_swapped_cases_and_keeps_maps_apart() -> None:
+    def row(case: str, winner: str | None, t_end: float, mapname: str, **kw: object) -> dict:
+        return {"study": "simulate", "case": case, "map": mapname, "game.winner": winner,
+                "game.t_end": t_end, "game.teams_left.blue": 1, "game.teams_left.red": 0,
+                **kw}  # fmt: skip
+
+    sides = {"ab": {"blue": "maps", "red": "base"}, "ba": {"blue": "base", "red": "maps"}}
+    rows = [
+        row("ab", "blue", 100.0, "office"),
+        row("ba", "red", 200.0, "office"),
+        row("ba", "blue", 600.0, "office"),
+        row("ab", None, 600.0, "rooms"),
+        row("ab", "blue", 50.0, "rooms", interrupted=True),  # cut short: not a game
+        row("plain", "red", 80.0, "rooms"),  # a case without sides: teams play as themselves
+        {"study": "simulate", "case": "ab", "map": "office"},  # no game in this run
+    ]
+    out = {(b["map"], b["matchup"]): b for b in summary.battle_summary(
+        rows, ["case", "map", "seed"], sides, limit=600.0)}  # fmt: skip
+    office = out[("office", "maps vs base")]
+    assert office["games"] == 3 and office["wins"] == {"maps": 2, "base": 1}
+    assert office["draws"] == 0 and office["ended_before_limit"] == 2
+    assert office["t_end_median"] == 200.0
+    rooms = out[("rooms", "maps vs base")]
+    assert rooms["games"] == 1 and rooms["draws"] == 1 and rooms["win_rate"] == 0.0
+    plain = out[("rooms", "blue vs red")]
+    assert plain["wins"] == {"blue": 0, "red": 1}
