@@ -131,7 +131,7 @@ def test_load_errors_name_the_file(tmp_path: Path) -> None:
 
 
 #: Sweep specifications shipped beside the scenarios (tests/core/sweep reads them).
-SWEEP_SPECS = {"sweep_smoke.yaml", "sweep_fig3.yaml", "sweep_collab.yaml"}
+SWEEP_SPECS = {"sweep_smoke.yaml", "sweep_fig3.yaml", "sweep_collab.yaml", "sweep_battle.yaml"}
 
 
 @pytest.mark.parametrize(
