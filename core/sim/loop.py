@@ -45,6 +45,7 @@ from collabslam.robot import (
     SlamFactory,
     SlamLike,
 )
+from collabslam.sim import bodymask
 from collabslam.sim import team as teamrun
 from collabslam.sim.detect import DetectorConfig, detect_step
 from collabslam.sim.game import Game, GameResult
@@ -344,17 +345,40 @@ class _Run:
         self.scan_t = t
         self.scans_taken += 1
         max_range = self.scenario.lidar.max_range
+        # With a team map, the beams that end at a robot Algorithm 1 detects are dropped
+        # from the scan SLAM sees (sim.bodymask); the detections are made first, from the
+        # same scan, and take the SLAM poses after the update.
+        masking = self.team is not None and self.team.masks_robots and any(self.detectors)
+        found = self.detect(t, poses) if masking else []
+        slam_scan = self.scan
+        if masking and self.team is not None:
+            slam_scan, dropped = bodymask.drop_detected(
+                self.scan, self.lidar.angles, found, self.names, self.radii
+            )
+            self.team.masked_beams += dropped
         for i, slam in enumerate(self.slams):
             if slam is not None:
                 self.slam_poses[i] = slam.update(
-                    self.odoms[i].pose, self.scan[i], self.lidar.angles, max_range=max_range
+                    self.odoms[i].pose, slam_scan[i], self.lidar.angles, max_range=max_range
                 )
         if not any(self.detectors):
             return []
-        own = [
+        if masking:
+            found = bodymask.with_poses(found, self.names, self.own_poses())
+        else:
+            found = self.detect(t, poses)
+        self.detections.extend(found)
+        return found
+
+    def own_poses(self) -> list[Pose2D]:
+        """Each robot's pose estimate in its own frame (SLAM, else odometry)."""
+        return [
             s if s is not None else o.pose for s, o in zip(self.slam_poses, self.odoms, strict=True)
         ]
-        found = detect_step(
+
+    def detect(self, t: float, poses: FloatArray) -> list[Detection]:
+        """Algorithm 1 on the current scans."""
+        return detect_step(
             t,
             self.names,
             sensor_poses(poses, self.scenario.lidar.mount_x),
@@ -363,12 +387,10 @@ class _Run:
             poses[:, :2],
             self.radii,
             self.detectors,
-            own,
+            self.own_poses(),
             self.detector,
             self.rng_detect,
         )
-        self.detections.extend(found)
-        return found
 
     def scan_due(self, t: float) -> bool:
         return math.floor(t * self.scenario.lidar.rate_hz + 1e-6) >= self.scans_taken

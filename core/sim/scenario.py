@@ -237,6 +237,8 @@ class TeamMapConfig:
     line_of_sight : communication also needs a clear line through the true map.
     recheck_every : adopted transforms are re-checked every this many intervals.
     min_known_m2 : a map is offered to the merge only when it has this much known area.
+    mask_robots : the beams that end at a robot Algorithm 1 detects are dropped from the
+        scan SLAM sees (:mod:`collabslam.sim.bodymask`); needs detection on.
     """
 
     enabled: bool = True
@@ -247,6 +249,7 @@ class TeamMapConfig:
     line_of_sight: bool = False
     recheck_every: int = field(default=3, metadata={"ge": 1})
     min_known_m2: float = field(default=6.0, metadata={"ge": 0.0})
+    mask_robots: bool = True
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -258,6 +261,7 @@ class TeamMapConfig:
             "line_of_sight": self.line_of_sight,
             "recheck_every": self.recheck_every,
             "min_known_m2": self.min_known_m2,
+            "mask_robots": self.mask_robots,
         }
 
 

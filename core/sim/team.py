@@ -119,6 +119,9 @@ class TeamRun:
         #: the caller ended the run (:attr:`collabslam.sim.loop.SimHooks.stop`)
         self.stopped = False
         self._reasons: dict[str, str | None] = dict.fromkeys(self.names)
+        #: drop beams at detected robots from SLAM's scans (sim.bodymask); beams dropped
+        self.masks_robots = config.mask_robots
+        self.masked_beams = 0
 
     # -- during the run ---------------------------------------------------------------------
     def view(self, i: int) -> TeamView | None:
@@ -258,7 +261,7 @@ class TeamRun:
         return {
             "coverage": self.coverage.to_json(),
             "team_maps": team_maps,
-            "team_map_service": self.service.stats.to_json(),
+            "team_map_service": {**self.service.stats.to_json(), "masked_beams": self.masked_beams},
             "exploration": {
                 "end_reason": self.end_reason(interrupted),
                 "t_end": round(t_end, 3),
