@@ -532,6 +532,9 @@ def run(
     written, committed = -1, 0  # last tick written to the log; detections it holds
     interrupted = False
     failure: BaseException | None = None
+    # load the ray caster's compiled kernels (numba's first call, ~3 s on a loaded machine)
+    # before the clock starts: the real-time factor is the simulation's, not the start-up's
+    state.lidar.true_ranges(state.world.poses(), state.radii)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     with (
         runlog.LogWriter(
