@@ -174,9 +174,10 @@ class TeamView:
     ``map`` is the team map (team frame); ``transform`` is ``T_team_own``, the robot's own
     (SLAM) frame placed in the team frame, so its team-frame pose is
     ``compose(transform, slam_pose)``; ``version`` changes whenever the map or the
-    transform does. ``claims`` are the goals (team frame) teammates are driving to, given
-    only when frontier coordination is on. ``cache`` holds what is derived from this map
-    version once for all teammates (one shared costmap).
+    transform does. ``claims`` are the goals (team frame) teammates are driving to and
+    ``mates`` where they are, given only when frontier coordination is on. ``cache``
+    holds what is derived from this map version once for all teammates (one shared
+    costmap).
     """
 
     team: str
@@ -185,6 +186,8 @@ class TeamView:
     transform: Pose2D
     cache: SharedCache
     claims: tuple[tuple[float, float], ...] = ()
+    #: Teammates' positions (team frame), given only when frontier coordination is on.
+    mates: tuple[tuple[float, float], ...] = ()
 
 
 @runtime_checkable

@@ -12,8 +12,19 @@ nearer) to the nearest teammate's goal. So a frontier a teammate is already head
 costs ``claim_penalty_m`` more metres of travel, falling to nothing ``claim_radius_m``
 away; a robot still takes it when nothing else is left or it is much better. Robots choose
 one after another as they replan, each against the goals already chosen: a greedy
-sequential assignment, with no messages beyond the goals themselves (the team map service
-relays them).
+sequential assignment.
+
+Territory (after MinPos, Bautin et al. 2012: a frontier is left to the robot nearest to
+it): the robot also sees where its teammates are (:attr:`collabslam.robot.TeamView.mates`,
+team frame) and a candidate is lowered by ``closer_penalty_m`` for every teammate nearer
+to it than the robot itself by more than ``closer_slack_m`` (straight-line distances from
+the goal, so the rule costs no path search per teammate)::
+
+    utility'' = utility' - closer_penalty_m * #{mates q : |g - q| + closer_slack_m < |g - me|}
+
+So two robots that start together split the frontiers around them by side instead of the
+second one taking the next-best frontier on the first one's side. The only messages are
+the goals and poses (the team map service relays them).
 
 >>> from collabslam.nav.frontier import Frontier
 >>> near = Frontier(10, 0.5, (1.0, 0.0), (1.0, 0.0), (0, 0), 1.0, -0.5)
@@ -22,6 +33,8 @@ relays them).
 [(9.0, 0.0), (1.0, 0.0)]
 >>> [f.goal for f in rerank((near, far), [])]
 [(1.0, 0.0), (9.0, 0.0)]
+>>> [f.goal for f in rerank((near, far), [], me=(5.0, 0.0), mates=[(0.0, 0.0)])]
+[(9.0, 0.0), (1.0, 0.0)]
 """
 
 from __future__ import annotations
@@ -36,10 +49,13 @@ from collabslam.nav.frontier import Frontier
 
 @dataclass(frozen=True, slots=True)
 class CoordinationConfig:
-    """The claim penalty (metres of utility) and its reach (metres)."""
+    """The claim penalty (metres of utility) and its reach (metres); the territory
+    penalty per nearer teammate (metres of utility; 0 turns it off) and its slack (metres)."""
 
     claim_radius_m: float = field(default=4.0, metadata={"gt": 0.0})
     claim_penalty_m: float = field(default=10.0, metadata={"ge": 0.0})
+    closer_penalty_m: float = field(default=6.0, metadata={"ge": 0.0})
+    closer_slack_m: float = field(default=1.0, metadata={"ge": 0.0})
 
     def __post_init__(self) -> None:
         check_bounds(self, what="coordination")
@@ -57,18 +73,39 @@ def claim_penalty(
     return config.claim_penalty_m * max(0.0, 1.0 - d / config.claim_radius_m)
 
 
+def closer_penalty(
+    point: tuple[float, float],
+    me: tuple[float, float],
+    mates: Sequence[tuple[float, float]],
+    config: CoordinationConfig,
+) -> float:
+    """The territory penalty (metres) of a goal at ``point``: ``closer_penalty_m`` per
+    teammate nearer to it than ``me`` by more than ``closer_slack_m``."""
+    if not mates or config.closer_penalty_m <= 0.0:
+        return 0.0
+    mine = math.dist(point, me)
+    n = sum(1 for q in mates if math.dist(point, q) + config.closer_slack_m < mine)
+    return config.closer_penalty_m * n
+
+
 def rerank(
     frontiers: Sequence[Frontier],
     claims: Sequence[tuple[float, float]],
     config: CoordinationConfig | None = None,
+    *,
+    me: tuple[float, float] | None = None,
+    mates: Sequence[tuple[float, float]] = (),
 ) -> tuple[Frontier, ...]:
-    """``frontiers`` with their utility lowered near ``claims``, best first (stable)."""
+    """``frontiers`` with their utility lowered near ``claims`` and where a teammate
+    (``mates``) is nearer than ``me``, best first (stable)."""
     cfg = config or CoordinationConfig()
-    if not claims:
+    if not claims and (me is None or not mates):
         return tuple(frontiers)
     out = []
     for f in frontiers:
         pen = max(claim_penalty(f.goal, claims, cfg), claim_penalty(f.centroid, claims, cfg))
+        if me is not None:
+            pen += closer_penalty(f.goal, me, mates, cfg)
         out.append(replace(f, utility=f.utility - pen) if pen > 0.0 else f)
     out.sort(key=lambda f: -f.utility)
     return tuple(out)

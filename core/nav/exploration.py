@@ -298,8 +298,14 @@ class Algorithm3:
                 self._empty_cycles += 1
             self._log(obs.t, "no_frontier", self._empty_reason)
             return False
-        if obs.team is not None and obs.team.claims:
-            found = coordination.rerank(found, obs.team.claims, cfg.coordination)
+        if obs.team is not None and (obs.team.claims or obs.team.mates):
+            found = coordination.rerank(
+                found,
+                obs.team.claims,
+                cfg.coordination,
+                me=(pose.x, pose.y),
+                mates=obs.team.mates,
+            )
         candidates = list(found[: cfg.max_goal_tries])
         if self._goal is not None:  # hysteresis: keep chasing the same frontier while it lasts
             same = min(found, key=lambda f: math.dist(f.goal, self._goal or f.goal))

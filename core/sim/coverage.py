@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D, apply, compose, invert, wrap_angle
-from collabslam.grid import OccupancyGrid
+from collabslam.grid import FREE_MAX, OccupancyGrid
 from collabslam.nav import costmap
 from collabslam.sim import teammerge
 from collabslam.sim.teammap import Adoption
@@ -72,14 +72,18 @@ def reachable_free(truth: OccupancyGrid, starts: Sequence[Pose2D], radius: float
     return np.isin(free_lab, sorted(free_ids)) & (near <= SEEN_M)
 
 
-def fraction_free(grid: OccupancyGrid, start: Pose2D, world_xy: FloatArray) -> BoolGrid:
+def fraction_free(
+    grid: OccupancyGrid, start: Pose2D, world_xy: FloatArray, *, own_xy: FloatArray | None = None
+) -> BoolGrid:
     """(N,) which of the map-frame points ``world_xy`` a SLAM map (frame = ``start``)
-    shows as free."""
-    pts = apply(invert(start), world_xy)
+    shows as free. ``own_xy``: the same points already in the map's frame (saves the
+    transform when a caller looks up the same points again)."""
+    pts = apply(invert(start), world_xy) if own_xy is None else own_xy
     cells = grid.world_to_cell(pts)
     ok = grid.in_bounds(cells)
     free = np.zeros(len(pts), np.bool_)
-    free[ok] = grid.free[cells[ok, 0], cells[ok, 1]]
+    v = grid.data[cells[ok, 0], cells[ok, 1]]
+    free[ok] = (v >= 0) & (v <= FREE_MAX)
     return free
 
 
@@ -123,13 +127,14 @@ class CoverageTracker:
             xy = truth.cell_to_world(np.argwhere(mask))
             self.teams[team] = TeamCoverage(idx, xy, float(mask.sum()) * truth.resolution**2)
         self._next = 0.0
+        self._own: dict[tuple[str, int], FloatArray] = {}
 
     def due(self, t: float) -> bool:
         return t + 1e-9 >= self._next
 
     def sample(self, t: float, grids: Sequence[OccupancyGrid | None]) -> None:
         self._next = t + SAMPLE_S
-        for cov in self.teams.values():
+        for team, cov in self.teams.items():
             if not len(cov.world_xy):
                 cov.curve.append((t, 0.0))
                 continue
@@ -137,7 +142,10 @@ class CoverageTracker:
             for i in cov.members:
                 g = grids[i]
                 if g is not None:
-                    seen |= fraction_free(g, self.starts[i], cov.world_xy)
+                    key = (team, i)
+                    if key not in self._own:  # the points in robot i's frame, once
+                        self._own[key] = apply(invert(self.starts[i]), cov.world_xy)
+                    seen |= fraction_free(g, self.starts[i], cov.world_xy, own_xy=self._own[key])
             cov.curve.append((t, float(seen.mean())))
 
     def to_json(self) -> dict[str, Any]:

@@ -70,6 +70,10 @@ RENDEZVOUS_GAP_S = 2.0
 #: A periodic attempt (or re-check) runs only when the robot's map or the team map grew by
 #: this fraction since the last one (nothing new to find otherwise).
 GROWTH = 0.05
+#: A re-check of a merged robot runs only when its map or the rest of the team map grew by
+#: this fraction since its last one (re-checks were three quarters of the merge calls of a
+#: 4-robot run, and once a map is placed little moves it).
+RECHECK_GROWTH = 0.15
 #: A re-check answer this close to the current transform is the same one, re-fitted.
 SAME_M = 0.5
 SAME_DEG = 3.0
@@ -360,11 +364,17 @@ class TeamMapService:
         if tm is None or m.transform is None or not m.connected:
             return None
         claims: tuple[tuple[float, float], ...] = ()
+        mates: list[tuple[float, float]] = []
         if self.config.coordination:
             claims = tuple(
                 g for k, g in self._goals.items() if k != i and self.team_of.get(k) is tm
             )
-        return TeamView(tm.name, tm.version, tm, m.transform, tm.cache, claims)
+            for o in tm.members:
+                if o is m or o.transform is None or o.pose is None or not o.connected:
+                    continue
+                p = compose(o.transform, o.pose)
+                mates.append((p.x, p.y))
+        return TeamView(tm.name, tm.version, tm, m.transform, tm.cache, claims, tuple(mates))
 
     def set_goals(self, goals: dict[int, tuple[float, float]]) -> None:
         """Teammates' current goals in their team frame (robot index -> goal)."""
@@ -558,11 +568,13 @@ class TeamMapService:
     def member_grid(self, tm: TeamMap, m: _Member) -> OccupancyGrid | None:
         return tm.member_grid(m)
 
-    def _grown(self, m: _Member, own: OccupancyGrid, team: OccupancyGrid) -> bool:
-        """Did either map grow by :data:`GROWTH` since ``m``'s last try? (Notes this try.)"""
+    def _grown(
+        self, m: _Member, own: OccupancyGrid, team: OccupancyGrid, growth: float = GROWTH
+    ) -> bool:
+        """Did either map grow by ``growth`` since ``m``'s last try? (Notes this try.)"""
         now = (_known_m2(own), _known_m2(team))
         before = m.tried_at
-        if now[0] < before[0] * (1 + GROWTH) and now[1] < before[1] * (1 + GROWTH):
+        if now[0] < before[0] * (1 + growth) and now[1] < before[1] * (1 + growth):
             return False
         m.tried_at = now
         return True
@@ -609,7 +621,7 @@ class TeamMapService:
         if not others or g is None:
             return []
         rest = tm.grid(without=m)
-        if not self._grown(m, g, rest):
+        if not self._grown(m, g, rest, RECHECK_GROWTH):
             return []
         ans = self._merge(rest, g, [old], [], m)
         current = teammerge.evidence(rest, g, old)

@@ -12,7 +12,7 @@ import pytest
 from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D, apply
 from collabslam.grid import OccupancyGrid
-from collabslam.nav.coordination import CoordinationConfig, claim_penalty, rerank
+from collabslam.nav.coordination import CoordinationConfig, claim_penalty, closer_penalty, rerank
 from collabslam.nav.exploration import Algorithm3, ExplorationConfig, Phase
 from collabslam.nav.frontier import Frontier
 from collabslam.robot import Observation, TeamView
@@ -42,6 +42,27 @@ def test_rerank_sends_the_robot_away_from_a_teammates_goal() -> None:
     great = _f((1.0, 0.0), 20.0)
     assert rerank([great, far], [(1.0, 0.0)])[0].goal == (1.0, 0.0)
     assert rerank([near, far], []) == (near, far)
+
+
+def test_territory_leaves_a_frontier_to_the_teammate_nearer_to_it() -> None:
+    cfg = CoordinationConfig(closer_penalty_m=6.0, closer_slack_m=1.0)
+    me = (0.0, 0.0)
+    # one mate 2 m from the goal (I am 5 m away): one penalty; within the slack: none
+    assert closer_penalty((5.0, 0.0), me, [(7.0, 0.0)], cfg) == pytest.approx(6.0)
+    assert closer_penalty((5.0, 0.0), me, [(7.0, 0.0), (5.0, 1.0)], cfg) == pytest.approx(12.0)
+    assert closer_penalty((5.0, 0.0), me, [(9.5, 0.0)], cfg) == 0.0
+    assert (
+        closer_penalty((5.0, 0.0), me, [(7.0, 0.0)], CoordinationConfig(closer_penalty_m=0)) == 0.0
+    )
+    # two robots back to back between two frontiers: each keeps the one on its side
+    west, east = _f((-5.0, 0.0), -5.0), _f((5.0, 0.0), -4.0)
+    a, b = (-0.5, 0.0), (0.5, 0.0)
+    assert rerank([east, west], [], me=a, mates=[b])[0].goal == (5.0, 0.0)  # within the slack
+    far_a, far_b = (-3.0, 0.0), (3.0, 0.0)
+    assert rerank([east, west], [], me=far_a, mates=[far_b])[0].goal == (-5.0, 0.0)
+    assert rerank([east, west], [], me=far_b, mates=[far_a])[0].goal == (5.0, 0.0)
+    # without a position of its own the robot only sees the claims
+    assert rerank([east, west], [], mates=[far_b]) == (east, west)
 
 
 class _Map:

@@ -140,6 +140,25 @@ def test_teammates_bodies_are_cleared_from_the_fused_map() -> None:
     assert team.occupied.sum() < fused.occupied.sum()
 
 
+def test_coordination_passes_teammates_goals_and_team_frame_positions() -> None:
+    svc = service(TeamMapConfig(interval=1.0))
+    p1_team = Pose2D(10.0, 7.0, 0.0)
+    svc.update(1.0, XY, [])
+    t1 = svc.transform(1)
+    assert t1 is not None
+    svc.update(1.1, XY, [], [Pose2D(1.0, 2.0, 0.0), compose(invert(t1), p1_team)])
+    svc.set_goals({0: (3.0, 4.0), 1: (8.0, 8.0)})
+    v0, v1 = svc.view(0), svc.view(1)
+    assert v0 is not None and v1 is not None
+    assert v0.claims == ((8.0, 8.0),) and v1.claims == ((3.0, 4.0),)
+    assert np.allclose(v0.mates, [(10.0, 7.0)]) and np.allclose(v1.mates, [(1.0, 2.0)])
+    off = service(TeamMapConfig(interval=1.0, coordination=False))
+    off.update(1.0, XY, [], [Pose2D(), Pose2D()])
+    off.set_goals({0: (3.0, 4.0)})
+    v = off.view(1)
+    assert v is not None and v.claims == () and v.mates == ()
+
+
 def test_nothing_is_retried_until_a_map_grew() -> None:
     svc = service(TeamMapConfig(interval=1.0, recheck_every=1))
     svc.update(1.0, XY, [])
@@ -147,6 +166,15 @@ def test_nothing_is_retried_until_a_map_grew() -> None:
     svc.update(2.0, XY, [])
     svc.update(3.0, XY, [])
     assert svc.stats.merge_calls == calls  # the same maps: no re-check is worth its cost
+    # a re-check needs 15 % growth of a map since the last look (an attempt 5 %)
+    m = svc._members[1]
+    own, team = m.tried_at
+    m.tried_at = (own / 1.10, team / 1.10)
+    svc.update(4.0, XY, [])
+    assert svc.stats.merge_calls == calls
+    m.tried_at = (own / 1.20, team)
+    svc.update(5.0, XY, [])
+    assert svc.stats.merge_calls == calls + 1
 
 
 def test_teams_merge_only_within_themselves_and_sharing_can_be_off() -> None:
