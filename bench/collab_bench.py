@@ -57,7 +57,10 @@ ROWS = {
     "2-nocoord": (2, {"enabled": True, "coordination": False}),
     "4": (4, {"enabled": True, "coordination": True}),
 }
-DURATION = {"seed_meeting": 600.0, "stage_hospital_section": 1500.0}
+DURATION = {"seed_meeting": 600.0, "stage_hospital_section": 1500.0, "stage_simple_rooms": 600.0}
+#: Maps the collaborative exploration was developed on (faults were fixed on both); every
+#: other map is held out (stage_simple_rooms: never run by this work before the table).
+TUNED = ("seed_meeting", "stage_hospital_section")
 
 
 def team_starts(grid: OccupancyGrid, n: int, radius: float = 0.25) -> list[Pose2D]:
@@ -140,6 +143,8 @@ def run_one(
         "merged": len(tm.get("merged", [])),
         "merge_calls": m["team_map_service"]["merge_calls"],
         "merge_mean_s": m["team_map_service"]["merge_mean_s"],
+        "merge_mean_cpu_s": m["team_map_service"]["merge_mean_cpu_s"],
+        "masked_beams": m["team_map_service"]["masked_beams"],
         "rtf_wall": round(result.real_time_factor, 1),
         "rtf_cpu": round(m["t_end"] / m["cpu_s"], 1) if m["cpu_s"] > 0 else None,
     }
@@ -154,9 +159,11 @@ def table(results: list[dict[str, Any]]) -> None:
     maps = list(dict.fromkeys(r["map"] for r in results))
     print(
         "\nmap | row | t90 median (seeds) | t95 median | speed-up vs 1 | adopted | "
-        "max error m / deg | wrong | omega truth | merge s/call | x real time wall / cpu"
+        "max error m / deg | wrong | omega truth | merge s/call wall / cpu | x real time wall / cpu"
     )
     for name in maps:
+        if name not in TUNED:
+            print(f"(held out: {name})")
         rows = [r for r in results if r["map"] == name]
         base = None
         for row in ROWS:
@@ -173,6 +180,7 @@ def table(results: list[dict[str, Any]]) -> None:
             errs_d = [r["max_err_deg"] for r in rs if r["max_err_deg"] is not None]
             oms = [r["omega_truth"] for r in rs if r["omega_truth"] is not None]
             calls = [r["merge_mean_s"] for r in rs if r["merge_calls"]]
+            calls_cpu = [r["merge_mean_cpu_s"] for r in rs if r["merge_calls"]]
             print(
                 f"{name} | {row} | {t90:g} s ({each}) | {t95:g} s | "
                 f"{'-' if base is None else f'{base / t90:.2f}x'} | "
@@ -180,7 +188,8 @@ def table(results: list[dict[str, Any]]) -> None:
                 f"{max(errs_m, default=math.nan):.3f} / {max(errs_d, default=math.nan):.2f} | "
                 f"{sum(r['wrong'] for r in rs)} | "
                 f"{min(oms, default=float('nan')):.3f} | "
-                f"{statistics.mean(calls) if calls else float('nan'):.3f} | "
+                f"{statistics.mean(calls) if calls else float('nan'):.3f} / "
+                f"{statistics.mean(calls_cpu) if calls_cpu else float('nan'):.3f} | "
                 f"{statistics.median(r['rtf_wall'] for r in rs):.0f} / "
                 f"{statistics.median(r['rtf_cpu'] or 0 for r in rs):.0f}"
             )

@@ -152,6 +152,9 @@ class ServiceStats:
     merge_calls: int = 0
     merge_s: float = 0.0
     merge_max_s: float = 0.0
+    #: process CPU seconds of the merge calls (the wall seconds above include waiting for
+    #: a core on a loaded machine)
+    merge_cpu_s: float = 0.0
     builds: int = 0
     build_s: float = 0.0
 
@@ -162,6 +165,10 @@ class ServiceStats:
             "merge_s": round(self.merge_s, 3),
             "merge_mean_s": round(mean, 4),
             "merge_max_s": round(self.merge_max_s, 4),
+            "merge_cpu_s": round(self.merge_cpu_s, 3),
+            "merge_mean_cpu_s": round(self.merge_cpu_s / self.merge_calls, 4)
+            if self.merge_calls
+            else 0.0,
             "map_builds": self.builds,
             "map_build_s": round(self.build_s, 3),
         }
@@ -503,10 +510,12 @@ class TeamMapService:
         anchors: Sequence[Anchor],
         m: _Member,
     ) -> teammerge.PairAnswer | None:
+        cpu0 = time.process_time()
         ans = teammerge.merge_into(
             team_grid, g, hints=hints, anchors=anchors, labels=("team map", f"{m.name}'s map")
         )
         if ans is not None:
+            self.stats.merge_cpu_s += time.process_time() - cpu0
             self.stats.merge_calls += 1
             self.stats.merge_s += ans.time_s
             self.stats.merge_max_s = max(self.stats.merge_max_s, ans.time_s)
