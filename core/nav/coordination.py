@@ -23,7 +23,14 @@ the goal, so the rule costs no path search per teammate)::
     utility'' = utility' - closer_penalty_m * #{mates q : |g - q| + closer_slack_m < |g - me|}
 
 So two robots that start together split the frontiers around them by side instead of the
-second one taking the next-best frontier on the first one's side. The only messages are
+second one taking the next-best frontier on the first one's side.
+
+Teammates in the path cost (:func:`with_mates`): the costmap a robot plans on gets
+``mate_cost`` extra cost per metre within ``mate_radius_m`` of each teammate's position,
+so the travel to a frontier behind a teammate grows (the robot turns to one nobody
+stands in front of) and A* goes round a teammate where another way exists instead of
+squeezing past it in a passage (a teammate in the only way is still passed: the cost is
+finite; the follower's obstacle stop then makes it wait). The only messages are
 the goals and poses (the team map service relays them).
 
 >>> from collabslam.nav.frontier import Frontier
@@ -43,7 +50,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
+import cv2
+import numpy as np
+
 from collabslam.io.config import check_bounds
+from collabslam.nav.costmap import Costmap
 from collabslam.nav.frontier import Frontier
 
 
@@ -56,6 +67,8 @@ class CoordinationConfig:
     claim_penalty_m: float = field(default=10.0, metadata={"ge": 0.0})
     closer_penalty_m: float = field(default=6.0, metadata={"ge": 0.0})
     closer_slack_m: float = field(default=1.0, metadata={"ge": 0.0})
+    mate_radius_m: float = field(default=1.0, metadata={"gt": 0.0})
+    mate_cost: float = field(default=4.0, metadata={"ge": 0.0})
 
     def __post_init__(self) -> None:
         check_bounds(self, what="coordination")
@@ -109,3 +122,24 @@ def rerank(
         out.append(replace(f, utility=f.utility - pen) if pen > 0.0 else f)
     out.sort(key=lambda f: -f.utility)
     return tuple(out)
+
+
+def with_mates(
+    cm: Costmap, mates: Sequence[tuple[float, float]], config: CoordinationConfig
+) -> Costmap:
+    """``cm`` with ``mate_cost`` added within ``mate_radius_m`` of each teammate (a new
+    costmap; ``cm`` is the team's shared one and is not changed). Cells where the body
+    does not fit stay blocked."""
+    if not mates or config.mate_cost <= 0.0:
+        return cm
+    h, w = cm.shape
+    cells = cm.grid().world_to_cell(np.asarray(mates, np.float64))
+    k = int(round(config.mate_radius_m / cm.resolution))
+    near = np.zeros((h, w), np.uint8)
+    for r, c in cells.tolist():
+        if -k <= r < h + k and -k <= c < w + k:
+            cv2.circle(near, (int(c), int(r)), k, 1, thickness=-1)
+    if not near.any():
+        return cm
+    cost = cm.cost + np.float32(config.mate_cost) * near
+    return replace(cm, cost=cost.astype(np.float32, copy=False))

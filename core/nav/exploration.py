@@ -222,7 +222,7 @@ class Algorithm3:
             cm = obs.team.cache.get(
                 ("costmap", cfg.costmap), lambda: costmap.build(grid, cfg.costmap)
             )
-            return grid, cm
+            return grid, coordination.with_mates(cm, obs.team.mates, cfg.coordination)
         assert obs.slam is not None
         grid = obs.slam.grid()
         return grid, costmap.build(grid, cfg.costmap)

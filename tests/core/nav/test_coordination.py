@@ -12,7 +12,14 @@ import pytest
 from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D, apply
 from collabslam.grid import OccupancyGrid
-from collabslam.nav.coordination import CoordinationConfig, claim_penalty, closer_penalty, rerank
+from collabslam.nav import astar, costmap
+from collabslam.nav.coordination import (
+    CoordinationConfig,
+    claim_penalty,
+    closer_penalty,
+    rerank,
+    with_mates,
+)
 from collabslam.nav.exploration import Algorithm3, ExplorationConfig, Phase
 from collabslam.nav.frontier import Frontier
 from collabslam.robot import Observation, TeamView
@@ -63,6 +70,36 @@ def test_territory_leaves_a_frontier_to_the_teammate_nearer_to_it() -> None:
     assert rerank([east, west], [], me=far_b, mates=[far_a])[0].goal == (5.0, 0.0)
     # without a position of its own the robot only sees the claims
     assert rerank([east, west], [], mates=[far_b]) == (east, west)
+
+
+def _open_room() -> OccupancyGrid:
+    """A 10 x 6 m free room with walls round it."""
+    data = np.zeros((60, 100), np.int8)
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+    return OccupancyGrid(data, 0.1, Pose2D(0.0, 0.0, 0.0))
+
+
+def test_teammates_add_path_cost_and_the_plan_goes_round_them() -> None:
+    cm = costmap.build(_open_room(), costmap.CostmapConfig(robot_radius_m=0.2))
+    cfg = CoordinationConfig(mate_radius_m=1.0, mate_cost=4.0)
+    mate = (5.0, 3.0)
+    out = with_mates(cm, [mate], cfg)
+    assert out is not cm and cm.cost.dtype == out.cost.dtype
+    r, c = cm.grid().world_to_cell(np.array([mate]))[0]
+    assert out.cost[r, c] == pytest.approx(cm.cost[r, c] + 4.0)
+    far = cm.grid().world_to_cell(np.array([(1.0, 1.0)]))[0]
+    assert out.cost[far[0], far[1]] == cm.cost[far[0], far[1]]
+    assert np.array_equal(np.isfinite(out.cost), np.isfinite(cm.cost))  # walls stay walls
+    assert with_mates(cm, [], cfg) is cm
+    assert with_mates(cm, [mate], CoordinationConfig(mate_cost=0.0)) is cm
+    # straight across the room the path passes through the mate; with it, round it
+    straight = astar.plan(cm, (1.0, 3.0), (9.0, 3.0), smooth=False)
+    around = astar.plan(out, (1.0, 3.0), (9.0, 3.0), smooth=False)
+
+    def gap(p: np.ndarray) -> float:
+        return float(np.min(np.hypot(p[:, 0] - mate[0], p[:, 1] - mate[1])))
+
+    assert gap(straight.path) < 0.2 and gap(around.path) >= 0.9
 
 
 class _Map:
