@@ -68,7 +68,7 @@ class CoordinationConfig:
     closer_penalty_m: float = field(default=6.0, metadata={"ge": 0.0})
     closer_slack_m: float = field(default=1.0, metadata={"ge": 0.0})
     mate_radius_m: float = field(default=1.0, metadata={"gt": 0.0})
-    mate_cost: float = field(default=4.0, metadata={"ge": 0.0})
+    mate_cost: float = field(default=0.0, metadata={"ge": 0.0})
 
     def __post_init__(self) -> None:
         check_bounds(self, what="coordination")

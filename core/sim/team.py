@@ -115,6 +115,7 @@ class TeamRun:
         self._events: list[dict[str, Any]] = []
         self._logged_goal: list[Any] = [object()] * len(self.names)
         self._logged_path: list[Any] = [object()] * len(self.names)
+        self._path_key: list[Any] = [None] * len(self.names)
         self._done_t: float | None = None
         #: the caller ended the run (:attr:`collabslam.sim.loop.SimHooks.stop`)
         self.stopped = False
@@ -189,11 +190,14 @@ class TeamRun:
             if g_log != self._logged_goal[i]:
                 rec["goal"] = g_log
                 self._logged_goal[i] = g_log
-            pth = self._in_team_frame(i, path, team_frame)
-            p_log = None if pth is None else np.round(pth, PATH_DECIMALS).tolist()
-            if p_log != self._logged_path[i]:
-                rec["path"] = p_log
-                self._logged_path[i] = p_log
+            key = (path, t, team_frame)
+            if not _same_key(key, self._path_key[i]):  # the same path in the same frame
+                self._path_key[i] = key
+                pth = self._in_team_frame(i, path, team_frame)
+                p_log = None if pth is None else np.round(pth, PATH_DECIMALS).tolist()
+                if p_log != self._logged_path[i]:
+                    rec["path"] = p_log
+                    self._logged_path[i] = p_log
         out += self._events
         self._events = []
 
@@ -268,6 +272,11 @@ class TeamRun:
                 "robots": self._reasons,
             },
         }
+
+
+def _same_key(a: Any, b: Any) -> bool:
+    """The same (path array object, transform, frame flag) as last tick's?"""
+    return b is not None and a[0] is b[0] and a[1] == b[1] and a[2] == b[2]
 
 
 def summary_lines(metrics: dict[str, Any]) -> list[str]:
