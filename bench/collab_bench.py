@@ -24,7 +24,8 @@ per wall-clock second, and per CPU second).
 
 Usage (from the repository root)::
 
-    nice python bench/collab_bench.py --maps seed_meeting stage_hospital_section --seeds 1 2 3
+    nice python bench/collab_bench.py --maps seed_meeting stage_hospital_section \
+        stage_simple_rooms --seeds 1 2
     python bench/collab_bench.py --smoke      # CI: one short run
 """
 
@@ -197,7 +198,11 @@ def table(results: list[dict[str, Any]]) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--maps", nargs="*", default=["seed_meeting", "stage_hospital_section"])
+    ap.add_argument(
+        "--maps",
+        nargs="*",
+        default=["seed_meeting", "stage_hospital_section", "stage_simple_rooms"],
+    )
     ap.add_argument("--rows", nargs="*", default=list(ROWS), choices=list(ROWS))
     ap.add_argument("--seeds", nargs="*", type=int, default=[1, 2, 3])
     ap.add_argument("--duration", type=float, default=None, help="seconds (default per map)")
