@@ -116,21 +116,48 @@ def merge_pair(
     # 3. refinement, coarse to fine
     tables = Tables.of(pa, pb, search)
     fine = Scorer.of(tables, pa, pb, search.refine_points, search)
-    cands = refine_starts(begin, Scorer.of(tables, pa, pb, search.coarse_refine_points, search))
+    coarse_scorer = Scorer.of(tables, pa, pb, search.coarse_refine_points, search)
+    refined = refine_starts(begin, coarse_scorer)
     limit = search.hypotheses + len(hints) + search.extra_candidates
-    cands = distinct_candidates(cands, pb, limit, search)
-    cands = refine_finer(cands, fine, search.fine_refine, dtheta / 2.0)
-    # 4. evidence
     sample = omega_sample(pb, search.omega_cells)
-    scored = [_scored(pa, pb, c, sample, search, area) for c in cands]
-    if not scored:
-        raise MergeError(f"{labels[0]}, {labels[1]}: no candidate alignment was found")
-    # 5. the best polished and swept in rotation; ranking, margins, decision
-    scored = _polish_best(
-        pa, pb, cands, scored, fine, tables, sample, dtheta / 2.0, search, thresholds, area
-    )
     margin_pts = subsample(pb.walls, search.margin_points)
+
+    def steps_3_to_5(refined: Sequence[Candidate], limit: int) -> list[Scored]:
+        cands = distinct_candidates(refined, pb, limit, search)
+        cands = refine_finer(cands, fine, search.fine_refine, dtheta / 2.0)
+        # 4. evidence
+        scored = [_scored(pa, pb, c, sample, search, area) for c in cands]
+        if not scored:
+            raise MergeError(f"{labels[0]}, {labels[1]}: no candidate alignment was found")
+        # 5. the best polished and swept in rotation
+        return _polish_best(
+            pa, pb, cands, scored, fine, tables, sample, dtheta / 2.0, search, thresholds, area
+        )
+
+    scored = steps_3_to_5(refined, limit)
     ranking = rank(scored, margin_pts, thresholds, search)
+    if ranking.best.hypothesis.score < thresholds.min_score and search.retry_peaks > 0:
+        # nothing credible: the right translation is often a weaker coarse peak (a
+        # cluttered or self-similar map whose strongest peaks lay all of B over A), so
+        # search again with many more peaks per rotation, none pruned by other rotations'
+        wide = replace(
+            search,
+            peaks_top_rotation=search.retry_peaks,
+            min_peaks_per_rotation=max(search.min_peaks_per_rotation, search.retry_peaks // 8),
+            prune_fraction=search.retry_prune,
+        )
+        seen = {(p.theta, p.channel, *p.t) for p in peaks}
+        more = [
+            p
+            for p in coarse_peaks(coarse, rotations, wide)
+            if (p.theta, p.channel, *p.t) not in seen
+        ]
+        extra = starts(more, rotations, (), (), pa, pb, coarse.f, search)
+        refined = [*refined, *refine_starts(extra, coarse_scorer)]
+        limit += search.retry_candidates
+        refined = _preselect(refined, pa, pb, search, limit)
+        scored = steps_3_to_5(refined, limit)
+        ranking = rank(scored, margin_pts, thresholds, search)
     best = ranking.best.hypothesis
     reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds)
     wide = None
@@ -158,6 +185,29 @@ def merge_pair(
         reasons=reasons,
         distorted=wide,
     )
+
+
+def _preselect(
+    cands: Sequence[Candidate], pa: Prepared, pb: Prepared, search: SearchConfig, keep: int
+) -> list[Candidate]:
+    """The second search's candidates chosen by the evidence, not by the refinement score:
+    up to ``search.retry_pool`` distinct ones get the ranking score on a light evidence
+    sample (the sweep's: ``sweep_points`` walls, ``sweep_omega_cells`` known cells), and
+    the ``keep`` best go on, in that order. In clutter (round pillars) or a self-similar
+    plan many wrong placements match as many walls as the truth in the refinement's score,
+    which charges a wall in clear free space only ``refine_penalty``; the evidence's score
+    tells them apart (it charges ``contra_penalty`` and weighs omega)."""
+    pool = distinct_candidates(cands, pb, search.retry_pool, search)
+    la, lb = light(pa, search.sweep_points), light(pb, search.sweep_points)
+    sample = omega_sample(pb, search.sweep_omega_cells)
+    values = [
+        evaluate(
+            la, lb, cell_transform(c.theta, c.t, pb.centre), sample=sample, search=search
+        ).score
+        for c in pool
+    ]
+    order = sorted(range(len(pool)), key=lambda k: -values[k])[:keep]
+    return [replace(pool[k], fine=values[k], coarse=values[k]) for k in order]
 
 
 def _scored(
