@@ -16,8 +16,8 @@ the reference frame; ``T_ab = W_a^-1 W_b``. Without pose error it is exactly the
 pose of the halves' first scans. The per-half residual of that fit (``distortion``, metres
 RMS) says how far the map is from any rigid copy of the truth.
 
-The CARMEN reader here is deliberately minimal and private (``FLASER`` lines only); the
-project's reader of record is :mod:`collabslam.io` (when it has one).
+The log is read by the project's CARMEN reader, :mod:`collabslam.io.carmen` (its
+``FLASER`` records).
 
 References: the logs' providers (D. Haehnel, Intel; P. Beeson, ACES) via the Radish
 repository; Kümmerle et al., "On measuring the accuracy of SLAM algorithms", Autonomous
@@ -26,7 +26,6 @@ Robots 27(4), 2009, for the use of corrected logs as reference trajectories.
 
 from __future__ import annotations
 
-import gzip
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +37,7 @@ from numpy.typing import NDArray
 from collabslam.errors import MergeError
 from collabslam.geometry import Pose2D, compose, invert
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from collabslam.io import carmen
 from collabslam.merge.evaluation import MergeCase, known_overlap
 from collabslam.merge.types import FloatArray
 
@@ -49,7 +49,7 @@ class LaserLog:
     Attributes
     ----------
     name : the log's file stem.
-    ranges : (N, B) metres (readings at ``max_reading`` or above: no return).
+    ranges : (N, B) metres (``inf``: no return, NaN: an invalid reading).
     angles : (B,) beam angles, radians CCW from the heading.
     poses : (N, 3) reference poses (x m, y m, theta rad) of the laser.
     times : (N,) seconds.
@@ -66,54 +66,35 @@ class LaserLog:
         return int(self.ranges.shape[0])
 
 
-def _read_carmen(path: Path) -> LaserLog:
-    """The ``FLASER`` lines of a CARMEN log (plain or .gz): ``FLASER n r1..rn x y theta
-    odom_x odom_y odom_theta timestamp host logger_time``. The n beams span 180 degrees
-    from -90 degrees in steps of 180/n degrees (the front laser of these logs)."""
-    opener = gzip.open if path.suffix == ".gz" else open
-    ranges: list[list[float]] = []
-    poses: list[list[float]] = []
-    times: list[float] = []
-    try:
-        with opener(path, "rt") as f:
-            for lineno, line in enumerate(f, 1):
-                if not line.startswith("FLASER "):
-                    continue
-                parts = line.split()
-                try:
-                    n = int(parts[1])
-                    values = [float(v) for v in parts[2 : 2 + n + 7]]
-                except (ValueError, IndexError):
-                    raise MergeError(f"{path}:{lineno}: not a FLASER line") from None
-                if len(values) != n + 7 or (ranges and n != len(ranges[0])):
-                    raise MergeError(f"{path}:{lineno}: FLASER line with a wrong beam count")
-                ranges.append(values[:n])
-                poses.append(values[n : n + 3])
-                times.append(values[n + 6])
-    except OSError as exc:
-        raise MergeError(f"{path}: cannot read the log ({exc.strerror or exc})") from None
-    if not ranges:
-        raise MergeError(f"{path}: no FLASER scans in the log")
-    n = len(ranges[0])
-    angles = -math.pi / 2 + math.pi / n * np.arange(n, dtype=np.float64)
-    return LaserLog(
-        path.name.split(".")[0],
-        np.array(ranges, dtype=np.float64),
-        angles,
-        np.array(poses, dtype=np.float64),
-        np.array(times, dtype=np.float64),
-    )
-
-
 def read_log(path: str | Path) -> LaserLog:
-    """Read a CARMEN log's front-laser scans (see :func:`_read_carmen`).
+    """A CARMEN log's front-laser (``FLASER``) scans with their poses, read by the
+    project's CARMEN reader (:func:`collabslam.io.carmen.read_scans`). A scan's reference
+    pose is the laser's: the base pose of the record composed with the laser's mounting
+    (``robot_frontlaser_offset``). In a corrected log (Intel, ACES) the record's odometry
+    *is* the corrected trajectory (its pose and odometry fields are equal). No-return
+    readings are ``inf``, invalid ones NaN (the reader's rules); both mark no wall.
 
     Raises
     ------
+    CarmenError
+        The file cannot be read, a FLASER line is malformed (the message names the line),
+        or the log holds no FLASER scan.
     MergeError
-        The file cannot be read or holds no well-formed FLASER scan.
+        The scans do not all have the same number of beams.
     """
-    return _read_carmen(Path(path))
+    src = Path(path)
+    scans = carmen.read_scans(src, message="FLASER")
+    beams = {s.ranges.shape[0] for s in scans.scans}
+    if len(beams) != 1:
+        raise MergeError(f"{src}: FLASER scans with different beam counts {sorted(beams)}")
+    mount = scans.laser_pose
+    return LaserLog(
+        src.name.split(".")[0],
+        np.stack([s.ranges for s in scans.scans]).astype(np.float64),
+        np.asarray(scans.scans[0].angles, dtype=np.float64),
+        np.array([compose(s.odom, mount).as_array() for s in scans.scans], dtype=np.float64),
+        np.array([s.stamp for s in scans.scans], dtype=np.float64),
+    )
 
 
 @dataclass(frozen=True, slots=True)

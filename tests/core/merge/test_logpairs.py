@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from collabslam.errors import MergeError
+from collabslam.io.carmen import CarmenError
 from collabslam.geometry import Pose2D, compose
 from collabslam.io import mapio
 from collabslam.merge import evaluation as ev
@@ -53,16 +54,32 @@ def test_reader_keeps_every_scan_and_its_pose(log: lp.LaserLog) -> None:
 
 
 def test_reader_names_the_bad_line(tmp_path: Path) -> None:
+    # the project's CARMEN reader (io.carmen) reads the log: its errors name the line
     bad = tmp_path / "bad.log"
     bad.write_text("FLASER 3 1.0 2.0 3.0 0 0 0 0 0 0 1.0 host 1.0\nFLASER 3 1.0 x\n")
-    with pytest.raises(MergeError, match=r"bad\.log:2"):
+    with pytest.raises(CarmenError, match=r"bad\.log.*line 2"):
         lp.read_log(bad)
     empty = tmp_path / "empty.log"
     empty.write_text("ODOM 0 0 0 0 0 0 0 host 0\n")
-    with pytest.raises(MergeError, match="no FLASER"):
+    with pytest.raises(CarmenError, match="no FLASER"):
         lp.read_log(empty)
-    with pytest.raises(MergeError, match="cannot read"):
+    with pytest.raises(CarmenError, match="no such file"):
         lp.read_log(tmp_path / "missing.log")
+
+
+def test_reader_is_io_carmen_with_the_laser_mounting(tmp_path: Path) -> None:
+    # poses are the base poses composed with robot_frontlaser_offset; no-return readings
+    # (the log's clip value, read by >= 10 beams) are inf, as io.carmen reads them
+    p = tmp_path / "mount.log"
+    lines = ["PARAM robot_frontlaser_offset 0.5 host 0"]
+    for k in range(3):
+        ranges = " ".join(["81.83"] * 12 + ["2.0"] * 8)
+        lines.append(f"FLASER 20 {ranges} 1 2 {math.pi / 2} 1 2 {math.pi / 2} {k} host {k}")
+    p.write_text("\n".join(lines) + "\n")
+    log = lp.read_log(p)
+    assert log.poses[0] == pytest.approx([1.0, 2.5, math.pi / 2])
+    assert np.isinf(log.ranges[:, :12]).all() and (log.ranges[:, 12:] == 2.0).all()
+    assert log.times.tolist() == [0.0, 1.0, 2.0]
 
 
 def test_halves_overlap_as_asked() -> None:
