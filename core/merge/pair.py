@@ -43,6 +43,7 @@ from collabslam.merge.candidates import (
     starts,
 )
 from collabslam.merge.decision import (
+    Ranking,
     Scored,
     base_reasons,
     confidence_reasons,
@@ -64,7 +65,7 @@ from collabslam.merge.search import (
     refine_finer,
     refine_starts,
 )
-from collabslam.merge.types import FloatArray, PairResult, SearchConfig, Thresholds
+from collabslam.merge.types import Distorted, FloatArray, PairResult, SearchConfig, Thresholds
 
 
 def merge_pair(
@@ -134,13 +135,24 @@ def merge_pair(
             pa, pb, cands, scored, fine, tables, sample, dtheta / 2.0, search, thresholds, area
         )
 
+    def decide(ranking: Ranking) -> tuple[tuple[str, ...], Distorted | None]:
+        best = ranking.best.hypothesis
+        reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds)
+        if reasons and not base_reasons(best, thresholds):
+            # declined by the strict and tolerant tiers: the distortion-tolerant one
+            wide = distorted(pa, pb, ranking, margin_pts, search)
+            m, qm = ranking.margin, ranking.quality_margin
+            return confidence_reasons(best, m, qm, thresholds, wide), wide
+        return reasons, None
+
     scored = steps_3_to_5(refined, limit)
     ranking = rank(scored, margin_pts, thresholds, search)
-    if ranking.best.hypothesis.score < thresholds.min_score and search.retry_peaks > 0:
-        # nothing credible: the right translation is often a weaker coarse peak (a
-        # cluttered or self-similar map whose strongest peaks lay all of B over A), so
-        # search again with many more peaks per rotation, none pruned by other rotations'
-        wide = replace(
+    reasons, wide = decide(ranking)
+    if reasons and ranking.best.hypothesis.score < thresholds.min_score and search.retry_peaks:
+        # nothing credible and not confident: the right translation is often a weaker
+        # coarse peak (a cluttered or self-similar map whose strongest peaks lay all of B
+        # over A), so search again with many more peaks per rotation, less pruned
+        more_peaks = replace(
             search,
             peaks_top_rotation=search.retry_peaks,
             min_peaks_per_rotation=max(search.min_peaks_per_rotation, search.retry_peaks // 8),
@@ -149,7 +161,7 @@ def merge_pair(
         seen = {(p.theta, p.channel, *p.t) for p in peaks}
         more = [
             p
-            for p in coarse_peaks(coarse, rotations, wide)
+            for p in coarse_peaks(coarse, rotations, more_peaks)
             if (p.theta, p.channel, *p.t) not in seen
         ]
         extra = starts(more, rotations, (), (), pa, pb, coarse.f, search)
@@ -158,13 +170,8 @@ def merge_pair(
         refined = _preselect(refined, pa, pb, search, limit)
         scored = steps_3_to_5(refined, limit)
         ranking = rank(scored, margin_pts, thresholds, search)
+        reasons, wide = decide(ranking)
     best = ranking.best.hypothesis
-    reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds)
-    wide = None
-    if reasons and not base_reasons(best, thresholds):
-        # declined by the strict and tolerant tiers: the distortion-tolerant one
-        wide = distorted(pa, pb, ranking, margin_pts, search)
-        reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds, wide)
     # 6. the winner's transform fitted (sub-cell, sub-degree); the evidence stays
     fitted = fit_answer(pa, pb, ranking.best.cell)
     if fitted is not None:
