@@ -137,11 +137,9 @@ class OmegaSample:
 
 def omega_sample(pb: Prepared, limit: int) -> OmegaSample:
     """:class:`OmegaSample` of at most about ``limit`` of B's known cells."""
-    known = pb.cls != C_UNKNOWN
-    n = int(np.count_nonzero(known))
-    stride = max(1, math.ceil(math.sqrt(n / limit)))
+    stride = max(1, math.ceil(math.sqrt(pb.n_known / limit)))
     sub = pb.cls[::stride, ::stride]
-    rows, cols = np.nonzero(sub != C_UNKNOWN)
+    rows, cols = np.nonzero(sub)  # known: the class is not C_UNKNOWN (0)
     pts = np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(np.float64)
     return OmegaSample(
         pts,

@@ -60,10 +60,21 @@ MAX_RESOLUTION_RATIO = 64.0
 
 def classes(grid: OccupancyGrid) -> U8:
     """(H, W) uint8 class image of a grid: 0 unknown, 1 free, 2 occupied."""
-    out = np.zeros(grid.shape, np.uint8)
-    out[grid.free] = C_FREE
-    out[grid.occupied] = C_OCC
-    return out
+    # one table lookup per cell (the int8 values read as uint8), not two masks
+    return np.asarray(cv2.LUT(np.ascontiguousarray(grid.data).view(np.uint8), _CLASS_LUT))
+
+
+def _class_lut() -> U8:
+    """The class of every int8 cell value, indexed by the value read as uint8."""
+    values = np.arange(256, dtype=np.uint8).view(np.int8)
+    grid = OccupancyGrid(values.reshape(1, 256), 1.0)
+    lut = np.zeros(256, np.uint8)
+    lut[grid.free[0]] = C_FREE
+    lut[grid.occupied[0]] = C_OCC
+    return lut
+
+
+_CLASS_LUT = _class_lut()
 
 
 def shrink_safe(cls: U8, factor: float) -> U8:

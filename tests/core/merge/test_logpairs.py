@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from collabslam.errors import MergeError
-from collabslam.io.carmen import CarmenError
 from collabslam.geometry import Pose2D, compose
 from collabslam.io import mapio
+from collabslam.io.carmen import CarmenError
 from collabslam.merge import evaluation as ev
 from collabslam.merge import logpairs as lp
 from collabslam.merge.pair import merge_pair

@@ -6,8 +6,10 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
+import yaml
 
 from collabslam.errors import MergeError
 from collabslam.geometry import Pose2D, apply, compose
@@ -15,6 +17,7 @@ from collabslam.grid import OccupancyGrid
 from collabslam.io import mapio
 from collabslam.io.hints import Anchor
 from collabslam.merge import evaluation as ev
+from collabslam.merge import floorplans as fp
 from collabslam.merge.evidence import evaluate_transform
 from collabslam.merge.pair import merge_pair
 from collabslam.merge.prepare import working_resolution
@@ -149,3 +152,51 @@ def test_real_warehouse_pair_merges_confidently() -> None:
     # a pose 3 cells off scores clearly worse than the answer
     off = evaluate_transform(a, b, compose(r.transform, Pose2D(0.15, 0.0, 0.0)))
     assert off.score < r.score - 0.2
+
+
+def _plan_world(style: str, seed: int, folder: Path) -> OccupancyGrid:
+    """A floor plan of bench/merge_wide.py's plans family (same seeds), written in its
+    storage form and read back."""
+    st = fp.Style(style)
+    name = f"{style}_{seed}"
+    plan = fp.make_plan(
+        st, np.random.default_rng([2024, seed, list(fp.Style).index(st)]), name=name
+    )
+    img, meta = fp.render(plan, np.random.default_rng([2025, seed]))
+    ext = "pgm" if plan.storage is fp.Storage.PGM else "png"
+    cv2.imwrite(str(folder / f"{name}.{ext}"), img[..., ::-1] if img.ndim == 3 else img)
+    meta["image"] = f"{name}.{ext}"
+    (folder / f"{name}.yaml").write_text(yaml.safe_dump(meta))
+    return mapio.read(folder / f"{name}.yaml")
+
+
+def test_second_search_finds_a_weak_coarse_peak(tmp_path: Path) -> None:
+    # An open floor of round pillars at 31 % overlap (the tuning part of the widened
+    # evaluation): the strongest coarse peaks lay all of B over A (thousands of pillar
+    # walls matched, a third of them in A's clear free space, score < 0); the truth is the
+    # 39th wall peak of its rotation. The second, wider search finds it, confidently.
+    world = _plan_world("pillars", 1, tmp_path)
+    case = ev.make_window_pair(
+        world, overlap=0.3, rng=ev.case_rng(0, "plans/pillars_1/window", 0.3, 0), name="p"
+    )
+    once = merge_pair(case.a, case.b, search=SearchConfig(retry_peaks=0))
+    assert ev.rms_error(case.b, once.transform, case.transform) > 50 and once.score < 0.1
+    assert not once.confident
+    twice = merge_pair(case.a, case.b)
+    assert_close(case.b, twice.transform, case.transform)
+    assert twice.confident and twice.score >= 0.1
+    # the second search evaluated retry_candidates more hypotheses
+    cfg = SearchConfig()
+    assert len(twice.hypotheses) > cfg.hypotheses + cfg.extra_candidates
+
+
+def test_second_search_only_when_not_confident(world: OccupancyGrid) -> None:
+    # a confident first answer is kept as it is: the result equals the search without
+    # the second pass (same transform, same hypotheses)
+    a, b, true = pair(world, 40.0)
+    default = merge_pair(a, b)
+    assert default.confident
+    assert_close(b, default.transform, true)
+    off = merge_pair(a, b, search=SearchConfig(retry_peaks=0))
+    assert default.transform == off.transform
+    assert [h.to_json() for h in default.hypotheses] == [h.to_json() for h in off.hypotheses]
