@@ -159,7 +159,7 @@ def score_case(
         truth=case.transform.to_json(),
         evidence=ev,
         hypotheses=hyps,
-        extra=extra or {},
+        extra={**(extra or {}), "res_b": case.b.resolution},
     )
 
 
@@ -388,6 +388,22 @@ def table(outs: list[Outcome], key: Callable[[Outcome], str], title: str) -> str
     return "\n".join(lines)
 
 
+#: The additional, stated success rule for pairs whose truth is itself uncertain (log
+#: halves and simulator maps, placed by a rigid trajectory fit): an error within
+#: SUCCESS_CELLS plus DISTORTION_SLACK times the larger of the two maps' fit residuals
+#: (their own distortion, metres, in B's cells) counts as right. Other pairs: the 3-cell
+#: rule unchanged. Reported beside, never instead of, the 3-cell figures.
+DISTORTION_SLACK = 2.0
+
+
+def distortion_aware_success(o: Outcome) -> bool:
+    dist = o.extra.get("distortion")
+    if not dist:
+        return o.success
+    slack = DISTORTION_SLACK * max(dist) / float(o.extra.get("res_b", 0.05))
+    return o.error <= SUCCESS_CELLS + slack
+
+
 #: Bins of the omega x walls lead (quality margin) for the calibration table.
 QM_BINS = (-1.0, 0.02, 0.06, 0.2, 0.5, 2.0)
 
@@ -462,6 +478,16 @@ def report(outs: list[Outcome]) -> str:
             lines.append(
                 f"{part:8} confident-but-wrong: {cw} of {len(sel)} "
                 f"({100 * cw / len(sel):.2f}%, target <= 1%)"
+            )
+            bins = ", ".join(
+                f"{b} {_pct(sum(map(distortion_aware_success, g)), len(g)).strip()}"
+                for b in TARGETS
+                if (g := [o for o in sel if o.bin == b])
+            )
+            cwd = sum(o.confident and not distortion_aware_success(o) for o in sel)
+            lines.append(
+                f"{part:8} (additional rule: <= {SUCCESS_CELLS:g} cells + {DISTORTION_SLACK:g} x "
+                f"the maps' own distortion) success {bins}; confident-but-wrong {cwd} of {len(sel)}"
             )
             ok &= cw / len(sel) <= 0.01 or part == "tuned"
     for part in ("held-out", "tuned"):
