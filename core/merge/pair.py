@@ -155,7 +155,6 @@ def merge_pair(
         more_peaks = replace(
             search,
             peaks_top_rotation=search.retry_peaks,
-            min_peaks_per_rotation=max(search.min_peaks_per_rotation, search.retry_peaks // 8),
             prune_fraction=search.retry_prune,
         )
         seen = {(p.theta, p.channel, *p.t) for p in peaks}

@@ -98,14 +98,14 @@ class SearchConfig:
     hint_dtheta_deg: float = 2.0
     #: When the best hypothesis scores below Thresholds.min_score (nothing credible was
     #: found), the translations are searched again with this many peaks per strong
-    #: rotation (an eighth as many for the others; 0: no second search), pruned only below
+    #: rotation (the top_rotations; 0: no second search), pruned only below
     #: retry_prune of their channel's best; the candidates are chosen by their evidence
     #: (retry_pool of them sampled, see pair._preselect) and retry_candidates more kept.
     retry_peaks: int = 48
     retry_prune: float = 0.1
     retry_candidates: int = 12
     #: Distinct candidates of the second search whose evidence is sampled to choose them.
-    retry_pool: int = 150
+    retry_pool: int = 100
 
     # -- 3. refinement ---------------------------------------------------------------------
     #: Distance (cells) over which the refinement score falls from 1 to 0.
