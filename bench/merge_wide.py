@@ -25,7 +25,10 @@ style and every ``cubicles`` plan; ``seed_custom_medium``; the ACES log; simulat
 every world but ``office``, ``rooms_0`` and ``loop_0``. The rest is the tuning part.
 
 Success: RMS displacement of B's occupied cells under the found vs the true transform <= 3
-cells (B's). Overlap bins: measured overlap < 30 %, 30-50 %, >= 50 %.
+cells (B's). Overlap bins: measured overlap < 30 %, 30-50 %, >= 50 %. Beside it (never
+instead of it) the report gives an additional figure with a stated rule for the pairs whose
+truth is itself a rigid fit of a distorted map (log halves, simulator maps): right within
+3 cells + 2 x the larger of the two maps' fit residuals (``distortion_aware_success``).
 
 Usage (from the repo root; sim runs are cached in --cache)::
 
