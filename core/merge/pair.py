@@ -123,11 +123,7 @@ def merge_pair(
     sample = omega_sample(pb, search.omega_cells)
     margin_pts = subsample(pb.walls, search.margin_points)
 
-    def steps_3_to_5(refined: Sequence[Candidate], limit: int) -> list[Scored]:
-        cands = distinct_candidates(refined, pb, limit, search)
-        cands = refine_finer(cands, fine, search.fine_refine, dtheta / 2.0)
-        # 4. evidence
-        scored = [_scored(pa, pb, c, sample, search, area) for c in cands]
+    def polished(cands: Sequence[Candidate], scored: list[Scored]) -> list[Scored]:
         if not scored:
             raise MergeError(f"{labels[0]}, {labels[1]}: no candidate alignment was found")
         # 5. the best polished and swept in rotation
@@ -145,7 +141,10 @@ def merge_pair(
             return confidence_reasons(best, m, qm, thresholds, wide), wide
         return reasons, None
 
-    scored = steps_3_to_5(refined, limit)
+    cands = distinct_candidates(refined, pb, limit, search)
+    cands = refine_finer(cands, fine, search.fine_refine, dtheta / 2.0)
+    # 4. evidence
+    scored = polished(cands, [_scored(pa, pb, c, sample, search, area) for c in cands])
     ranking = rank(scored, margin_pts, thresholds, search)
     reasons, wide = decide(ranking)
     if reasons and ranking.best.hypothesis.score < thresholds.min_score and search.retry_peaks:
@@ -164,10 +163,13 @@ def merge_pair(
             if (p.theta, p.channel, *p.t) not in seen
         ]
         extra = starts(more, rotations, (), (), pa, pb, coarse.f, search)
-        refined = [*refined, *refine_starts(extra, coarse_scorer)]
-        limit += search.retry_candidates
-        refined = _preselect(refined, pa, pb, search, limit)
-        scored = steps_3_to_5(refined, limit)
+        # the new candidates join the first pass's (never replace them: a rival found
+        # first stays a rival), chosen by their evidence
+        new = _preselect(refine_starts(extra, coarse_scorer), cands, pa, pb, search)
+        new = refine_finer(new, fine, search.fine_refine, dtheta / 2.0)
+        more_scored = [_scored(pa, pb, c, sample, search, area) for c in new]
+        cands = [*cands, *new]
+        scored = polished(cands, [*scored, *more_scored])
         ranking = rank(scored, margin_pts, thresholds, search)
         reasons, wide = decide(ranking)
     best = ranking.best.hypothesis
@@ -194,16 +196,30 @@ def merge_pair(
 
 
 def _preselect(
-    cands: Sequence[Candidate], pa: Prepared, pb: Prepared, search: SearchConfig, keep: int
+    cands: Sequence[Candidate],
+    kept: Sequence[Candidate],
+    pa: Prepared,
+    pb: Prepared,
+    search: SearchConfig,
 ) -> list[Candidate]:
-    """The second search's candidates chosen by the evidence, not by the refinement score:
-    up to ``search.retry_pool`` distinct ones get the ranking score on a light evidence
-    sample (the sweep's: ``sweep_points`` walls, ``sweep_omega_cells`` known cells), and
-    the ``keep`` best go on, in that order. In clutter (round pillars) or a self-similar
-    plan many wrong placements match as many walls as the truth in the refinement's score,
-    which charges a wall in clear free space only ``refine_penalty``; the evidence's score
-    tells them apart (it charges ``contra_penalty`` and weighs omega)."""
-    pool = distinct_candidates(cands, pb, search.retry_pool, search)
+    """The second search's new candidates chosen by the evidence, not by the refinement
+    score: up to ``search.retry_pool`` distinct ones that are not the same as a ``kept``
+    one (RMS wall displacement <= ``same_cells``) get the ranking score on a light
+    evidence sample (the sweep's: ``sweep_points`` walls, ``sweep_omega_cells`` known
+    cells), and the ``search.retry_candidates`` best go on, in that order. In clutter
+    (round pillars) or a self-similar plan many wrong placements match as many walls as
+    the truth in the refinement's score, which charges a wall in clear free space only
+    ``refine_penalty``; the evidence's score tells them apart (it charges
+    ``contra_penalty`` and weighs omega)."""
+    r2 = float(((pb.walls - pb.centre) ** 2).sum(axis=1).mean())
+    kt = np.array([c.t for c in kept]).reshape(-1, 2)
+    kth = np.array([c.theta for c in kept])
+
+    def new(c: Candidate) -> bool:
+        d2 = ((kt - c.t) ** 2).sum(axis=1) + 2.0 * (1.0 - np.cos(kth - c.theta)) * r2
+        return not bool((d2 <= search.same_cells**2).any())
+
+    pool = [c for c in distinct_candidates(cands, pb, search.retry_pool, search) if new(c)]
     la, lb = light(pa, search.sweep_points), light(pb, search.sweep_points)
     sample = omega_sample(pb, search.sweep_omega_cells)
     values = [
@@ -212,7 +228,7 @@ def _preselect(
         ).score
         for c in pool
     ]
-    order = sorted(range(len(pool)), key=lambda k: -values[k])[:keep]
+    order = sorted(range(len(pool)), key=lambda k: -values[k])[: search.retry_candidates]
     return [replace(pool[k], fine=values[k], coarse=values[k]) for k in order]
 
 
