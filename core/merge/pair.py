@@ -163,9 +163,10 @@ def merge_pair(
             if (p.theta, p.channel, *p.t) not in seen
         ]
         extra = starts(more, rotations, (), (), pa, pb, coarse.f, search)
-        # the new candidates join the first pass's (never replace them: a rival found
-        # first stays a rival), chosen by their evidence
-        new = _preselect(refine_starts(extra, coarse_scorer), cands, pa, pb, search)
+        # new candidates (from every start of both passes) join the first pass's (never
+        # replace them: a rival found first stays a rival), chosen by their evidence
+        pool = [*refined, *refine_starts(extra, coarse_scorer)]
+        new = _preselect(pool, cands, pa, pb, search)
         new = refine_finer(new, fine, search.fine_refine, dtheta / 2.0)
         more_scored = [_scored(pa, pb, c, sample, search, area) for c in new]
         cands = [*cands, *new]

@@ -103,7 +103,7 @@ class SearchConfig:
     #: (retry_pool of them sampled, see pair._preselect) and retry_candidates more kept.
     retry_peaks: int = 48
     retry_prune: float = 0.1
-    retry_candidates: int = 12
+    retry_candidates: int = 30
     #: Distinct candidates of the second search whose evidence is sampled to choose them.
     retry_pool: int = 100
 
