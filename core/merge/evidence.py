@@ -139,7 +139,7 @@ def omega_sample(pb: Prepared, limit: int) -> OmegaSample:
     """:class:`OmegaSample` of at most about ``limit`` of B's known cells."""
     stride = max(1, math.ceil(math.sqrt(pb.n_known / limit)))
     sub = pb.cls[::stride, ::stride]
-    rows, cols = np.nonzero(sub)  # known: the class is not C_UNKNOWN (0)
+    rows, cols = np.nonzero(sub != C_UNKNOWN)
     pts = np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(np.float64)
     return OmegaSample(
         pts,
