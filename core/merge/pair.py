@@ -43,6 +43,7 @@ from collabslam.merge.candidates import (
     starts,
 )
 from collabslam.merge.decision import (
+    Ranking,
     Scored,
     base_reasons,
     confidence_reasons,
@@ -64,7 +65,7 @@ from collabslam.merge.search import (
     refine_finer,
     refine_starts,
 )
-from collabslam.merge.types import FloatArray, PairResult, SearchConfig, Thresholds
+from collabslam.merge.types import Distorted, FloatArray, PairResult, SearchConfig, Thresholds
 
 
 def merge_pair(
@@ -116,28 +117,63 @@ def merge_pair(
     # 3. refinement, coarse to fine
     tables = Tables.of(pa, pb, search)
     fine = Scorer.of(tables, pa, pb, search.refine_points, search)
-    cands = refine_starts(begin, Scorer.of(tables, pa, pb, search.coarse_refine_points, search))
+    coarse_scorer = Scorer.of(tables, pa, pb, search.coarse_refine_points, search)
+    refined = refine_starts(begin, coarse_scorer)
     limit = search.hypotheses + len(hints) + search.extra_candidates
-    cands = distinct_candidates(cands, pb, limit, search)
+    sample = omega_sample(pb, search.omega_cells)
+    margin_pts = subsample(pb.walls, search.margin_points)
+
+    def polished(cands: Sequence[Candidate], scored: list[Scored]) -> list[Scored]:
+        if not scored:
+            raise MergeError(f"{labels[0]}, {labels[1]}: no candidate alignment was found")
+        # 5. the best polished and swept in rotation
+        return _polish_best(
+            pa, pb, cands, scored, fine, tables, sample, dtheta / 2.0, search, thresholds, area
+        )
+
+    def decide(ranking: Ranking) -> tuple[tuple[str, ...], Distorted | None]:
+        best = ranking.best.hypothesis
+        reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds)
+        if reasons and not base_reasons(best, thresholds):
+            # declined by the strict and tolerant tiers: the distortion-tolerant one
+            wide = distorted(pa, pb, ranking, margin_pts, search)
+            m, qm = ranking.margin, ranking.quality_margin
+            return confidence_reasons(best, m, qm, thresholds, wide), wide
+        return reasons, None
+
+    cands = distinct_candidates(refined, pb, limit, search)
     cands = refine_finer(cands, fine, search.fine_refine, dtheta / 2.0)
     # 4. evidence
-    sample = omega_sample(pb, search.omega_cells)
-    scored = [_scored(pa, pb, c, sample, search, area) for c in cands]
-    if not scored:
-        raise MergeError(f"{labels[0]}, {labels[1]}: no candidate alignment was found")
-    # 5. the best polished and swept in rotation; ranking, margins, decision
-    scored = _polish_best(
-        pa, pb, cands, scored, fine, tables, sample, dtheta / 2.0, search, thresholds, area
-    )
-    margin_pts = subsample(pb.walls, search.margin_points)
+    scored = polished(cands, [_scored(pa, pb, c, sample, search, area) for c in cands])
     ranking = rank(scored, margin_pts, thresholds, search)
+    reasons, wide = decide(ranking)
+    if reasons and ranking.best.hypothesis.score < thresholds.min_score and search.retry_peaks:
+        # nothing credible and not confident: the right translation is often a weaker
+        # coarse peak (a cluttered or self-similar map whose strongest peaks lay all of B
+        # over A), so search again with many more peaks per rotation, less pruned
+        more_peaks = replace(
+            search,
+            peaks_top_rotation=search.retry_peaks,
+            prune_fraction=search.retry_prune,
+        )
+        seen = {(p.theta, p.channel, *p.t) for p in peaks}
+        more = [
+            p
+            for p in coarse_peaks(coarse, rotations, more_peaks)
+            if (p.theta, p.channel, *p.t) not in seen
+        ]
+        extra = starts(more, rotations, (), (), pa, pb, coarse.f, search)
+        # new candidates (from every start of both passes) join the first pass's (never
+        # replace them: a rival found first stays a rival), chosen by their evidence
+        pool = [*refined, *refine_starts(extra, coarse_scorer)]
+        new = _preselect(pool, cands, pa, pb, search)
+        new = refine_finer(new, fine, search.fine_refine, dtheta / 2.0)
+        more_scored = [_scored(pa, pb, c, sample, search, area) for c in new]
+        cands = [*cands, *new]
+        scored = polished(cands, [*scored, *more_scored])
+        ranking = rank(scored, margin_pts, thresholds, search)
+        reasons, wide = decide(ranking)
     best = ranking.best.hypothesis
-    reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds)
-    wide = None
-    if reasons and not base_reasons(best, thresholds):
-        # declined by the strict and tolerant tiers: the distortion-tolerant one
-        wide = distorted(pa, pb, ranking, margin_pts, search)
-        reasons = confidence_reasons(best, ranking.margin, ranking.quality_margin, thresholds, wide)
     # 6. the winner's transform fitted (sub-cell, sub-degree); the evidence stays
     fitted = fit_answer(pa, pb, ranking.best.cell)
     if fitted is not None:
@@ -158,6 +194,43 @@ def merge_pair(
         reasons=reasons,
         distorted=wide,
     )
+
+
+def _preselect(
+    cands: Sequence[Candidate],
+    kept: Sequence[Candidate],
+    pa: Prepared,
+    pb: Prepared,
+    search: SearchConfig,
+) -> list[Candidate]:
+    """The second search's new candidates chosen by the evidence, not by the refinement
+    score: up to ``search.retry_pool`` distinct ones that are not the same as a ``kept``
+    one (RMS wall displacement <= ``same_cells``) get the ranking score on a light
+    evidence sample (the sweep's: ``sweep_points`` walls, ``sweep_omega_cells`` known
+    cells), and the ``search.retry_candidates`` best go on, in that order. In clutter
+    (round pillars) or a self-similar plan many wrong placements match as many walls as
+    the truth in the refinement's score, which charges a wall in clear free space only
+    ``refine_penalty``; the evidence's score tells them apart (it charges
+    ``contra_penalty`` and weighs omega)."""
+    r2 = float(((pb.walls - pb.centre) ** 2).sum(axis=1).mean())
+    kt = np.array([c.t for c in kept]).reshape(-1, 2)
+    kth = np.array([c.theta for c in kept])
+
+    def new(c: Candidate) -> bool:
+        d2 = ((kt - c.t) ** 2).sum(axis=1) + 2.0 * (1.0 - np.cos(kth - c.theta)) * r2
+        return not bool((d2 <= search.same_cells**2).any())
+
+    pool = [c for c in distinct_candidates(cands, pb, search.retry_pool, search) if new(c)]
+    la, lb = light(pa, search.sweep_points), light(pb, search.sweep_points)
+    sample = omega_sample(pb, search.sweep_omega_cells)
+    values = [
+        evaluate(
+            la, lb, cell_transform(c.theta, c.t, pb.centre), sample=sample, search=search
+        ).score
+        for c in pool
+    ]
+    order = sorted(range(len(pool)), key=lambda k: -values[k])[: search.retry_candidates]
+    return [replace(pool[k], fine=values[k], coarse=values[k]) for k in order]
 
 
 def _scored(
