@@ -5,7 +5,9 @@ The team map service (:mod:`collabslam.sim.teammap`) needs four things of
 depends on how merging is organised inside:
 
 - :func:`merge_into`: the pair merge (:func:`collabslam.merge.pair.merge_pair`, the Hough
-  method) of a robot's map into its team map, with rendezvous candidates;
+  method) of a robot's map into its team map, with rendezvous candidates. The service
+  runs the first search only (:data:`SERVICE_SEARCH`): the merge's second, wider search
+  for a declined pair costs about 3x and the service tries again anyway as the maps grow;
 - :func:`fuse`: the team map from its members' maps and transforms
   (:func:`collabslam.merge.fusion.fuse`: known beats unknown, the majority wins, ties go
   to occupied);
@@ -26,7 +28,10 @@ from collabslam.grid import OccupancyGrid
 from collabslam.io.hints import Anchor
 from collabslam.merge import fusion, pair
 from collabslam.merge.evidence import evaluate_transform
-from collabslam.merge.types import HypothesisSource, PairResult
+from collabslam.merge.types import HypothesisSource, PairResult, SearchConfig
+
+#: The team map service's search: the defaults without the second, wider search.
+SERVICE_SEARCH = SearchConfig(retry_peaks=0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,7 +73,9 @@ def merge_into(
     """``T_team_robot`` by the pair merge, or None when either map cannot be merged yet
     (no walls, nothing known)."""
     try:
-        r: PairResult = pair.merge_pair(team, robot, hints=hints, anchors=anchors, labels=labels)
+        r: PairResult = pair.merge_pair(
+            team, robot, search=SERVICE_SEARCH, hints=hints, anchors=anchors, labels=labels
+        )
     except MergeError:
         return None
     best = r.hypotheses[0] if r.hypotheses else None
