@@ -137,9 +137,7 @@ class OmegaSample:
 
 def omega_sample(pb: Prepared, limit: int) -> OmegaSample:
     """:class:`OmegaSample` of at most about ``limit`` of B's known cells."""
-    known = pb.cls != C_UNKNOWN
-    n = int(np.count_nonzero(known))
-    stride = max(1, math.ceil(math.sqrt(n / limit)))
+    stride = max(1, math.ceil(math.sqrt(pb.n_known / limit)))
     sub = pb.cls[::stride, ::stride]
     rows, cols = np.nonzero(sub != C_UNKNOWN)
     pts = np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(np.float64)

@@ -115,10 +115,14 @@ class TeamRun:
         self._events: list[dict[str, Any]] = []
         self._logged_goal: list[Any] = [object()] * len(self.names)
         self._logged_path: list[Any] = [object()] * len(self.names)
+        self._path_key: list[Any] = [None] * len(self.names)
         self._done_t: float | None = None
         #: the caller ended the run (:attr:`collabslam.sim.loop.SimHooks.stop`)
         self.stopped = False
         self._reasons: dict[str, str | None] = dict.fromkeys(self.names)
+        #: drop beams at detected robots from SLAM's scans (sim.bodymask); beams dropped
+        self.masks_robots = config.mask_robots
+        self.masked_beams = 0
 
     # -- during the run ---------------------------------------------------------------------
     def view(self, i: int) -> TeamView | None:
@@ -186,11 +190,14 @@ class TeamRun:
             if g_log != self._logged_goal[i]:
                 rec["goal"] = g_log
                 self._logged_goal[i] = g_log
-            pth = self._in_team_frame(i, path, team_frame)
-            p_log = None if pth is None else np.round(pth, PATH_DECIMALS).tolist()
-            if p_log != self._logged_path[i]:
-                rec["path"] = p_log
-                self._logged_path[i] = p_log
+            key = (path, t, team_frame)
+            if not _same_key(key, self._path_key[i]):  # the same path in the same frame
+                self._path_key[i] = key
+                pth = self._in_team_frame(i, path, team_frame)
+                p_log = None if pth is None else np.round(pth, PATH_DECIMALS).tolist()
+                if p_log != self._logged_path[i]:
+                    rec["path"] = p_log
+                    self._logged_path[i] = p_log
         out += self._events
         self._events = []
 
@@ -258,13 +265,18 @@ class TeamRun:
         return {
             "coverage": self.coverage.to_json(),
             "team_maps": team_maps,
-            "team_map_service": self.service.stats.to_json(),
+            "team_map_service": {**self.service.stats.to_json(), "masked_beams": self.masked_beams},
             "exploration": {
                 "end_reason": self.end_reason(interrupted),
                 "t_end": round(t_end, 3),
                 "robots": self._reasons,
             },
         }
+
+
+def _same_key(a: Any, b: Any) -> bool:
+    """The same (path array object, transform, frame flag) as last tick's?"""
+    return b is not None and a[0] is b[0] and a[1] == b[1] and a[2] == b[2]
 
 
 def summary_lines(metrics: dict[str, Any]) -> list[str]:
