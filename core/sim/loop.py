@@ -502,6 +502,27 @@ def _deferred_ctrl_c() -> Iterator[_StopRequest]:
             signal.signal(sig, previous[sig])
 
 
+@contextlib.contextmanager
+def _one_opencv_thread() -> Iterator[None]:
+    """OpenCV on one thread while a run lasts, the previous count restored afterwards.
+
+    Some of OpenCV's parallel kernels round differently with the thread count, so a team
+    run (merges, costmaps) was not the same for a seed on machines with different core
+    counts (office_team, 120 s: log.jsonl differed between 1 and 2 or 8 threads, from
+    t = 99.8 s; 2 and 8 agreed). One thread makes a seed's run the same everywhere, at no
+    measured cost (the run's CPU time 4.2 s with one thread, 4.6 s with two). The sweep's
+    workers use one thread too (:func:`collabslam.sweep.tasks.worker_setup`).
+    """
+    import cv2
+
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(previous)
+
+
 def run(
     scenario: Scenario,
     run_dir: str | Path,
@@ -523,6 +544,18 @@ def run(
     ----------
     progress : called with the simulated time every few ticks (for a progress bar).
     """
+    with _one_opencv_thread():
+        return _run(scenario, run_dir, overwrite=overwrite, hooks=hooks, progress=progress)
+
+
+def _run(
+    scenario: Scenario,
+    run_dir: str | Path,
+    *,
+    overwrite: bool,
+    hooks: SimHooks | None,
+    progress: Callable[[float], None] | None,
+) -> RunResult:
     run_dir = Path(run_dir)
     hooks = hooks or SimHooks()
     if run_dir.exists() and not run_dir.is_dir():

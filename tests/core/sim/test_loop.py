@@ -58,6 +58,23 @@ def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path: Path) -> None:
     assert one == two and one != three
 
 
+def test_opencv_runs_on_one_thread_during_a_run_and_is_restored(tmp_path: Path) -> None:
+    # A seed's run must not depend on the machine's core count: OpenCV's parallel kernels
+    # round differently with the thread count, so the loop runs them on one thread.
+    import cv2
+
+    seen: list[int] = []
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(4)
+    try:
+        hooks = sim.SimHooks(on_tick=lambda tick: seen.append(cv2.getNumThreads()))
+        sim.run(make(duration=0.3), tmp_path / "run", hooks=hooks)
+        assert seen and set(seen) == {1}
+        assert cv2.getNumThreads() == 4
+    finally:
+        cv2.setNumThreads(previous)
+
+
 def test_scan_decimation(tmp_path: Path) -> None:
     sim.run(make(scans_every=5), tmp_path / "run")
     kinds = [r["type"] for r in log.read_records(tmp_path / "run" / "log.jsonl")]
