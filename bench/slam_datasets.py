@@ -85,6 +85,9 @@ def main() -> int:
     ap.add_argument(
         "--set", nargs="*", default=[], metavar="KEY=VALUE", help="SlamConfig fields (YAML values)"
     )
+    ap.add_argument(
+        "--loop-only", action="store_true", help="only the SLAM + loop closure run (faster)"
+    )
     ap.add_argument("--smoke", action="store_true", help="first 120 scans only (CI)")
     ap.add_argument("--json", type=Path, default=None, help="also write all rows here")
     args = ap.parse_args()
@@ -103,6 +106,8 @@ def main() -> int:
         "SLAM, no loop closure": replace(base, loop_closure=False),
         "odometry only": replace(base, matching=False, loop_closure=False),
     }
+    if args.loop_only:
+        variants = {"SLAM + loop closure": base}
     rows = []
     for name in args.logs:
         stem = LOGS[name]

@@ -137,6 +137,11 @@ class SlamConfig:
     loop_max_points : scan points used by the loop search (evenly thinned).
     loop_reach : only returns this close to the robot are used by the loop search (keeps
         its table small with long-range sensors).
+    loop_facing : the loop search matches only against old returns whose surface faces
+        the current laser (normals from neighbouring returns): a wall seen from its other
+        side is a parallel line a wall's thickness away and would match sharply, wrongly.
+    normal_max_gap : neighbouring returns farther apart than this are not the same
+        surface (the normal is then the direction back to the laser).
     snap_chi2 : a front-end match this far (Mahalanobis, under the odometry covariance)
         from the prediction snapped onto older map parts: it is tried as a loop closure
         first (the sequential edge then carries the odometry only).
@@ -199,6 +204,8 @@ class SlamConfig:
     loop_coarse_factor: int = 8
     loop_max_points: int = 200
     loop_reach: float = 15.0
+    loop_facing: bool = True
+    normal_max_gap: float = 0.3
     snap_chi2: float = 25.0
     rebuild_shift: float = 0.5
     rebuild_now: float = 3.0
@@ -899,6 +906,14 @@ def split_information(
     return info, directions, bool(flat)
 
 
+def _rotate(vectors: FloatArray, theta: float) -> FloatArray:
+    """(N, 2) vectors rotated by ``theta``."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.column_stack(
+        (c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1])
+    )
+
+
 def _rotate_information(info: FloatArray, theta: float) -> FloatArray:
     """Information of a map-frame error re-expressed in a frame rotated by ``theta``."""
     c, s = math.cos(theta), math.sin(theta)
@@ -909,12 +924,46 @@ def _rotate_information(info: FloatArray, theta: float) -> FloatArray:
 @dataclass(slots=True)
 class _Node:
     """One fused scan: beam ends in the base frame (float32), which of them are returns,
-    the odometry pose, and the path length driven up to it."""
+    the returns' surface normals (base frame, unit, facing the laser; float32, one per
+    return), the odometry pose, and the path length driven up to it."""
 
     ends: NDArray[np.float32]
     hit: NDArray[np.bool_]
     odom: Pose2D
     path: float
+    normals: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+
+
+def surface_normals(points: FloatArray, sensor: FloatArray, *, max_gap: float) -> FloatArray:
+    """Unit normals of a scan's returns (in beam order), each facing the sensor.
+
+    The normal of return ``i`` is perpendicular to ``p[i+1] - p[i-1]`` (a one-sided
+    difference at the ends) when its neighbours lie within ``max_gap`` of it (the same
+    surface); otherwise, or when the scan has fewer than 3 returns, it is the direction
+    back to the sensor. ``points`` (N, 2), ``sensor`` (2,) in the same frame; returns (N, 2).
+
+    >>> wall = np.column_stack((np.full(5, 2.0), np.linspace(-0.2, 0.2, 5)))
+    >>> surface_normals(wall, np.array([0.0, 1.0]), max_gap=0.3).round(3)[2].tolist()
+    [-1.0, 0.0]
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    back = np.asarray(sensor, dtype=np.float64).reshape(1, 2) - p
+    back /= np.maximum(np.hypot(back[:, 0], back[:, 1]), 1e-12)[:, None]
+    if p.shape[0] < 3:
+        return back
+    nxt = np.vstack((p[1:], p[-1:]))
+    prv = np.vstack((p[:1], p[:-1]))
+    gap_n = np.hypot(*(nxt - p).T)
+    gap_p = np.hypot(*(p - prv).T)
+    near_n = gap_n <= max_gap
+    near_p = gap_p <= max_gap
+    tangent = np.where(near_n[:, None], nxt, p) - np.where(near_p[:, None], prv, p)
+    length = np.hypot(tangent[:, 0], tangent[:, 1])
+    ok = (near_n | near_p) & (length > 1e-9)
+    normal = np.column_stack((-tangent[:, 1], tangent[:, 0])) / np.maximum(length, 1e-12)[:, None]
+    flip = np.einsum("ij,ij->i", normal, back) < 0
+    normal[flip] *= -1.0
+    return np.where(ok[:, None], normal, back)
 
 
 def _distance_table(resolution: float, sigma_hit: float) -> tuple[int, Float32Grid]:
@@ -1226,7 +1275,9 @@ class Slam:
             prev = self._nodes[-1]
             step = relative(prev.odom, odom)
             self._path += math.hypot(step.x, step.y)
-        node = _Node(ends.astype(np.float32), is_hit, odom, self._path)
+        laser = np.array([cfg.laser_pose.x, cfg.laser_pose.y])
+        normals = surface_normals(hit_base, laser, max_gap=cfg.normal_max_gap).astype(np.float32)
+        node = _Node(ends.astype(np.float32), is_hit, odom, self._path, normals)
         self._nodes.append(node)
         k = self._graph.add_node(pose.as_array())
         self._pose = pose
@@ -1333,13 +1384,31 @@ class Slam:
         cx0, cy0 = here[0] - half * res, here[1] - half * res
         walls = [apply(Pose2D(*poses[i]), self._nodes[i].ends[self._nodes[i].hit]) for i in old]
         world = np.vstack(walls)
+        if cfg.loop_facing:
+            # Only surfaces that face the current laser: a wall seen from its other side
+            # (a room next to the old corridor) is the same line a wall's thickness away,
+            # and matches sharply, wrongly.
+            normals = np.vstack(
+                [_rotate(self._nodes[i].normals.astype(np.float64), poses[i, 2]) for i in old]
+            )
+            lp = cfg.laser_pose
+            sx = here[0] + math.cos(here[2]) * lp.x - math.sin(here[2]) * lp.y
+            sy = here[1] + math.sin(here[2]) * lp.x + math.cos(here[2]) * lp.y
+            facing = normals[:, 0] * (sx - world[:, 0]) + normals[:, 1] * (sy - world[:, 1]) > 0
+        else:
+            facing = np.ones(world.shape[0], np.bool_)
         cols = np.floor((world[:, 0] - cx0) / res).astype(np.int64)
         rows = np.floor((world[:, 1] - cy0) / res).astype(np.int64)
         inside = (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
-        if np.count_nonzero(inside) < cfg.min_match_points:
+        if np.count_nonzero(inside & facing) < cfg.min_match_points:
             return None
-        occupied = np.zeros((size, size), np.bool_)
-        occupied[rows[inside], cols[inside]] = True
+        # A cell is a wall of the table if most of its returns face the laser (a few noisy
+        # normals on a back face must not draw that face as a whole line).
+        flat = rows[inside] * size + cols[inside]
+        votes = np.bincount(
+            flat, weights=np.where(facing[inside], 1.0, -1.0), minlength=size * size
+        )
+        occupied = (votes > 0).reshape(size, size)
         fine, coarse = lookup_tables(occupied, res, cfg.sigma_hit, kf, exact=False)
         prior_cells = np.array([(here[0] - cx0) / res, (here[1] - cy0) / res, here[2]])
         pts_cells = np.ascontiguousarray(pts / res)
