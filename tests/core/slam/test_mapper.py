@@ -342,3 +342,60 @@ def test_loop_closure_pulls_a_drifted_return_back_onto_the_start() -> None:
             assert slam.stats.loop_attempts > 0
     assert ends[True] <= ends[False] + 1e-9
     assert ends[True] < 0.1
+
+
+# -- loop closure: back faces of walls ------------------------------------------------------
+def _corridor_and_room() -> np.ndarray:
+    """(H, W) blocked cells, 0.05 m, origin (0, 0): a corridor (y 2-4 m) under a room
+    (y 4.2-8.5 m), between them a 0.2 m wall with a door at x 4.5-5.5 m; a box in the room."""
+    b = np.zeros((180, 200), bool)
+    b[:2, :] = b[-2:, :] = b[:, :2] = b[:, -2:] = True
+    b[80:84, 20:180] = True
+    b[80:84, 90:110] = False
+    b[38:40, 20:180] = True
+    b[40:170, 20:22] = b[40:170, 178:180] = True
+    b[120:124, 60:70] = True
+    return b
+
+
+@pytest.mark.parametrize("facing", [False, True])
+def test_loop_search_ignores_the_back_faces_of_walls(facing: bool) -> None:
+    # A chain driven along the corridor saw the wall's corridor face; a scan from the room
+    # sees its room face, a wall's thickness (0.2 m) north. Matched against every old
+    # return, the room face snaps onto the corridor face (0.2 m wrong, sharply in y);
+    # against the surfaces that face the laser only, the match is right.
+    blocked = _corridor_and_room()
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    cfg = SlamConfig(
+        matching=False, loop_facing=facing, min_travel=0.2, loop_min_score=0.2,
+        loop_max_sigma_xy=1.0, loop_max_sigma_theta=1.0,
+    )  # fmt: skip
+    slam = Slam(cfg)
+    for x in np.arange(1.5, 8.6, 0.25):
+        p = Pose2D(float(x), 3.0, 0.0)
+        ranges = cast_rays(blocked, RES, Pose2D(), p, angles, MAX_RANGE, outside_blocked=True)
+        slam.update(p, ranges, angles, max_range=MAX_RANGE)
+    truth = Pose2D(5.0 - 1.5, 4.9 - 3.0, 0.3)  # in the SLAM frame (the first pose)
+    ranges = cast_rays(
+        blocked, RES, Pose2D(), Pose2D(5.0, 4.9, 0.3), angles, MAX_RANGE, outside_blocked=True
+    )
+    hit = np.isfinite(ranges)
+    pts = np.column_stack((ranges[hit] * np.cos(angles[hit]), ranges[hit] * np.sin(angles[hit])))
+    guess = np.array([truth.x + 0.1, truth.y - 0.1, truth.theta + 0.02])
+    found = slam._match_chain(guess, np.arange(len(slam._nodes)), pts, 0.5, 0.15)
+    assert found is not None
+    dy = found[0].y - truth.y
+    if facing:
+        assert abs(found[0].x - truth.x) < 0.06 and abs(dy) < 0.06
+    else:
+        assert dy < -0.1  # the failure the facing test removes
+
+
+def test_surface_normals_face_the_sensor_and_fall_back_on_isolated_returns() -> None:
+    from collabslam.slam.mapper import surface_normals
+
+    wall = np.column_stack((np.linspace(-1.0, 1.0, 41), np.full(41, 2.0)))  # y = 2 line
+    lone = np.array([[3.0, -3.0]])
+    normals = surface_normals(np.vstack((wall, lone)), np.zeros(2), max_gap=0.3)
+    np.testing.assert_allclose(normals[:41], np.tile([0.0, -1.0], (41, 1)), atol=1e-9)
+    np.testing.assert_allclose(normals[41], [-math.sqrt(0.5), math.sqrt(0.5)], atol=1e-9)
