@@ -102,6 +102,13 @@ class SlamConfig:
     response_temperature : the match covariance weights every pose of the search window by
         ``exp((s - s_best) / T)`` (``s`` = mean table value), in units of the mean table
         value; smaller is sharper.
+    match_points_ref : a match of ``n`` < this many returns has its response temperature
+        raised by ``match_points_ref / n`` (its score, a mean, is weaker evidence), so a
+        scan with few returns in range constrains the pose less, in the front end and in
+        the loop search.
+    fuse_odometry : a matched scan's pose is the match and the odometry prediction
+        combined by their information (odometry model below); False takes the match
+        (but the prediction along degenerate directions).
     degenerate_sigma_xy, degenerate_sigma_theta : a direction of the match (an eigenvector
         of its x-y covariance, or the rotation) whose standard deviation exceeds this is
         *degenerate* (a corridor along its axis, a round hall in rotation): the pose keeps
@@ -177,6 +184,8 @@ class SlamConfig:
     min_turn: float = 0.15
     theta_reach: float = 5.0
     response_temperature: float = 0.02
+    match_points_ref: int = 150
+    fuse_odometry: bool = True
     degenerate_sigma_xy: float = 0.08
     degenerate_sigma_theta: float = 0.05
     odom_sigma_xy: float = 0.1
@@ -1244,6 +1253,7 @@ class Slam:
         hit_base = ends[is_hit]
 
         pose = prior
+        raw = prior
         info: FloatArray | None = None
         if not cfg.matching or not self._nodes:
             pass
@@ -1267,6 +1277,9 @@ class Slam:
                                   wrap_angle(pose.theta - prior.theta)])  # fmt: skip
                     d -= flat @ (flat.T @ d)
                     pose = Pose2D(prior.x + d[0], prior.y + d[1], wrap_angle(prior.theta + d[2]))
+                raw = pose
+                if cfg.fuse_odometry:
+                    pose = self._fuse(prior, pose, info, odom)
                 self._matched += 1
                 self._score_sum += match.mean
 
@@ -1282,11 +1295,18 @@ class Slam:
         k = self._graph.add_node(pose.as_array())
         self._pose = pose
         if k > 0:
-            self._link(k, prior, pose, info)
+            self._link(k, prior, pose, info, raw)
         if self._stale_until is not None and self._path >= self._stale_until:
             self._rebuild()
         self._records.append((len(self._nodes) - 1, Pose2D()))
         return self.pose
+
+    def _temperature(self, n_points: int) -> float:
+        """Response temperature of a match of ``n_points`` returns: the score is a *mean*,
+        so with fewer than ``match_points_ref`` returns the same score difference is weaker
+        evidence (the log likelihood is a sum): the temperature grows as ``ref / n``."""
+        cfg = self.config
+        return cfg.response_temperature * max(1.0, cfg.match_points_ref / max(n_points, 1))
 
     # -- pose graph ------------------------------------------------------------------------
     def _odometry_information(self, step: Pose2D) -> FloatArray:
@@ -1300,8 +1320,26 @@ class Slam:
         )
         return np.diag([1.0 / var_xy, 1.0 / var_xy, 1.0 / var_t])
 
-    def _link(self, k: int, prior: Pose2D, pose: Pose2D, info: FloatArray | None) -> None:
-        """Edges from node k-1 to node k; loop-closure searches when due."""
+    def _fuse(self, prior: Pose2D, matched: Pose2D, info: FloatArray, odom: Pose2D) -> Pose2D:
+        """The pose of a matched scan: the match and the odometry prediction combined by
+        their information (map frame), ``prior + (I_m + I_o)^-1 I_m (matched - prior)``, so
+        a weak match (few returns, a flat response) moves the pose little."""
+        prev = self._nodes[-1]
+        node_theta = float(self._graph.poses[len(self._nodes) - 1, 2])
+        info_odom = _rotate_information(
+            self._odometry_information(relative(prev.odom, odom)), -node_theta
+        )
+        d = np.array(
+            [matched.x - prior.x, matched.y - prior.y, wrap_angle(matched.theta - prior.theta)]
+        )
+        f = np.linalg.solve(info + info_odom, info @ d)
+        return Pose2D(prior.x + f[0], prior.y + f[1], wrap_angle(prior.theta + f[2]))
+
+    def _link(
+        self, k: int, prior: Pose2D, pose: Pose2D, info: FloatArray | None, raw: Pose2D
+    ) -> None:
+        """Edges from node k-1 to node k; loop-closure searches when due. ``raw`` is the
+        match before it was combined with the prediction (the snap test uses it)."""
         cfg = self.config
         graph = self._graph
         prev_pose = Pose2D(*graph.poses[k - 1])
@@ -1312,7 +1350,7 @@ class Slam:
         else:
             z = relative(prev_pose, pose).as_array()
             local = _rotate_information(info, prev_pose.theta) + info_odom
-            d = np.array([pose.x - prior.x, pose.y - prior.y, wrap_angle(pose.theta - prior.theta)])
+            d = np.array([raw.x - prior.x, raw.y - prior.y, wrap_angle(raw.theta - prior.theta)])
             world_odom = _rotate_information(info_odom, -prev_pose.theta)
             snapped = float(d @ world_odom @ d) > cfg.snap_chi2
             if snapped and cfg.loop_closure:
@@ -1431,7 +1469,7 @@ class Slam:
             fine, pts_cells, np.array([x, y, t]), n_cov,
             int(math.ceil(cfg.search_theta / theta_step)), theta_step,
         )  # fmt: skip
-        cov = response_covariance(xy_s, t_s, res, theta_step, cfg.response_temperature)
+        cov = response_covariance(xy_s, t_s, res, theta_step, self._temperature(pts.shape[0]))
         info, _flat, degenerate = split_information(
             cov, cfg.loop_max_sigma_xy, cfg.loop_max_sigma_theta
         )
@@ -1548,7 +1586,7 @@ class Slam:
         xy_s, t_s = _response_kernel(
             self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
         )
-        cov = response_covariance(xy_s, t_s, res, theta_step, cfg.response_temperature)
+        cov = response_covariance(xy_s, t_s, res, theta_step, self._temperature(points.shape[0]))
         return _Match(Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), mean, cov)
 
     def _integrate(

@@ -150,7 +150,9 @@ def test_slam_corrects_a_known_odometry_error_within_a_cell() -> None:
     truth = np.array([p.as_array() for p in truths])
     err = np.hypot(*(slam.trajectory[:, :2] - truth[:, :2]).T)
     odo_err = np.hypot(*(odo.trajectory[:, :2] - truth[:, :2]).T)
-    assert err.max() <= RES  # within one cell over the whole run
+    # within about a cell over the whole run (the fused pose keeps a small share of this
+    # odometry's 8 % / 15 % bias: the match and the prediction are combined by information)
+    assert err.max() <= 1.2 * RES
     assert odo_err[-1] > 5 * RES  # while odometry alone is off by many cells
     heading = np.abs(
         np.remainder(slam.trajectory[:, 2] - truth[:, 2] + math.pi, 2 * math.pi) - math.pi
@@ -339,9 +341,11 @@ def test_loop_closure_pulls_a_drifted_return_back_onto_the_start() -> None:
         truth = relative(Pose2D(1.5, 2.0, 0.0), true)
         ends[closure] = math.hypot(slam.pose.x - truth.x, slam.pose.y - truth.y)
         if closure:
-            assert slam.stats.loop_attempts > 0
-    assert ends[True] <= ends[False] + 1e-9
-    assert ends[True] < 0.1
+            assert slam.stats.loop_closures > 0
+    # (with the match fused with the prediction the front end alone already ends ~3 cm
+    # off here; the closures must not make it worse)
+    assert ends[True] <= ends[False] + 0.005
+    assert ends[True] < 0.05
 
 
 # -- loop closure: back faces of walls ------------------------------------------------------
