@@ -106,9 +106,11 @@ class SlamConfig:
         raised by ``match_points_ref / n`` (its score, a mean, is weaker evidence), so a
         scan with few returns in range constrains the pose less, in the front end and in
         the loop search.
-    fuse_odometry : a matched scan's pose is the match and the odometry prediction
-        combined by their information (odometry model below); False takes the match
-        (but the prediction along degenerate directions).
+    fuse_odometry : a matched scan of fewer than ``match_points_ref`` returns gets the
+        match and the odometry prediction combined by their information (odometry model
+        below) as its pose; otherwise, or with False, the pose is the match's (but the
+        prediction's along degenerate directions). Fusing every match cost ACES with 5 %
+        drift 0.10 -> 0.15 m ATE; fusing the weak ones holds an open hall to odometry.
     degenerate_sigma_xy, degenerate_sigma_theta : a direction of the match (an eigenvector
         of its x-y covariance, or the rotation) whose standard deviation exceeds this is
         *degenerate* (a corridor along its axis, a round hall in rotation): the pose keeps
@@ -136,6 +138,9 @@ class SlamConfig:
     loop_min_score : mean table value a loop match must reach (strong response).
     loop_max_chi2 : consistency check: after optimising with the new edge, its chi^2 and
         the rise of every other edge's chi^2 must stay below this (chi^2, 3 dof, 99.9 %).
+    loop_max_total_chi2 : ... and the rise of the *total* chi^2 (the new edge's included)
+        must stay below this: a wrong closure spread thinly over a long chain raises no
+        single edge much, but the sum is its Mahalanobis distance under the graph.
     loop_quiet_chi2 : a loop edge whose chi^2 at the current poses is below this agrees
         with the estimate already: it is added without optimising.
     loop_max_sigma_xy, loop_max_sigma_theta : a loop match must be this well constrained
@@ -147,6 +152,9 @@ class SlamConfig:
     loop_facing : the loop search matches only against old returns whose surface faces
         the current laser (normals from neighbouring returns): a wall seen from its other
         side is a parallel line a wall's thickness away and would match sharply, wrongly.
+    loop_degenerate : a loop match free along one x-y direction only (a corridor) is kept,
+        with no information along it (the pose keeps the estimate's component there);
+        False rejects it.
     normal_max_gap : neighbouring returns farther apart than this are not the same
         surface (the normal is then the direction back to the laser).
     snap_chi2 : a front-end match this far (Mahalanobis, under the odometry covariance)
@@ -207,6 +215,7 @@ class SlamConfig:
     loop_drift_theta: float = 0.002
     loop_min_score: float = 0.5
     loop_max_chi2: float = 16.3
+    loop_max_total_chi2: float = 16.3
     loop_quiet_chi2: float = 3.0
     loop_max_sigma_xy: float = 0.04
     loop_max_sigma_theta: float = 0.02
@@ -214,6 +223,7 @@ class SlamConfig:
     loop_max_points: int = 200
     loop_reach: float = 15.0
     loop_facing: bool = True
+    loop_degenerate: bool = True
     normal_max_gap: float = 0.3
     snap_chi2: float = 25.0
     rebuild_shift: float = 0.5
@@ -1278,7 +1288,7 @@ class Slam:
                     d -= flat @ (flat.T @ d)
                     pose = Pose2D(prior.x + d[0], prior.y + d[1], wrap_angle(prior.theta + d[2]))
                 raw = pose
-                if cfg.fuse_odometry:
+                if cfg.fuse_odometry and hit_base.shape[0] < cfg.match_points_ref:
                     pose = self._fuse(prior, pose, info, odom)
                 self._matched += 1
                 self._score_sum += match.mean
@@ -1470,12 +1480,20 @@ class Slam:
             int(math.ceil(cfg.search_theta / theta_step)), theta_step,
         )  # fmt: skip
         cov = response_covariance(xy_s, t_s, res, theta_step, self._temperature(pts.shape[0]))
-        info, _flat, degenerate = split_information(
+        info, flat, degenerate = split_information(
             cov, cfg.loop_max_sigma_xy, cfg.loop_max_sigma_theta
         )
+        matched = Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t))
         if degenerate:
-            return None
-        return Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), info
+            # A corridor: the closure may still pin the pose across it and in rotation
+            # (the drift that matters there); along it the estimate stays.
+            if not cfg.loop_degenerate or flat.shape[1] > 1 or abs(flat[2, 0]) > 0.5:
+                return None
+            d = np.array([matched.x - here[0], matched.y - here[1],
+                          wrap_angle(matched.theta - here[2])])  # fmt: skip
+            d -= flat @ (flat.T @ d)
+            matched = Pose2D(here[0] + d[0], here[1] + d[1], wrap_angle(here[2] + d[2]))
+        return matched, info
 
     def _add_loop(self, k: int, old: NDArray[np.int64], matched: Pose2D, info: FloatArray) -> bool:
         """Add the loop edge from the old node nearest to ``matched``; optimise; keep it if
@@ -1498,7 +1516,12 @@ class Slam:
         graph.optimise(iterations=10, tolerance=1e-4)
         chi_after = graph.edge_chi2()
         rise = chi_after[:-1] - chi_before
-        if chi_after[-1] > cfg.loop_max_chi2 or (rise.size and rise.max() > cfg.loop_max_chi2):
+        total = float(chi_after.sum() - chi_before.sum())
+        if (
+            chi_after[-1] > cfg.loop_max_chi2
+            or (rise.size and rise.max() > cfg.loop_max_chi2)
+            or total > cfg.loop_max_total_chi2
+        ):
             graph.set_poses(saved)
             graph.remove_last_edge()
             return False

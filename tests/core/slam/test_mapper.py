@@ -403,3 +403,38 @@ def test_surface_normals_face_the_sensor_and_fall_back_on_isolated_returns() -> 
     normals = surface_normals(np.vstack((wall, lone)), np.zeros(2), max_gap=0.3)
     np.testing.assert_allclose(normals[:41], np.tile([0.0, -1.0], (41, 1)), atol=1e-9)
     np.testing.assert_allclose(normals[41], [-math.sqrt(0.5), math.sqrt(0.5)], atol=1e-9)
+
+
+@pytest.mark.parametrize("total_check", [True, False])
+def test_a_wrong_loop_closure_is_rejected_and_leaves_the_trajectory_alone(
+    total_check: bool,
+) -> None:
+    # A confident closure 0.58 m / 0.08 rad off after 9.8 m of scan-matched edges: spread
+    # over the 44 edges it raises none of them by more than 1 (the per-edge check cannot
+    # see it), but the total chi^2 rises by about 20 (its Mahalanobis distance under the
+    # graph), above loop_max_total_chi2. The check must undo it; a right one is kept.
+    occ = room(8.0)
+    cfg = SlamConfig(loop_every=1e9, loop_max_total_chi2=16.3 if total_check else 1e9)
+    slam = Slam(cfg)  # loop_every: no closure searches of its own
+    true, start = Pose2D(1.5, 2.0, 0.0), Pose2D(1.5, 2.0, 0.0)
+    steps = [Pose2D(0.1, 0.0, 0.0)] * 40 + [Pose2D(0.0, 0.0, math.pi / 20)] * 20
+    steps += [Pose2D(0.1, 0.0, 0.0)] * 38
+    for k, step in enumerate([Pose2D()] + steps):
+        if k:
+            true = compose(true, step)
+        slam.update(true, scan(occ, true), ANGLES, max_range=MAX_RANGE)
+    k = slam.node_poses.shape[0] - 1
+    here = slam.node_poses[k]
+    before = slam.node_poses
+    info = np.diag([1.0 / 0.03**2, 1.0 / 0.03**2, 1.0 / 0.01**2])
+    chain = np.arange(0, 5)
+    wrong = Pose2D(here[0] + 0.5, here[1] - 0.3, here[2] + 0.08)
+    if not total_check:
+        assert slam._add_loop(k, chain, wrong, info)  # what the per-edge check lets through
+        return
+    assert not slam._add_loop(k, chain, wrong, info)
+    np.testing.assert_array_equal(slam.node_poses, before)
+    assert slam._graph.n_edges == k  # the sequential edges only
+    assert slam._add_loop(k, chain, Pose2D(*here), info)
+    end = relative(start, true)
+    assert math.hypot(slam.pose.x - end.x, slam.pose.y - end.y) < 0.05
