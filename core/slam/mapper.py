@@ -152,9 +152,10 @@ class SlamConfig:
     loop_facing : the loop search matches only against old returns whose surface faces
         the current laser (normals from neighbouring returns): a wall seen from its other
         side is a parallel line a wall's thickness away and would match sharply, wrongly.
-    loop_degenerate : a loop match free along one x-y direction only (a corridor) is kept,
-        with no information along it (the pose keeps the estimate's component there);
-        False rejects it.
+    loop_degenerate : True keeps a loop match free along one x-y direction only (a
+        corridor), with no information along it (the pose keeps the estimate's component
+        there); False (default) rejects it. On: more closures (Intel 96 -> 129 a run, over
+        5 ms a scan) and worse shared maps (seed_meeting 0.03/0.09 -> 0.11/0.17 m).
     normal_max_gap : neighbouring returns farther apart than this are not the same
         surface (the normal is then the direction back to the laser).
     snap_chi2 : a front-end match this far (Mahalanobis, under the odometry covariance)
@@ -223,7 +224,7 @@ class SlamConfig:
     loop_max_points: int = 200
     loop_reach: float = 15.0
     loop_facing: bool = True
-    loop_degenerate: bool = True
+    loop_degenerate: bool = False
     normal_max_gap: float = 0.3
     snap_chi2: float = 25.0
     rebuild_shift: float = 0.5
