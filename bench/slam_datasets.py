@@ -24,6 +24,7 @@ Run from the repository root (figures in docs/slam.md were taken this way)::
 
     nice python bench/slam_datasets.py                      # both logs, seeds 1-3
     nice python bench/slam_datasets.py --logs aces --seeds 1 --smoke
+    nice python bench/slam_datasets.py --seeds 1 2 3 --loop-only   # SLAM + loop closure only
 """
 
 from __future__ import annotations
