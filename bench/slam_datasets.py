@@ -24,6 +24,7 @@ Run from the repository root (figures in docs/slam.md were taken this way)::
 
     nice python bench/slam_datasets.py                      # both logs, seeds 1-3
     nice python bench/slam_datasets.py --logs aces --seeds 1 --smoke
+    nice python bench/slam_datasets.py --seeds 1 2 3 --loop-only   # SLAM + loop closure only
 """
 
 from __future__ import annotations
@@ -85,6 +86,9 @@ def main() -> int:
     ap.add_argument(
         "--set", nargs="*", default=[], metavar="KEY=VALUE", help="SlamConfig fields (YAML values)"
     )
+    ap.add_argument(
+        "--loop-only", action="store_true", help="only the SLAM + loop closure run (faster)"
+    )
     ap.add_argument("--smoke", action="store_true", help="first 120 scans only (CI)")
     ap.add_argument("--json", type=Path, default=None, help="also write all rows here")
     args = ap.parse_args()
@@ -103,6 +107,8 @@ def main() -> int:
         "SLAM, no loop closure": replace(base, loop_closure=False),
         "odometry only": replace(base, matching=False, loop_closure=False),
     }
+    if args.loop_only:
+        variants = {"SLAM + loop closure": base}
     rows = []
     for name in args.logs:
         stem = LOGS[name]

@@ -102,6 +102,15 @@ class SlamConfig:
     response_temperature : the match covariance weights every pose of the search window by
         ``exp((s - s_best) / T)`` (``s`` = mean table value), in units of the mean table
         value; smaller is sharper.
+    match_points_ref : a match of ``n`` < this many returns has its response temperature
+        raised by ``match_points_ref / n`` (its score, a mean, is weaker evidence), so a
+        scan with few returns in range constrains the pose less, in the front end and in
+        the loop search.
+    fuse_odometry : a matched scan of fewer than ``match_points_ref`` returns gets the
+        match and the odometry prediction combined by their information (odometry model
+        below) as its pose; otherwise, or with False, the pose is the match's (but the
+        prediction's along degenerate directions). Fusing every match cost ACES with 5 %
+        drift 0.10 -> 0.15 m ATE; fusing the weak ones holds an open hall to odometry.
     degenerate_sigma_xy, degenerate_sigma_theta : a direction of the match (an eigenvector
         of its x-y covariance, or the rotation) whose standard deviation exceeds this is
         *degenerate* (a corridor along its axis, a round hall in rotation): the pose keeps
@@ -129,6 +138,9 @@ class SlamConfig:
     loop_min_score : mean table value a loop match must reach (strong response).
     loop_max_chi2 : consistency check: after optimising with the new edge, its chi^2 and
         the rise of every other edge's chi^2 must stay below this (chi^2, 3 dof, 99.9 %).
+    loop_max_total_chi2 : ... and the rise of the *total* chi^2 (the new edge's included)
+        must stay below this: a wrong closure spread thinly over a long chain raises no
+        single edge much, but the sum is its Mahalanobis distance under the graph.
     loop_quiet_chi2 : a loop edge whose chi^2 at the current poses is below this agrees
         with the estimate already: it is added without optimising.
     loop_max_sigma_xy, loop_max_sigma_theta : a loop match must be this well constrained
@@ -137,6 +149,15 @@ class SlamConfig:
     loop_max_points : scan points used by the loop search (evenly thinned).
     loop_reach : only returns this close to the robot are used by the loop search (keeps
         its table small with long-range sensors).
+    loop_facing : the loop search matches only against old returns whose surface faces
+        the current laser (normals from neighbouring returns): a wall seen from its other
+        side is a parallel line a wall's thickness away and would match sharply, wrongly.
+    loop_degenerate : True keeps a loop match free along one x-y direction only (a
+        corridor), with no information along it (the pose keeps the estimate's component
+        there); False (default) rejects it. On: more closures (Intel 96 -> 129 a run, over
+        5 ms a scan) and worse shared maps (seed_meeting 0.03/0.09 -> 0.11/0.17 m).
+    normal_max_gap : neighbouring returns farther apart than this are not the same
+        surface (the normal is then the direction back to the laser).
     snap_chi2 : a front-end match this far (Mahalanobis, under the odometry covariance)
         from the prediction snapped onto older map parts: it is tried as a loop closure
         first (the sequential edge then carries the odometry only).
@@ -172,6 +193,8 @@ class SlamConfig:
     min_turn: float = 0.15
     theta_reach: float = 5.0
     response_temperature: float = 0.02
+    match_points_ref: int = 150
+    fuse_odometry: bool = True
     degenerate_sigma_xy: float = 0.08
     degenerate_sigma_theta: float = 0.05
     odom_sigma_xy: float = 0.1
@@ -193,12 +216,16 @@ class SlamConfig:
     loop_drift_theta: float = 0.002
     loop_min_score: float = 0.5
     loop_max_chi2: float = 16.3
+    loop_max_total_chi2: float = 16.3
     loop_quiet_chi2: float = 3.0
     loop_max_sigma_xy: float = 0.04
     loop_max_sigma_theta: float = 0.02
     loop_coarse_factor: int = 8
     loop_max_points: int = 200
     loop_reach: float = 15.0
+    loop_facing: bool = True
+    loop_degenerate: bool = False
+    normal_max_gap: float = 0.3
     snap_chi2: float = 25.0
     rebuild_shift: float = 0.5
     rebuild_now: float = 3.0
@@ -899,6 +926,14 @@ def split_information(
     return info, directions, bool(flat)
 
 
+def _rotate(vectors: FloatArray, theta: float) -> FloatArray:
+    """(N, 2) vectors rotated by ``theta``."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.column_stack(
+        (c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1])
+    )
+
+
 def _rotate_information(info: FloatArray, theta: float) -> FloatArray:
     """Information of a map-frame error re-expressed in a frame rotated by ``theta``."""
     c, s = math.cos(theta), math.sin(theta)
@@ -909,12 +944,46 @@ def _rotate_information(info: FloatArray, theta: float) -> FloatArray:
 @dataclass(slots=True)
 class _Node:
     """One fused scan: beam ends in the base frame (float32), which of them are returns,
-    the odometry pose, and the path length driven up to it."""
+    the returns' surface normals (base frame, unit, facing the laser; float32, one per
+    return), the odometry pose, and the path length driven up to it."""
 
     ends: NDArray[np.float32]
     hit: NDArray[np.bool_]
     odom: Pose2D
     path: float
+    normals: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+
+
+def surface_normals(points: FloatArray, sensor: FloatArray, *, max_gap: float) -> FloatArray:
+    """Unit normals of a scan's returns (in beam order), each facing the sensor.
+
+    The normal of return ``i`` is perpendicular to ``p[i+1] - p[i-1]`` (a one-sided
+    difference at the ends) when its neighbours lie within ``max_gap`` of it (the same
+    surface); otherwise, or when the scan has fewer than 3 returns, it is the direction
+    back to the sensor. ``points`` (N, 2), ``sensor`` (2,) in the same frame; returns (N, 2).
+
+    >>> wall = np.column_stack((np.full(5, 2.0), np.linspace(-0.2, 0.2, 5)))
+    >>> surface_normals(wall, np.array([0.0, 1.0]), max_gap=0.3).round(3)[2].tolist()
+    [-1.0, 0.0]
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    back = np.asarray(sensor, dtype=np.float64).reshape(1, 2) - p
+    back /= np.maximum(np.hypot(back[:, 0], back[:, 1]), 1e-12)[:, None]
+    if p.shape[0] < 3:
+        return back
+    nxt = np.vstack((p[1:], p[-1:]))
+    prv = np.vstack((p[:1], p[:-1]))
+    gap_n = np.hypot(*(nxt - p).T)
+    gap_p = np.hypot(*(p - prv).T)
+    near_n = gap_n <= max_gap
+    near_p = gap_p <= max_gap
+    tangent = np.where(near_n[:, None], nxt, p) - np.where(near_p[:, None], prv, p)
+    length = np.hypot(tangent[:, 0], tangent[:, 1])
+    ok = (near_n | near_p) & (length > 1e-9)
+    normal = np.column_stack((-tangent[:, 1], tangent[:, 0])) / np.maximum(length, 1e-12)[:, None]
+    flip = np.einsum("ij,ij->i", normal, back) < 0
+    normal[flip] *= -1.0
+    return np.where(ok[:, None], normal, back)
 
 
 def _distance_table(resolution: float, sigma_hit: float) -> tuple[int, Float32Grid]:
@@ -1195,6 +1264,7 @@ class Slam:
         hit_base = ends[is_hit]
 
         pose = prior
+        raw = prior
         info: FloatArray | None = None
         if not cfg.matching or not self._nodes:
             pass
@@ -1218,6 +1288,9 @@ class Slam:
                                   wrap_angle(pose.theta - prior.theta)])  # fmt: skip
                     d -= flat @ (flat.T @ d)
                     pose = Pose2D(prior.x + d[0], prior.y + d[1], wrap_angle(prior.theta + d[2]))
+                raw = pose
+                if cfg.fuse_odometry and hit_base.shape[0] < cfg.match_points_ref:
+                    pose = self._fuse(prior, pose, info, odom)
                 self._matched += 1
                 self._score_sum += match.mean
 
@@ -1226,16 +1299,25 @@ class Slam:
             prev = self._nodes[-1]
             step = relative(prev.odom, odom)
             self._path += math.hypot(step.x, step.y)
-        node = _Node(ends.astype(np.float32), is_hit, odom, self._path)
+        laser = np.array([cfg.laser_pose.x, cfg.laser_pose.y])
+        normals = surface_normals(hit_base, laser, max_gap=cfg.normal_max_gap).astype(np.float32)
+        node = _Node(ends.astype(np.float32), is_hit, odom, self._path, normals)
         self._nodes.append(node)
         k = self._graph.add_node(pose.as_array())
         self._pose = pose
         if k > 0:
-            self._link(k, prior, pose, info)
+            self._link(k, prior, pose, info, raw)
         if self._stale_until is not None and self._path >= self._stale_until:
             self._rebuild()
         self._records.append((len(self._nodes) - 1, Pose2D()))
         return self.pose
+
+    def _temperature(self, n_points: int) -> float:
+        """Response temperature of a match of ``n_points`` returns: the score is a *mean*,
+        so with fewer than ``match_points_ref`` returns the same score difference is weaker
+        evidence (the log likelihood is a sum): the temperature grows as ``ref / n``."""
+        cfg = self.config
+        return cfg.response_temperature * max(1.0, cfg.match_points_ref / max(n_points, 1))
 
     # -- pose graph ------------------------------------------------------------------------
     def _odometry_information(self, step: Pose2D) -> FloatArray:
@@ -1249,8 +1331,26 @@ class Slam:
         )
         return np.diag([1.0 / var_xy, 1.0 / var_xy, 1.0 / var_t])
 
-    def _link(self, k: int, prior: Pose2D, pose: Pose2D, info: FloatArray | None) -> None:
-        """Edges from node k-1 to node k; loop-closure searches when due."""
+    def _fuse(self, prior: Pose2D, matched: Pose2D, info: FloatArray, odom: Pose2D) -> Pose2D:
+        """The pose of a matched scan: the match and the odometry prediction combined by
+        their information (map frame), ``prior + (I_m + I_o)^-1 I_m (matched - prior)``, so
+        a weak match (few returns, a flat response) moves the pose little."""
+        prev = self._nodes[-1]
+        node_theta = float(self._graph.poses[len(self._nodes) - 1, 2])
+        info_odom = _rotate_information(
+            self._odometry_information(relative(prev.odom, odom)), -node_theta
+        )
+        d = np.array(
+            [matched.x - prior.x, matched.y - prior.y, wrap_angle(matched.theta - prior.theta)]
+        )
+        f = np.linalg.solve(info + info_odom, info @ d)
+        return Pose2D(prior.x + f[0], prior.y + f[1], wrap_angle(prior.theta + f[2]))
+
+    def _link(
+        self, k: int, prior: Pose2D, pose: Pose2D, info: FloatArray | None, raw: Pose2D
+    ) -> None:
+        """Edges from node k-1 to node k; loop-closure searches when due. ``raw`` is the
+        match before it was combined with the prediction (the snap test uses it)."""
         cfg = self.config
         graph = self._graph
         prev_pose = Pose2D(*graph.poses[k - 1])
@@ -1261,7 +1361,7 @@ class Slam:
         else:
             z = relative(prev_pose, pose).as_array()
             local = _rotate_information(info, prev_pose.theta) + info_odom
-            d = np.array([pose.x - prior.x, pose.y - prior.y, wrap_angle(pose.theta - prior.theta)])
+            d = np.array([raw.x - prior.x, raw.y - prior.y, wrap_angle(raw.theta - prior.theta)])
             world_odom = _rotate_information(info_odom, -prev_pose.theta)
             snapped = float(d @ world_odom @ d) > cfg.snap_chi2
             if snapped and cfg.loop_closure:
@@ -1333,13 +1433,31 @@ class Slam:
         cx0, cy0 = here[0] - half * res, here[1] - half * res
         walls = [apply(Pose2D(*poses[i]), self._nodes[i].ends[self._nodes[i].hit]) for i in old]
         world = np.vstack(walls)
+        if cfg.loop_facing:
+            # Only surfaces that face the current laser: a wall seen from its other side
+            # (a room next to the old corridor) is the same line a wall's thickness away,
+            # and matches sharply, wrongly.
+            normals = np.vstack(
+                [_rotate(self._nodes[i].normals.astype(np.float64), poses[i, 2]) for i in old]
+            )
+            lp = cfg.laser_pose
+            sx = here[0] + math.cos(here[2]) * lp.x - math.sin(here[2]) * lp.y
+            sy = here[1] + math.sin(here[2]) * lp.x + math.cos(here[2]) * lp.y
+            facing = normals[:, 0] * (sx - world[:, 0]) + normals[:, 1] * (sy - world[:, 1]) > 0
+        else:
+            facing = np.ones(world.shape[0], np.bool_)
         cols = np.floor((world[:, 0] - cx0) / res).astype(np.int64)
         rows = np.floor((world[:, 1] - cy0) / res).astype(np.int64)
         inside = (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
-        if np.count_nonzero(inside) < cfg.min_match_points:
+        if np.count_nonzero(inside & facing) < cfg.min_match_points:
             return None
-        occupied = np.zeros((size, size), np.bool_)
-        occupied[rows[inside], cols[inside]] = True
+        # A cell is a wall of the table if most of its returns face the laser (a few noisy
+        # normals on a back face must not draw that face as a whole line).
+        flat = rows[inside] * size + cols[inside]
+        votes = np.bincount(
+            flat, weights=np.where(facing[inside], 1.0, -1.0), minlength=size * size
+        )
+        occupied = (votes > 0).reshape(size, size)
         fine, coarse = lookup_tables(occupied, res, cfg.sigma_hit, kf, exact=False)
         prior_cells = np.array([(here[0] - cx0) / res, (here[1] - cy0) / res, here[2]])
         pts_cells = np.ascontiguousarray(pts / res)
@@ -1362,13 +1480,21 @@ class Slam:
             fine, pts_cells, np.array([x, y, t]), n_cov,
             int(math.ceil(cfg.search_theta / theta_step)), theta_step,
         )  # fmt: skip
-        cov = response_covariance(xy_s, t_s, res, theta_step, cfg.response_temperature)
-        info, _flat, degenerate = split_information(
+        cov = response_covariance(xy_s, t_s, res, theta_step, self._temperature(pts.shape[0]))
+        info, flat, degenerate = split_information(
             cov, cfg.loop_max_sigma_xy, cfg.loop_max_sigma_theta
         )
+        matched = Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t))
         if degenerate:
-            return None
-        return Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), info
+            # A corridor: the closure may still pin the pose across it and in rotation
+            # (the drift that matters there); along it the estimate stays.
+            if not cfg.loop_degenerate or flat.shape[1] > 1 or abs(flat[2, 0]) > 0.5:
+                return None
+            d = np.array([matched.x - here[0], matched.y - here[1],
+                          wrap_angle(matched.theta - here[2])])  # fmt: skip
+            d -= flat @ (flat.T @ d)
+            matched = Pose2D(here[0] + d[0], here[1] + d[1], wrap_angle(here[2] + d[2]))
+        return matched, info
 
     def _add_loop(self, k: int, old: NDArray[np.int64], matched: Pose2D, info: FloatArray) -> bool:
         """Add the loop edge from the old node nearest to ``matched``; optimise; keep it if
@@ -1391,7 +1517,12 @@ class Slam:
         graph.optimise(iterations=10, tolerance=1e-4)
         chi_after = graph.edge_chi2()
         rise = chi_after[:-1] - chi_before
-        if chi_after[-1] > cfg.loop_max_chi2 or (rise.size and rise.max() > cfg.loop_max_chi2):
+        total = float(chi_after.sum() - chi_before.sum())
+        if (
+            chi_after[-1] > cfg.loop_max_chi2
+            or (rise.size and rise.max() > cfg.loop_max_chi2)
+            or total > cfg.loop_max_total_chi2
+        ):
             graph.set_poses(saved)
             graph.remove_last_edge()
             return False
@@ -1479,7 +1610,7 @@ class Slam:
         xy_s, t_s = _response_kernel(
             self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
         )
-        cov = response_covariance(xy_s, t_s, res, theta_step, cfg.response_temperature)
+        cov = response_covariance(xy_s, t_s, res, theta_step, self._temperature(points.shape[0]))
         return _Match(Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), mean, cov)
 
     def _integrate(

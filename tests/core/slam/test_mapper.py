@@ -150,7 +150,9 @@ def test_slam_corrects_a_known_odometry_error_within_a_cell() -> None:
     truth = np.array([p.as_array() for p in truths])
     err = np.hypot(*(slam.trajectory[:, :2] - truth[:, :2]).T)
     odo_err = np.hypot(*(odo.trajectory[:, :2] - truth[:, :2]).T)
-    assert err.max() <= RES  # within one cell over the whole run
+    # within about a cell over the whole run (the fused pose keeps a small share of this
+    # odometry's 8 % / 15 % bias: the match and the prediction are combined by information)
+    assert err.max() <= 1.2 * RES
     assert odo_err[-1] > 5 * RES  # while odometry alone is off by many cells
     heading = np.abs(
         np.remainder(slam.trajectory[:, 2] - truth[:, 2] + math.pi, 2 * math.pi) - math.pi
@@ -339,6 +341,100 @@ def test_loop_closure_pulls_a_drifted_return_back_onto_the_start() -> None:
         truth = relative(Pose2D(1.5, 2.0, 0.0), true)
         ends[closure] = math.hypot(slam.pose.x - truth.x, slam.pose.y - truth.y)
         if closure:
-            assert slam.stats.loop_attempts > 0
-    assert ends[True] <= ends[False] + 1e-9
-    assert ends[True] < 0.1
+            assert slam.stats.loop_closures > 0
+    # (with the match fused with the prediction the front end alone already ends ~3 cm
+    # off here; the closures must not make it worse)
+    assert ends[True] <= ends[False] + 0.005
+    assert ends[True] < 0.05
+
+
+# -- loop closure: back faces of walls ------------------------------------------------------
+def _corridor_and_room() -> np.ndarray:
+    """(H, W) blocked cells, 0.05 m, origin (0, 0): a corridor (y 2-4 m) under a room
+    (y 4.2-8.5 m), between them a 0.2 m wall with a door at x 4.5-5.5 m; a box in the room."""
+    b = np.zeros((180, 200), bool)
+    b[:2, :] = b[-2:, :] = b[:, :2] = b[:, -2:] = True
+    b[80:84, 20:180] = True
+    b[80:84, 90:110] = False
+    b[38:40, 20:180] = True
+    b[40:170, 20:22] = b[40:170, 178:180] = True
+    b[120:124, 60:70] = True
+    return b
+
+
+@pytest.mark.parametrize("facing", [False, True])
+def test_loop_search_ignores_the_back_faces_of_walls(facing: bool) -> None:
+    # A chain driven along the corridor saw the wall's corridor face; a scan from the room
+    # sees its room face, a wall's thickness (0.2 m) north. Matched against every old
+    # return, the room face snaps onto the corridor face (0.2 m wrong, sharply in y);
+    # against the surfaces that face the laser only, the match is right.
+    blocked = _corridor_and_room()
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    cfg = SlamConfig(
+        matching=False, loop_facing=facing, min_travel=0.2, loop_min_score=0.2,
+        loop_max_sigma_xy=1.0, loop_max_sigma_theta=1.0,
+    )  # fmt: skip
+    slam = Slam(cfg)
+    for x in np.arange(1.5, 8.6, 0.25):
+        p = Pose2D(float(x), 3.0, 0.0)
+        ranges = cast_rays(blocked, RES, Pose2D(), p, angles, MAX_RANGE, outside_blocked=True)
+        slam.update(p, ranges, angles, max_range=MAX_RANGE)
+    truth = Pose2D(5.0 - 1.5, 4.9 - 3.0, 0.3)  # in the SLAM frame (the first pose)
+    ranges = cast_rays(
+        blocked, RES, Pose2D(), Pose2D(5.0, 4.9, 0.3), angles, MAX_RANGE, outside_blocked=True
+    )
+    hit = np.isfinite(ranges)
+    pts = np.column_stack((ranges[hit] * np.cos(angles[hit]), ranges[hit] * np.sin(angles[hit])))
+    guess = np.array([truth.x + 0.1, truth.y - 0.1, truth.theta + 0.02])
+    found = slam._match_chain(guess, np.arange(len(slam._nodes)), pts, 0.5, 0.15)
+    assert found is not None
+    dy = found[0].y - truth.y
+    if facing:
+        assert abs(found[0].x - truth.x) < 0.06 and abs(dy) < 0.06
+    else:
+        assert dy < -0.1  # the failure the facing test removes
+
+
+def test_surface_normals_face_the_sensor_and_fall_back_on_isolated_returns() -> None:
+    from collabslam.slam.mapper import surface_normals
+
+    wall = np.column_stack((np.linspace(-1.0, 1.0, 41), np.full(41, 2.0)))  # y = 2 line
+    lone = np.array([[3.0, -3.0]])
+    normals = surface_normals(np.vstack((wall, lone)), np.zeros(2), max_gap=0.3)
+    np.testing.assert_allclose(normals[:41], np.tile([0.0, -1.0], (41, 1)), atol=1e-9)
+    np.testing.assert_allclose(normals[41], [-math.sqrt(0.5), math.sqrt(0.5)], atol=1e-9)
+
+
+@pytest.mark.parametrize("total_check", [True, False])
+def test_a_wrong_loop_closure_is_rejected_and_leaves_the_trajectory_alone(
+    total_check: bool,
+) -> None:
+    # A confident closure 0.58 m / 0.08 rad off after 9.8 m of scan-matched edges: spread
+    # over the 44 edges it raises none of them by more than 1 (the per-edge check cannot
+    # see it), but the total chi^2 rises by about 20 (its Mahalanobis distance under the
+    # graph), above loop_max_total_chi2. The check must undo it; a right one is kept.
+    occ = room(8.0)
+    cfg = SlamConfig(loop_every=1e9, loop_max_total_chi2=16.3 if total_check else 1e9)
+    slam = Slam(cfg)  # loop_every: no closure searches of its own
+    true, start = Pose2D(1.5, 2.0, 0.0), Pose2D(1.5, 2.0, 0.0)
+    steps = [Pose2D(0.1, 0.0, 0.0)] * 40 + [Pose2D(0.0, 0.0, math.pi / 20)] * 20
+    steps += [Pose2D(0.1, 0.0, 0.0)] * 38
+    for k, step in enumerate([Pose2D()] + steps):
+        if k:
+            true = compose(true, step)
+        slam.update(true, scan(occ, true), ANGLES, max_range=MAX_RANGE)
+    k = slam.node_poses.shape[0] - 1
+    here = slam.node_poses[k]
+    before = slam.node_poses
+    info = np.diag([1.0 / 0.03**2, 1.0 / 0.03**2, 1.0 / 0.01**2])
+    chain = np.arange(0, 5)
+    wrong = Pose2D(here[0] + 0.5, here[1] - 0.3, here[2] + 0.08)
+    if not total_check:
+        assert slam._add_loop(k, chain, wrong, info)  # what the per-edge check lets through
+        return
+    assert not slam._add_loop(k, chain, wrong, info)
+    np.testing.assert_array_equal(slam.node_poses, before)
+    assert slam._graph.n_edges == k  # the sequential edges only
+    assert slam._add_loop(k, chain, Pose2D(*here), info)
+    end = relative(start, true)
+    assert math.hypot(slam.pose.x - end.x, slam.pose.y - end.y) < 0.05
