@@ -13,8 +13,9 @@ import numpy as np
 from collabslam.geometry import Pose2D
 from collabslam.io import log
 from collabslam.io.hints import Detection
-from collabslam.sim import bodymask, scenario
+from collabslam.sim import bodymask
 from collabslam.sim import loop as sim
+from tests.helpers.teams import MEET, office_team
 
 ANGLES = np.linspace(-math.pi / 2, math.pi / 2, 181)
 
@@ -52,21 +53,10 @@ def test_no_detection_nothing_dropped_and_poses_are_refilled() -> None:
 
 
 def _run(tmp_path: Path, mask: bool) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    robots = [
-        {"name": "a", "team": "blue", "start": [1.0, 13.0, 0.0]},
-        {"name": "b", "team": "blue", "start": [2.2, 13.0, 3.14159]},
-    ]
-    data: dict[str, Any] = {
-        "map": "office.yaml",
-        "duration": 4.0,
-        "seed": 3,
-        "robots": robots,
-        "controller": {"type": "explore"},
-        "slam": {"enabled": True},
-        "team_map": {"interval": 2.0, "mask_robots": mask},
-    }
+    robots = [MEET[0], {**MEET[1], "start": [2.2, 13.0, 3.14159]}]
+    s = office_team({"interval": 2.0, "mask_robots": mask}, robots=robots, duration=4.0, seed=3)
     out = tmp_path / f"run{mask}"
-    sim.run(scenario.parse(data, base=Path("maps")), out)
+    sim.run(s, out)
     metrics = json.loads((out / "metrics.json").read_text())
     return metrics, list(log.read_records(out / "log.jsonl"))
 

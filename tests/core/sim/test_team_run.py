@@ -17,29 +17,11 @@ from collabslam.io import log, mapio
 from collabslam.render.run import read_run
 from collabslam.sim import loop as sim
 from collabslam.sim import scenario
-
-# Two robots 2 m apart in the office's north-west room, facing each other: they see each
-# other from the first scan (a rendezvous at the very start of the run).
-MEET = [
-    {"name": "a", "team": "blue", "start": [1.0, 13.0, 0.0]},
-    {"name": "b", "team": "blue", "start": [3.0, 13.0, 3.14159]},
-]
+from tests.helpers.teams import office_team
 
 
 def make(team_map: dict[str, Any] | None, **changes: Any) -> scenario.Scenario:
-    data: dict[str, Any] = {
-        "map": "office.yaml",
-        "duration": 25.0,
-        "seed": 5,
-        "robots": MEET,
-        "controller": {"type": "explore"},
-        "slam": {"enabled": True},
-        "scans_every": 50,
-        **changes,
-    }
-    if team_map is not None:
-        data["team_map"] = team_map
-    return scenario.parse(data, base=Path("maps"))
+    return office_team(team_map, **{"scans_every": 50, **changes})
 
 
 @pytest.mark.slow
