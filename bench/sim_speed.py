@@ -55,7 +55,7 @@ def make(n: int, duration: float, scans_every: int) -> scenario.Scenario:
 
 def core_breakdown(s: scenario.Scenario) -> dict[str, float]:
     """Seconds per simulated second for each part of a tick (no controller, no log)."""
-    state = sim._Run(s, sim.SimHooks())
+    state = sim.RunState(s, sim.SimHooks())
     rng = np.random.default_rng(0)
     parts = dict.fromkeys(("physics", "odometry", "lidar", "detect"), 0.0)
     n = len(state.names)

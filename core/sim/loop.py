@@ -233,8 +233,14 @@ def _header(scenario: Scenario, info: MapInfo, starts: list[Pose2D]) -> dict[str
     }
 
 
-class _Run:
-    """The state of one run (kept out of :func:`run` so the tick stays readable)."""
+class RunState:
+    """The state of one run (kept out of :func:`run` so the tick stays readable).
+
+    Built from a scenario and hooks before anything is written; :func:`run` drives it tick
+    by tick. Public for the benchmarks and tests that time or inspect one part of a tick
+    (``bench/sim_speed.py``: physics, odometry, LIDAR, detection); the attributes are the
+    run's parts (``world``, ``lidar``, ``odoms``, ``names``, ``radii``, ``detectors``, ...).
+    """
 
     def __init__(self, scenario: Scenario, hooks: SimHooks) -> None:
         self.scenario = scenario
@@ -561,7 +567,7 @@ def _run(
     if run_dir.exists() and not run_dir.is_dir():
         raise OutputError("is not a folder (the run folder to write)", path=run_dir)
     outputs.check_outputs(output_paths(run_dir, scenario), overwrite=overwrite)
-    state = _Run(scenario, hooks)
+    state = RunState(scenario, hooks)
     if overwrite:  # an earlier run's files that this run does not replace go first
         outputs.remove_stale(stale_outputs(run_dir, scenario))
     dt, ticks = scenario.dt, scenario.ticks

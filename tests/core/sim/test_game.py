@@ -275,7 +275,7 @@ def test_team_controllers_come_from_the_game_section() -> None:
     assert s.controller_for("blue").type == "tactics"
     assert s.controller_for("red").type == "explore"
     assert s.game_teams() == ("blue", "red")
-    state = sim._Run(s, sim.SimHooks())
+    state = sim.RunState(s, sim.SimHooks())
     assert [type(c).__name__ for c in state.controllers] == ["TacticsController", "Algorithm3"]
 
 
@@ -347,5 +347,5 @@ def test_controller_context_params_are_the_teams(tmp_path: Path) -> None:
             }
         },
     )
-    sim._Run(s, sim.SimHooks(controller=factory))  # a hook's factory still gets the params
+    sim.RunState(s, sim.SimHooks(controller=factory))  # a hook's factory still gets the params
     assert [dict(c.params) for c in got] == [{"engage_m": 2.0}, {}]
