@@ -172,13 +172,26 @@ def _to_frame_matrix(
 
 
 @dataclass(frozen=True, slots=True)
-class _Frame:
+class FusedFrame:
+    """A cell lattice in the first map's frame: nav layout, the lower-left corner of cell
+    (0, 0) at ``origin``, ``res`` metres per cell, ``shape`` (rows, cols)."""
+
     origin: Pose2D
     res: float
     shape: tuple[int, int]
 
 
-def _fused_frame(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) -> _Frame:
+def fused_frame(
+    grids: Sequence[OccupancyGrid],
+    transforms: Sequence[Pose2D | None],
+    *,
+    max_cells: int = MAX_FUSED_CELLS,
+    what: str = "the merged grid",
+) -> FusedFrame:
+    """The first map's lattice, extended to hold the known part of every placed map
+    (``transforms[k]``: map k into the first map's frame; None leaves map k out). Used by
+    :func:`fuse` and by the merge overlay picture (:mod:`collabslam.render.figures`), so
+    the two line up cell for cell. Refuses (MergeError) above ``max_cells`` cells."""
     base = grids[0]
     res = base.resolution
     pts = []
@@ -187,21 +200,24 @@ def _fused_frame(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | N
             continue
         bbox = g.known_bbox() or (0, 0, g.height - 1, g.width - 1)
         pts.append(apply(t, g.block_corners(*bbox)))
-    world = np.concatenate(pts)
-    cells = base.world_to_cell_float(world)  # (row, col) in the first grid's lattice
+    if not pts:
+        raise MergeError("no map has a transform")
+    cells = base.world_to_cell_float(np.concatenate(pts))  # (row, col) in the first grid
     rmin, cmin = np.floor(cells.min(axis=0)).astype(np.int64)
     rmax, cmax = np.ceil(cells.max(axis=0)).astype(np.int64)
     h, w = int(rmax - rmin), int(cmax - cmin)
-    if h * w > MAX_FUSED_CELLS:
+    if h * w > max_cells:
         raise MergeError(
-            f"the merged grid would be {w} x {h} cells ({h * w / 1e6:.0f} MB); "
-            f"refusing above {MAX_FUSED_CELLS / 1e6:.0f} M cells"
+            f"{what} would be {w} x {h} cells ({h * w / 1e6:.0f} MB); "
+            f"refusing above {max_cells / 1e6:.0f} M cells"
         )
     origin = compose(base.origin, Pose2D(float(cmin) * res, float(rmin) * res, 0.0))
-    return _Frame(origin, res, (h, w))
+    return FusedFrame(origin, res, (h, w))
 
 
-def _warped_classes(g: OccupancyGrid, t: Pose2D, frame: _Frame) -> U8:
+def warped_classes(g: OccupancyGrid, t: Pose2D, frame: FusedFrame) -> U8:
+    """Map g's class image (0 unknown, 1 free, 2 occupied) placed by ``t`` in ``frame``:
+    nearest neighbour, thin walls kept through a shrink, unknown outside g."""
     cls = classes(g)
     scale = g.resolution / frame.res
     if scale < 1.0:
@@ -214,13 +230,13 @@ def fuse(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) ->
 
     Known beats unknown. Where maps disagree, the majority wins and a tie goes to occupied.
     """
-    frame = _fused_frame(grids, transforms)
+    frame = fused_frame(grids, transforms)
     occ = np.zeros(frame.shape, np.uint8)
     free = np.zeros(frame.shape, np.uint8)
     for g, t in zip(grids, transforms, strict=True):
         if t is None:
             continue
-        w = _warped_classes(g, t, frame)
+        w = warped_classes(g, t, frame)
         occ += w == C_OCC
         free += w == C_FREE
     data = np.full(frame.shape, UNKNOWN, np.int8)

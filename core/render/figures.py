@@ -9,15 +9,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from collabslam.errors import RenderError
-from collabslam.geometry import Pose2D, apply, compose, invert
+from collabslam.errors import MergeError, RenderError
+from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.render import draw
 
@@ -38,81 +37,7 @@ OVERLAY_COLOURS: tuple[draw.RGB, ...] = (
 #: Refuse overlays larger than this many cells (the merge's own limit on a fused grid).
 MAX_OVERLAY_CELLS = 200_000_000
 
-_C_UNKNOWN, _C_FREE, _C_OCC = 0, 1, 2
-
-
-@dataclass(frozen=True, slots=True)
-class _Lattice:
-    """A cell lattice: nav layout, lower-left corner of cell (0, 0) at world ``origin``."""
-
-    origin: Pose2D
-    res: float
-    shape: tuple[int, int]
-
-
-def _classes(grid: OccupancyGrid) -> NDArray[np.uint8]:
-    out = np.zeros(grid.shape, np.uint8)
-    out[grid.free] = _C_FREE
-    out[grid.occupied] = _C_OCC
-    return out
-
-
-def _overlay_lattice(
-    grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]
-) -> _Lattice:
-    """The first map's lattice, extended to hold the known part of every placed map."""
-    base = grids[0]
-    pts = []
-    for g, t in zip(grids, transforms, strict=True):
-        if t is None:
-            continue
-        bbox = g.known_bbox() or (0, 0, g.height - 1, g.width - 1)
-        pts.append(apply(t, g.block_corners(*bbox)))
-    if not pts:
-        raise RenderError("no map has a transform; there is nothing to draw")
-    cells = base.world_to_cell_float(np.concatenate(pts))
-    rmin, cmin = np.floor(cells.min(axis=0)).astype(np.int64)
-    rmax, cmax = np.ceil(cells.max(axis=0)).astype(np.int64)
-    h, w = int(rmax - rmin), int(cmax - cmin)
-    if h * w > MAX_OVERLAY_CELLS:
-        raise RenderError(
-            f"the overlay would be {w} x {h} cells ({h * w / 1e6:.0f} MB); "
-            f"refusing above {MAX_OVERLAY_CELLS / 1e6:.0f} M cells"
-        )
-    res = base.resolution
-    origin = compose(base.origin, Pose2D(float(cmin) * res, float(rmin) * res, 0.0))
-    return _Lattice(origin, res, (h, w))
-
-
-def _lattice_matrix(out: _Lattice, g: OccupancyGrid, t_out_g: Pose2D) -> FloatArray:
-    """2x3 inverse map for cv2.warpAffine: output cell (col, row) -> source cell of g (both
-    nav layout). Same arithmetic as the merge package's fused-frame warp, so pixels match."""
-    hmat = compose(compose(invert(g.origin), invert(t_out_g)), out.origin).as_matrix()
-    r = hmat[:2, :2] * (out.res / g.resolution)
-    off = (hmat[:2, :2] @ np.array([0.5 * out.res, 0.5 * out.res]) + hmat[:2, 2]) / g.resolution
-    return np.hstack([r, (off - 0.5).reshape(2, 1)])
-
-
-def _placed_classes(g: OccupancyGrid, t: Pose2D, out: _Lattice) -> NDArray[np.uint8]:
-    cls = _classes(g)
-    scale = g.resolution / out.res
-    if scale < 1.0:  # finer than the lattice: keep thin walls through the shrink
-        k = math.ceil(1.0 / scale)
-        occ = cv2.dilate((cls == _C_OCC).astype(np.uint8), np.ones((k, k), np.uint8), anchor=(0, 0))
-        cls = cls.copy()
-        cls[occ > 0] = _C_OCC
-    m = _lattice_matrix(out, g, t)
-    return np.asarray(
-        cv2.warpAffine(
-            cls,
-            m,
-            (out.shape[1], out.shape[0]),
-            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=_C_UNKNOWN,
-        ),
-        dtype=np.uint8,
-    )
+_C_FREE, _C_OCC = 1, 2  # the merge's class image values (collabslam.merge.types)
 
 
 def merge_overlay(
@@ -126,10 +51,18 @@ def merge_overlay(
     other maps' walls three cells wide underneath (orange, green, ...), so a right merge
     shows blue lines with orange edges and a wrong one lines of separate colours.
     """
-    lattice = _overlay_lattice(grids, transforms)
+    # the merge's own lattice and warp (imported here: plan's pictures need no merge code)
+    from collabslam.merge.fusion import fused_frame, warped_classes
+
+    if all(t is None for t in transforms):
+        raise RenderError("no map has a transform; there is nothing to draw")
+    try:
+        lattice = fused_frame(grids, transforms, max_cells=MAX_OVERLAY_CELLS, what="the overlay")
+    except MergeError as e:
+        raise RenderError(str(e)) from None
     img = np.full((*lattice.shape, 3), 205, np.uint8)
     placed = [
-        (k, _placed_classes(g, t, lattice))
+        (k, warped_classes(g, t, lattice))
         for k, (g, t) in enumerate(zip(grids, transforms, strict=True))
         if t is not None
     ]
