@@ -15,6 +15,7 @@ from tests.conftest import SHARED_BAGS
 from tests.helpers import runs
 from tests.helpers.bags import BagSpec, write_bag
 from tests.helpers.images import read_image
+from tests.helpers.rays import box_ranges
 
 runner = CliRunner()
 SMALL = ["--size", "320x180"]
@@ -195,12 +196,7 @@ def _carmen_square(path: Path) -> Path:
     for k in range(21):
         x = -1.0 + 0.1 * k
         # distance to the walls x = +-2, y = +-2 along each beam (robot heading +x)
-        c, s = np.cos(angles), np.sin(angles)
-        with np.errstate(divide="ignore"):
-            tx = np.where(c > 0, (2.0 - x) / c, np.inf)
-            ty = np.where(s > 0, 2.0 / s, np.where(s < 0, -2.0 / s, np.inf))
-        r = np.minimum(tx, ty)
-        ranges = " ".join(f"{v:.3f}" for v in r)
+        ranges = " ".join(f"{v:.3f}" for v in box_ranges(x, 0.0, angles, (-2.0, -2.0, 2.0, 2.0)))
         t = 10.0 + 0.5 * k
         lines.append(f"FLASER 181 {ranges} {x:.3f} 0 0 {x:.3f} 0 0 {t:.3f} host {t:.3f}")
     path.write_text("\n".join(lines) + "\n")

@@ -16,6 +16,7 @@ from collabslam.io import mapio
 from collabslam.io.scans import read_tum
 from tests.conftest import SHARED_BAGS
 from tests.helpers.bags import BagSpec, write_bag
+from tests.helpers.rays import box_ranges
 
 runner = CliRunner()
 
@@ -125,11 +126,7 @@ def room_log(path: Path, n: int = 40) -> Path:
     lines = ["PARAM robot_frontlaser_offset 0.0 host 0\n"]
     for i in range(n):
         x = 1.0 + 0.1 * i
-        c, s = np.cos(angles), np.sin(angles)
-        with np.errstate(divide="ignore"):
-            tx = np.where(c > 0, (8.0 - x) / c, np.where(c < 0, -x / c, np.inf))
-            ty = np.where(s > 0, 2.0 / s, np.where(s < 0, -2.0 / s, np.inf))
-        r = " ".join(f"{v:.3f}" for v in np.minimum(tx, ty))
+        r = " ".join(f"{v:.3f}" for v in box_ranges(x, 0.0, angles, (0.0, -2.0, 8.0, 2.0)))
         lines.append(f"FLASER 180 {r} {x} 0 0 {x} 0 0 {i * 0.5} host {i * 0.5}\n")
     path.write_text("".join(lines))
     return path

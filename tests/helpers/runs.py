@@ -24,6 +24,7 @@ from collabslam.geometry import Pose2D, compose, invert
 from collabslam.grid import OccupancyGrid
 from collabslam.io import log as runlog
 from collabslam.io import mapio
+from tests.helpers.rays import box_ranges
 
 RES = 0.05
 ORIGIN = (-1.0, -1.0)
@@ -53,12 +54,7 @@ def angles() -> np.ndarray:
 
 def ranges_in_room(x: float, y: float, th: float) -> np.ndarray:
     """Exact distances from (x, y) to the room's walls along each beam; inf beyond range."""
-    a = th + angles()
-    c, s = np.cos(a), np.sin(a)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tx = np.where(c > 0, (ROOM[2] - x) / c, np.where(c < 0, (ROOM[0] - x) / c, np.inf))
-        ty = np.where(s > 0, (ROOM[3] - y) / s, np.where(s < 0, (ROOM[1] - y) / s, np.inf))
-    r = np.minimum(tx, ty)
+    r = box_ranges(x, y, th + angles(), ROOM)
     return np.where(r <= MAX_RANGE, r, np.inf)
 
 

@@ -19,6 +19,7 @@ from collabslam.render.raster import (
     ScanRaster,
 )
 from tests.helpers import runs
+from tests.helpers.rays import box_ranges
 
 
 def reference(lattice: Lattice, scans: list[tuple[tuple[float, float, float], np.ndarray]],
@@ -55,12 +56,7 @@ def reference(lattice: Lattice, scans: list[tuple[tuple[float, float, float], np
 def ring(x: float, y: float, th: float, beams: int) -> tuple[np.ndarray, np.ndarray]:
     """(angles, exact ranges to the room's walls) of a ``beams``-beam ring."""
     a = -math.pi + (2 * math.pi / beams) * np.arange(beams)
-    c, s = np.cos(th + a), np.sin(th + a)
-    x0, y0, x1, y1 = runs.ROOM
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tx = np.where(c > 0, (x1 - x) / c, np.where(c < 0, (x0 - x) / c, np.inf))
-        ty = np.where(s > 0, (y1 - y) / s, np.where(s < 0, (y0 - y) / s, np.inf))
-    r = np.minimum(tx, ty)
+    r = box_ranges(x, y, th + a, runs.ROOM)
     return a, np.where(r <= runs.MAX_RANGE, r, np.inf)
 
 

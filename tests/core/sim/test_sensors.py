@@ -15,6 +15,7 @@ from collabslam.raycast import cast_rays_many
 from collabslam.robot import LidarConfig
 from collabslam.sim import sensors, world
 from collabslam.sim.scenario import OdometryNoise
+from tests.helpers.rays import box_ranges
 
 RES = 0.05
 
@@ -33,12 +34,7 @@ def test_ranges_in_a_square_room_match_the_analytic_answer() -> None:
     lidar = sensors.Lidar(cfg, info)
     x, y, theta = 1.3, 2.2, 0.4
     ranges = lidar.true_ranges(np.array([[x, y, theta]]), np.array([0.225]))[0]
-    a = theta + cfg.angles()
-    c, s = np.cos(a), np.sin(a)
-    with np.errstate(divide="ignore"):
-        tx = np.where(c > 0, (4.0 - x) / c, np.where(c < 0, -x / c, np.inf))
-        ty = np.where(s > 0, (4.0 - y) / s, np.where(s < 0, -y / s, np.inf))
-    expected = np.minimum(tx, ty)
+    expected = box_ranges(x, y, theta + cfg.angles(), (0.0, 0.0, 4.0, 4.0))
     assert np.abs(ranges - expected).max() < 1e-9  # walls are cell faces: exact
 
 

@@ -12,6 +12,7 @@ from collabslam.geometry import Pose2D
 from collabslam.io.scans import ScanLog, TimedScan
 from collabslam.slam.mapper import SlamConfig
 from collabslam.slam.offline import OdometryDrift, run_log
+from tests.helpers.rays import box_ranges
 
 
 def straight(n: int = 200, step: float = 0.1) -> list[Pose2D]:
@@ -56,11 +57,8 @@ def corridor_log(n: int = 60) -> ScanLog:
     scans = []
     for i in range(n):
         x = 1.0 + 0.1 * i
-        c, s = np.cos(angles), np.sin(angles)
-        with np.errstate(divide="ignore"):
-            tx = np.where(c > 0, (8.0 - x) / c, np.where(c < 0, -x / c, np.inf))
-            ty = np.where(s > 0, 2.0 / s, np.where(s < 0, -2.0 / s, np.inf))
-        scans.append(TimedScan(float(i), Pose2D(x, 0.0, 0.0), np.minimum(tx, ty), angles))
+        ranges = box_ranges(x, 0.0, angles, (0.0, -2.0, 8.0, 2.0))
+        scans.append(TimedScan(float(i), Pose2D(x, 0.0, 0.0), ranges, angles))
     return ScanLog(Path("box.log"), "FLASER", "laser", Pose2D(), 10.0, tuple(scans), 0, 0)
 
 
