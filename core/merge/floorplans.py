@@ -169,10 +169,15 @@ def _rooms_row(
         lo = hi
 
 
+def _ring(cv: _Canvas, walls: _Walls, x0: float, y0: float, x1: float, y1: float) -> None:
+    """The four walls of the rectangle (x0, y0)-(x1, y1): south, north, west, east."""
+    for seg in ((x0, y0, x1, y0), (x0, y1, x1, y1), (x0, y0, x0, y1), (x1, y0, x1, y1)):
+        walls.draw(cv, *seg)
+
+
 def _outline(cv: _Canvas, walls: _Walls, w: float, h: float) -> None:
     cv.rect(0, 0, w, h, _FREE)
-    for seg in ((0, 0, w, 0), (0, h, w, h), (0, 0, 0, h), (w, 0, w, h)):
-        walls.draw(cv, *seg)
+    _ring(cv, walls, 0, 0, w, h)
 
 
 def _corridor_plan(
@@ -201,20 +206,8 @@ def _loop_plan(cv: _Canvas, walls: _Walls, rng: np.random.Generator, w: float, h
     d = float(rng.uniform(3.5, 4.5))
     cw = float(rng.uniform(1.6, 2.2))
     a, b = d, d + cw  # the loop's outer and inner lines from each side
-    for seg in (
-        (a, a, w - a, a),
-        (a, h - a, w - a, h - a),
-        (a, a, a, h - a),
-        (w - a, a, w - a, h - a),
-    ):
-        walls.draw(cv, *seg)
-    for seg in (
-        (b, b, w - b, b),
-        (b, h - b, w - b, h - b),
-        (b, b, b, h - b),
-        (w - b, b, w - b, h - b),
-    ):
-        walls.draw(cv, *seg)
+    for k in (a, b):
+        _ring(cv, walls, k, k, w - k, h - k)
     # outer rooms south and north (doors in the loop's outer line), west and east bands
     _rooms_row(cv, walls, rng, a, w - a, a, 0)
     _rooms_row(cv, walls, rng, a, w - a, h - a, h)
