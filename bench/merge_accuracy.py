@@ -33,7 +33,6 @@ from typing import Any
 
 import numpy as np
 
-from collabslam.geometry import wrap_angle
 from collabslam.io import mapio
 from collabslam.merge import evaluation, fusion
 from collabslam.merge import features as merge_features
@@ -108,18 +107,7 @@ def run_case(
     err = evaluation.rms_error(case.b, r.transform, case.transform)
     hyps = []
     if method == "hough":
-        for h in r.hypotheses:
-            e = evaluation.rms_error(case.b, h.transform, case.transform)
-            dtheta = math.degrees(abs(wrap_angle(h.transform.theta - case.transform.theta)))
-            hyps.append(
-                {
-                    **h.to_json(),
-                    "error_cells": e,
-                    "theta_error_deg": dtheta,
-                    "success": e <= evaluation.SUCCESS_CELLS,
-                    "rms_to_first": evaluation.rms_error(case.b, h.transform, r.transform),
-                }
-            )
+        hyps = evaluation.hypothesis_records(case.b, r.hypotheses, case.transform, r.transform)
     return Outcome(
         method=method,
         world=case.world,

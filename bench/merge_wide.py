@@ -60,7 +60,7 @@ import numpy as np
 import yaml
 
 from collabslam.errors import MergeError
-from collabslam.geometry import Pose2D, compose, relative, wrap_angle
+from collabslam.geometry import Pose2D, compose, relative
 from collabslam.grid import OccupancyGrid
 from collabslam.io import hints as hintsio
 from collabslam.io import mapio
@@ -132,20 +132,8 @@ def score_case(
 ) -> Outcome:
     """An Outcome: the answer's error and evidence, and every hypothesis's own error."""
     err = evaluation.rms_error(case.b, result.transform, case.transform)
-    hyps = []
     first = result.hypotheses[0].transform if result.hypotheses else result.transform
-    for h in result.hypotheses:
-        e = evaluation.rms_error(case.b, h.transform, case.transform)
-        dth = math.degrees(abs(wrap_angle(h.transform.theta - case.transform.theta)))
-        hyps.append(
-            {
-                **h.to_json(),
-                "error_cells": e,
-                "theta_error_deg": dth,
-                "success": e <= SUCCESS_CELLS,
-                "rms_to_first": evaluation.rms_error(case.b, h.transform, first),
-            }
-        )
+    hyps = evaluation.hypothesis_records(case.b, result.hypotheses, case.transform, first)
     ev = {
         k: v for k, v in result.to_json().items() if k not in ("hypotheses", "transform", "time_s")
     }

@@ -41,8 +41,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.errors import MergeError
-from collabslam.geometry import Pose2D, apply, compose, invert
+from collabslam.geometry import Pose2D, apply, compose, invert, wrap_angle
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from collabslam.merge.types import Hypothesis
 from collabslam.raycast import cast_rays_many
 
 FloatArray = NDArray[np.float64]
@@ -853,3 +854,25 @@ def rms_error(b: OccupancyGrid, found: Pose2D, true: Pose2D) -> float:
     pts = b.cell_to_world(cells)
     d = apply(found, pts) - apply(true, pts)
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))) / b.resolution
+
+
+def hypothesis_records(
+    b: OccupancyGrid, hypotheses: Sequence[Hypothesis], true: Pose2D, reference: Pose2D
+) -> list[dict[str, object]]:
+    """Each hypothesis's JSON with its error against ``true`` (``error_cells``, by
+    :func:`rms_error`), its rotation error (``theta_error_deg``), ``success`` (at most
+    :data:`SUCCESS_CELLS`) and its RMS distance to ``reference`` (``rms_to_first``, cells),
+    for the merge benches' dumps."""
+    out: list[dict[str, object]] = []
+    for h in hypotheses:
+        e = rms_error(b, h.transform, true)
+        out.append(
+            {
+                **h.to_json(),
+                "error_cells": e,
+                "theta_error_deg": math.degrees(abs(wrap_angle(h.transform.theta - true.theta))),
+                "success": e <= SUCCESS_CELLS,
+                "rms_to_first": rms_error(b, h.transform, reference),
+            }
+        )
+    return out
