@@ -304,6 +304,14 @@ def _log_tick(t: float, step: int) -> list[dict[str, Any]]:
     return out
 
 
+def _write_case(rng: random.Random, data: bytes, path: Path) -> Path:
+    """Write a case's bytes, now and then with bytes mutated as well (15 %)."""
+    if rng.random() < 0.15:
+        data = mutate_bytes(rng, data)
+    path.write_bytes(data)
+    return path
+
+
 def log_case(rng: random.Random, folder: Path) -> Path:
     records = [_log_header()]
     for step in range(3):
@@ -316,11 +324,7 @@ def log_case(rng: random.Random, folder: Path) -> Path:
     lines = [json.dumps(r) for r in records]
     lines[k] = mutate_doc(rng, records[k], JSON_NASTY, _json_dump)
     data = ("\n".join(lines) + "\n").encode()
-    if rng.random() < 0.15:
-        data = mutate_bytes(rng, data)
-    path = folder / "log.jsonl"
-    path.write_bytes(data)
-    return path
+    return _write_case(rng, data, folder / "log.jsonl")
 
 
 def hints_case(rng: random.Random, folder: Path) -> Path:
@@ -331,11 +335,7 @@ def hints_case(rng: random.Random, folder: Path) -> Path:
     }  # fmt: skip
     doc = {"format": "collabslam-hints", "version": 1, "detections": [det, dict(det, t=2.0)]}
     data = mutate_doc(rng, doc, JSON_NASTY, _json_dump).encode()
-    if rng.random() < 0.15:
-        data = mutate_bytes(rng, data)
-    path = folder / "hints.json"
-    path.write_bytes(data)
-    return path
+    return _write_case(rng, data, folder / "hints.json")
 
 
 def bag_case(rng: random.Random, folder: Path) -> Path:
