@@ -111,6 +111,13 @@ class SlamConfig:
         below) as its pose; otherwise, or with False, the pose is the match's (but the
         prediction's along degenerate directions). Fusing every match cost ACES with 5 %
         drift 0.10 -> 0.15 m ATE; fusing the weak ones holds an open hall to odometry.
+    fuse_points : matches of fewer returns than this are fused with the prediction (see
+        ``fuse_odometry``); None means ``match_points_ref``, 0 never fuses.
+    match_gate_chi2 : a match whose Mahalanobis distance from the odometry prediction,
+        under the match's own covariance plus the odometry step's (its non-degenerate
+        directions only), exceeds this is not believed: the pose keeps the prediction and
+        the edge carries the odometry only (with loop closure on, the match is first
+        tried as a snap onto older map parts, see ``snap_chi2``). None: no gate.
     degenerate_sigma_xy, degenerate_sigma_theta : a direction of the match (an eigenvector
         of its x-y covariance, or the rotation) whose standard deviation exceeds this is
         *degenerate* (a corridor along its axis, a round hall in rotation): the pose keeps
@@ -195,6 +202,8 @@ class SlamConfig:
     response_temperature: float = 0.02
     match_points_ref: int = 150
     fuse_odometry: bool = True
+    fuse_points: int | None = None
+    match_gate_chi2: float | None = None
     degenerate_sigma_xy: float = 0.08
     degenerate_sigma_theta: float = 0.05
     odom_sigma_xy: float = 0.1
@@ -281,6 +290,14 @@ class SlamConfig:
             raise ValueError("SlamConfig.loop_search_xy_max must be >= loop_search_xy")
         if self.loop_search_theta_max < self.loop_search_theta:
             raise ValueError("SlamConfig.loop_search_theta_max must be >= loop_search_theta")
+        if self.fuse_points is not None and self.fuse_points < 0:
+            raise ValueError(f"SlamConfig.fuse_points must be >= 0, got {self.fuse_points}")
+        if self.match_gate_chi2 is not None and not (
+            math.isfinite(self.match_gate_chi2) and self.match_gate_chi2 > 0
+        ):
+            raise ValueError(
+                f"SlamConfig.match_gate_chi2 must be a positive number, got {self.match_gate_chi2}"
+            )
         if self.sigma_hit / self.resolution > 7.0:
             raise ValueError("SlamConfig.sigma_hit must be at most 7 cells")
 
@@ -358,6 +375,8 @@ class SlamStats:
     loop_rejected: int = 0
     #: Grid rebuilds from optimised poses.
     rebuilds: int = 0
+    #: Matches refused by ``match_gate_chi2`` (too far from the odometry prediction).
+    gated: int = 0
 
     def to_json(self) -> dict[str, float | int]:
         return {
@@ -373,6 +392,7 @@ class SlamStats:
             "loop_closures": self.loop_closures,
             "loop_rejected": self.loop_rejected,
             "rebuilds": self.rebuilds,
+            "gated": self.gated,
         }
 
 
@@ -926,6 +946,19 @@ def split_information(
     return info, directions, bool(flat)
 
 
+def _mahalanobis_sum(
+    matched: Pose2D, prior: Pose2D, info_match: FloatArray, info_odom: FloatArray
+) -> float:
+    """Squared Mahalanobis distance of ``matched - prior`` under the sum of the two
+    covariances, ``d' I_m (I_m + I_o)^-1 I_o d`` (defined for a singular ``I_m``: its
+    degenerate directions count nothing)."""
+    d = np.array(
+        [matched.x - prior.x, matched.y - prior.y, wrap_angle(matched.theta - prior.theta)]
+    )
+    w = info_match @ np.linalg.solve(info_match + info_odom, info_odom)
+    return float(d @ (0.5 * (w + w.T)) @ d)
+
+
 def _rotate(vectors: FloatArray, theta: float) -> FloatArray:
     """(N, 2) vectors rotated by ``theta``."""
     c, s = math.cos(theta), math.sin(theta)
@@ -1108,6 +1141,9 @@ class Slam:
         self._loop_closures = 0
         self._loop_rejected = 0
         self._rebuilds = 0
+        self._gated = 0
+        #: Why loop searches found nothing: reason -> count (see :attr:`loop_rejections`).
+        self._loop_why: dict[str, int] = {}
         #: Path length at which a stale grid (poses moved by an optimisation) is redrawn.
         self._stale_until: float | None = None
 
@@ -1163,7 +1199,20 @@ class Slam:
             loop_closures=self._loop_closures,
             loop_rejected=self._loop_rejected,
             rebuilds=self._rebuilds,
+            gated=self._gated,
         )
+
+    @property
+    def loop_rejections(self) -> dict[str, int]:
+        """Why loop-closure candidates were refused, reason -> count (a copy): ``points``
+        (too few scan or table points), ``score`` (response below ``loop_min_score``),
+        ``edge`` (best pose on the search window's edge), ``sigma`` (not well constrained
+        in some direction), ``chi2`` (inconsistent with the graph). One search may refuse
+        several chains."""
+        return dict(self._loop_why)
+
+    def _why(self, reason: str) -> None:
+        self._loop_why[reason] = self._loop_why.get(reason, 0) + 1
 
     @property
     def log_odds(self) -> Float32Grid:
@@ -1266,12 +1315,14 @@ class Slam:
         pose = prior
         raw = prior
         info: FloatArray | None = None
+        gated = False
+        match_pts = hit_base
         if not cfg.matching or not self._nodes:
             pass
-        elif hit_base.shape[0] < cfg.min_match_points:
+        elif match_pts.shape[0] < cfg.min_match_points:
             self._skipped += 1
         else:
-            match = self._match(prior, hit_base)
+            match = self._match(prior, match_pts)
             if match is None:
                 self._skipped += 1
             elif match.mean < cfg.min_match_score:
@@ -1289,10 +1340,21 @@ class Slam:
                     d -= flat @ (flat.T @ d)
                     pose = Pose2D(prior.x + d[0], prior.y + d[1], wrap_angle(prior.theta + d[2]))
                 raw = pose
-                if cfg.fuse_odometry and hit_base.shape[0] < cfg.match_points_ref:
-                    pose = self._fuse(prior, pose, info, odom)
-                self._matched += 1
-                self._score_sum += match.mean
+                info_odom = self._odometry_information_map(odom)
+                chi2 = _mahalanobis_sum(pose, prior, info, info_odom)
+                if cfg.match_gate_chi2 is not None and chi2 > cfg.match_gate_chi2:
+                    # The match disagrees with the odometry by more than both claim to
+                    # be uncertain: do not let it move the pose (a snap is tried later).
+                    self._gated += 1
+                    pose, info, gated = prior, None, True
+                else:
+                    fuse_points = (
+                        cfg.match_points_ref if cfg.fuse_points is None else cfg.fuse_points
+                    )
+                    if cfg.fuse_odometry and match_pts.shape[0] < fuse_points:
+                        pose = self._fuse(prior, pose, info, info_odom)
+                    self._matched += 1
+                    self._score_sum += match.mean
 
         self._integrate(pose, ends, is_hit)
         if self._nodes:
@@ -1306,7 +1368,7 @@ class Slam:
         k = self._graph.add_node(pose.as_array())
         self._pose = pose
         if k > 0:
-            self._link(k, prior, pose, info, raw)
+            self._link(k, prior, pose, info, raw, gated=gated)
         if self._stale_until is not None and self._path >= self._stale_until:
             self._rebuild()
         self._records.append((len(self._nodes) - 1, Pose2D()))
@@ -1331,15 +1393,20 @@ class Slam:
         )
         return np.diag([1.0 / var_xy, 1.0 / var_xy, 1.0 / var_t])
 
-    def _fuse(self, prior: Pose2D, matched: Pose2D, info: FloatArray, odom: Pose2D) -> Pose2D:
+    def _odometry_information_map(self, odom: Pose2D) -> FloatArray:
+        """Information of the odometry step since the last node, in the map frame."""
+        prev = self._nodes[-1]
+        node_theta = float(self._graph.poses[len(self._nodes) - 1, 2])
+        return _rotate_information(
+            self._odometry_information(relative(prev.odom, odom)), -node_theta
+        )
+
+    def _fuse(
+        self, prior: Pose2D, matched: Pose2D, info: FloatArray, info_odom: FloatArray
+    ) -> Pose2D:
         """The pose of a matched scan: the match and the odometry prediction combined by
         their information (map frame), ``prior + (I_m + I_o)^-1 I_m (matched - prior)``, so
         a weak match (few returns, a flat response) moves the pose little."""
-        prev = self._nodes[-1]
-        node_theta = float(self._graph.poses[len(self._nodes) - 1, 2])
-        info_odom = _rotate_information(
-            self._odometry_information(relative(prev.odom, odom)), -node_theta
-        )
         d = np.array(
             [matched.x - prior.x, matched.y - prior.y, wrap_angle(matched.theta - prior.theta)]
         )
@@ -1347,10 +1414,12 @@ class Slam:
         return Pose2D(prior.x + f[0], prior.y + f[1], wrap_angle(prior.theta + f[2]))
 
     def _link(
-        self, k: int, prior: Pose2D, pose: Pose2D, info: FloatArray | None, raw: Pose2D
-    ) -> None:
+        self, k: int, prior: Pose2D, pose: Pose2D, info: FloatArray | None, raw: Pose2D,
+        *, gated: bool = False,
+    ) -> None:  # fmt: skip
         """Edges from node k-1 to node k; loop-closure searches when due. ``raw`` is the
-        match before it was combined with the prediction (the snap test uses it)."""
+        match before it was combined with the prediction (the snap test uses it);
+        ``gated``: the match was refused by the gate (tried as a snap first)."""
         cfg = self.config
         graph = self._graph
         prev_pose = Pose2D(*graph.poses[k - 1])
@@ -1358,6 +1427,8 @@ class Slam:
         info_odom = self._odometry_information(step)
         if info is None:
             graph.add_edge(k - 1, k, step.as_array(), info_odom)
+            if gated and cfg.loop_closure and self._close_loop(k, snap=True):
+                return
         else:
             z = relative(prev_pose, pose).as_array()
             local = _rotate_information(info, prev_pose.theta) + info_odom
@@ -1403,6 +1474,7 @@ class Slam:
         pts = node.ends[node.hit].astype(np.float64)
         pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= cfg.loop_reach]
         if pts.shape[0] < cfg.min_match_points:
+            self._why("points")
             return False
         if pts.shape[0] > cfg.loop_max_points:
             pts = pts[:: int(math.ceil(pts.shape[0] / cfg.loop_max_points))]
@@ -1450,6 +1522,7 @@ class Slam:
         rows = np.floor((world[:, 1] - cy0) / res).astype(np.int64)
         inside = (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
         if np.count_nonzero(inside & facing) < cfg.min_match_points:
+            self._why("points")
             return None
         # A cell is a wall of the table if most of its returns face the laser (a few noisy
         # normals on a back face must not draw that face as a whole line).
@@ -1474,6 +1547,7 @@ class Slam:
         )  # fmt: skip
         at_edge = abs(i) >= n_xy or abs(dl) >= n_xy or abs(j) >= n_theta
         if mean < cfg.loop_min_score or at_edge:
+            self._why("score" if mean < cfg.loop_min_score else "edge")
             return None
         n_cov = max(int(math.ceil(cfg.search_xy / res)), 2)
         xy_s, t_s = _response_kernel(
@@ -1489,6 +1563,7 @@ class Slam:
             # A corridor: the closure may still pin the pose across it and in rotation
             # (the drift that matters there); along it the estimate stays.
             if not cfg.loop_degenerate or flat.shape[1] > 1 or abs(flat[2, 0]) > 0.5:
+                self._why("sigma")
                 return None
             d = np.array([matched.x - here[0], matched.y - here[1],
                           wrap_angle(matched.theta - here[2])])  # fmt: skip
@@ -1525,6 +1600,7 @@ class Slam:
         ):
             graph.set_poses(saved)
             graph.remove_last_edge()
+            self._why("chi2")
             return False
         self._loop_closures += 1
         self._pinned_path = path_k

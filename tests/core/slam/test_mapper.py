@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -438,3 +439,72 @@ def test_a_wrong_loop_closure_is_rejected_and_leaves_the_trajectory_alone(
     assert slam._add_loop(k, chain, Pose2D(*here), info)
     end = relative(start, true)
     assert math.hypot(slam.pose.x - end.x, slam.pose.y - end.y) < 0.05
+
+
+#: The simulator's odometry model (sim.sensors.Odometry with the default scenario's noise).
+SIM_ODOMETRY = SlamConfig(odom_sigma_xy=0.02, odom_sigma_theta=0.02, odom_sigma_theta_per_m=0.01)
+
+
+def _open_hall_scans(shift_y: float) -> tuple[list[Pose2D], list[np.ndarray]]:
+    """A 40 m hall (walls out of the 5.6 m range) holding two 1.2 m boxes, ahead and to the
+    left; the robot drives 0.35 m forward, and for the second scan the boxes sit
+    ``shift_y`` to the side (look-alikes: the scan says what the odometry contradicts)."""
+    n = int(40.0 / RES)
+    poses = [Pose2D(20.0, 20.0, 0.0), Pose2D(20.35, 20.0, 0.0)]
+    scans = []
+    for pose, dy in zip(poses, (0.0, shift_y), strict=True):
+        blocked = np.zeros((n, n), bool)
+        r0 = int(round((19.4 + dy) / RES))
+        blocked[r0 : r0 + 24, int(22.5 / RES) : int(22.5 / RES) + 24] = True  # ahead
+        r1 = int(round((22.0 + dy) / RES))
+        blocked[r1 : r1 + 24, int(19.0 / RES) : int(19.0 / RES) + 24] = True  # left
+        scans.append(cast_rays(blocked, RES, Pose2D(), pose, ANGLES, MAX_RANGE))
+    return poses, scans
+
+
+@pytest.mark.parametrize("gate", [None, 11.3])
+def test_a_match_contradicting_the_odometry_does_not_move_the_pose_with_the_gate(
+    gate: float | None,
+) -> None:
+    poses, scans = _open_hall_scans(shift_y=0.2)
+    # the simulator's odometry model (2 cm/sqrt(m)): 0.2 m sideways is 17 of its sigmas;
+    # no fusion with the prediction, so the gate alone stands between the match and the pose
+    cfg = replace(SIM_ODOMETRY, loop_closure=False, match_gate_chi2=gate, fuse_odometry=False)
+    slam = Slam(cfg)
+    for pose, r in zip(poses, scans, strict=True):
+        out = slam.update(pose, r, ANGLES, max_range=MAX_RANGE)
+    assert np.count_nonzero(np.isfinite(scans[1])) < 100  # few returns: a hall
+    truth = relative(poses[0], poses[1])
+    off = math.hypot(out.x - truth.x, out.y - truth.y)
+    if gate is None:
+        assert off > 0.1  # the look-alikes drag the pose sideways
+        assert slam.stats.gated == 0
+    else:
+        assert off < 0.01  # the gate keeps the (exact) odometry prediction
+        assert slam.stats.gated == 1 and slam.stats.matched == 0
+
+
+def test_a_consistent_match_passes_the_gate() -> None:
+    poses, scans = _open_hall_scans(shift_y=0.0)
+    slam = Slam(replace(SIM_ODOMETRY, loop_closure=False, match_gate_chi2=11.3))
+    for pose, r in zip(poses, scans, strict=True):
+        slam.update(pose, r, ANGLES, max_range=MAX_RANGE)
+    assert slam.stats.gated == 0 and slam.stats.matched == 1
+
+
+def test_loop_rejections_name_the_check_that_refused() -> None:
+    # a robot driving 12 m out along an empty corridor and back: the old nodes are near,
+    # but a featureless corridor match is not constrained along it ("sigma")
+    occ = corridor(length_m=30.0)
+    slam = Slam(SlamConfig(loop_min_path=5.0))
+    true = Pose2D(2.0, 1.2, 0.0)
+    for k in range(200):
+        if k:
+            true = compose(true, Pose2D(0.1, 0.0, 0.0 if k != 100 else math.pi))
+        r = cast_rays(occ, RES, Pose2D(), true, ANGLES, MAX_RANGE, outside_blocked=False)
+        slam.update(true, r, ANGLES, max_range=MAX_RANGE)
+    why = slam.loop_rejections
+    assert slam.stats.loop_attempts > 0
+    assert sum(why.values()) >= slam.stats.loop_rejected > 0
+    assert set(why) <= {"points", "score", "edge", "sigma", "chi2"}
+    assert why.get("sigma", 0) > 0
