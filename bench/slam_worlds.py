@@ -51,14 +51,20 @@ SIZE_M = {WorldKind.CAMPUS: 40.0}
 class TimedSlam:
     """The default SLAM with the CPU time of its updates counted (loop closure included)."""
 
-    def __init__(self, inner: Slam) -> None:
+    def __init__(self, inner: Slam, *, record: bool = False) -> None:
         self.inner = inner
         self.cpu = 0.0
         self.updates = 0
+        #: With ``record``: (odometry (3,), ranges (B,)) of every update, and the angles.
+        self.inputs: list[tuple[np.ndarray, np.ndarray]] | None = [] if record else None
+        self.angles: np.ndarray | None = None
 
     def update(
         self, odom: Pose2D, ranges: np.ndarray, angles: np.ndarray, *, max_range: float
     ) -> Pose2D:
+        if self.inputs is not None:
+            self.inputs.append((odom.as_array(), np.array(ranges, dtype=np.float64)))
+            self.angles = np.array(angles, dtype=np.float64)
         t0 = time.process_time()
         out = self.inner.update(odom, ranges, angles, max_range=max_range)
         self.cpu += time.process_time() - t0
@@ -79,6 +85,7 @@ def run_world(
     duration: float,
     slam_params: dict[str, Any],
     on_tick: Any = None,
+    record: bool = False,
 ) -> dict:
     base = scn.load(DEFAULT_SCENARIO)
     data = {
@@ -110,7 +117,7 @@ def run_world(
     slams: list[TimedSlam] = []
 
     def factory(ctx: SlamContext) -> SlamLike:
-        timed = TimedSlam(cast(Slam, default_slam(ctx)))
+        timed = TimedSlam(cast(Slam, default_slam(ctx)), record=record)
         slams.append(timed)
         return timed
 
@@ -132,6 +139,7 @@ def run_world(
         )
     return {
         "robots": robots,
+        "slams": slams,
         "wall_s": wall,
         "slam_ms_per_update": 1e3
         * sum(t.cpu for t in slams)
