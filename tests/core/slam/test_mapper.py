@@ -508,3 +508,35 @@ def test_loop_rejections_name_the_check_that_refused() -> None:
     assert sum(why.values()) >= slam.stats.loop_rejected > 0
     assert set(why) <= {"points", "score", "edge", "sigma", "chi2"}
     assert why.get("sigma", 0) > 0
+
+
+def test_mahalanobis_sum_ignores_degenerate_directions() -> None:
+    from collabslam.slam.mapper import _mahalanobis_sum
+
+    info_m = np.diag([1.0 / 0.01**2, 0.0, 1.0 / 0.01**2])  # free along y (a corridor)
+    info_o = np.diag([1.0 / 0.02**2, 1.0 / 0.02**2, 1.0 / 0.02**2])
+    prior = Pose2D()
+    # 5 m along the free direction counts nothing; 0.05 m across counts under both sigmas
+    assert _mahalanobis_sum(Pose2D(0.0, 5.0, 0.0), prior, info_m, info_o) == pytest.approx(0.0)
+    expected = 0.05**2 / (0.01**2 + 0.02**2)
+    assert _mahalanobis_sum(Pose2D(0.05, 0.0, 0.0), prior, info_m, info_o) == pytest.approx(
+        expected
+    )
+
+
+def test_fuse_points_zero_keeps_the_match_and_a_large_limit_fuses_it() -> None:
+    poses, scans = _open_hall_scans(shift_y=0.2)
+    offs = []
+    for fuse_points in (0, 10_000):
+        slam = Slam(replace(SIM_ODOMETRY, loop_closure=False, fuse_points=fuse_points))
+        for pose, r in zip(poses, scans, strict=True):
+            out = slam.update(pose, r, ANGLES, max_range=MAX_RANGE)
+        offs.append(abs(out.y))
+    # the unfused look-alike match drags the pose sideways; fused with a 2 cm/sqrt(m)
+    # odometry it moves a fraction of that
+    assert offs[0] > 0.1
+    assert offs[1] < 0.5 * offs[0]
+    with pytest.raises(ValueError, match="fuse_points"):
+        SlamConfig(fuse_points=-1)
+    with pytest.raises(ValueError, match="match_gate_chi2"):
+        SlamConfig(match_gate_chi2=0.0)
