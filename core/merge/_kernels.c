@@ -17,6 +17,14 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* floor(x) as an integer for the table lookups: exactly (int64_t)floor(x) for every finite
+ * |x| < 2^63 (truncation towards zero, one less when that rounded up), inline instead of a
+ * call to libm's floor, which the compiler cannot inline without SSE4.1. */
+static inline int64_t ifloor(double x) {
+    int64_t i = (int64_t)x;
+    return i - ((double)i > x);
+}
+
 /* -- buffers ------------------------------------------------------------------------ */
 
 typedef struct {
@@ -102,8 +110,8 @@ static double score_one(const int8_t *lut, Py_ssize_t h, Py_ssize_t w, const dou
     for (Py_ssize_t i = 0; i < n; i++) {
         double dx = xs[i] - ux;
         double dy = ys[i] - uy;
-        int64_t col = (int64_t)floor(c * dx - s * dy + vx);
-        int64_t row = (int64_t)floor(s * dx + c * dy + vy);
+        int64_t col = ifloor(c * dx - s * dy + vx);
+        int64_t row = ifloor(s * dx + c * dy + vy);
         if (0 <= row && row < h && 0 <= col && col < w) {
             acc += (double)lut[row * w + col];
         }
@@ -175,8 +183,8 @@ static double score_shifted(const int8_t *lut, Py_ssize_t h, Py_ssize_t w, const
                             const double *ry, Py_ssize_t n, double tx, double ty) {
     double acc = 0.0;
     for (Py_ssize_t i = 0; i < n; i++) {
-        int64_t col = (int64_t)floor(rx[i] + tx);
-        int64_t row = (int64_t)floor(ry[i] + ty);
+        int64_t col = ifloor(rx[i] + tx);
+        int64_t row = ifloor(ry[i] + ty);
         if (0 <= row && row < h && 0 <= col && col < w) {
             acc += (double)lut[row * w + col];
         }
@@ -238,12 +246,29 @@ static PyObject *py_pattern(PyObject *self, PyObject *args) {
            score_pose(lutf, hf, wf, xf, yf, nf, cx, cy, theta, tx, ty, 0);
     double rot_theta = NAN;
     double pt[MAX_MOVES], px[MAX_MOVES], py[MAX_MOVES], scores[MAX_MOVES];
+    /* The previous move's poses and scores (and its centre, scored `best`): a pose of the
+       new move that equals one of them exactly (same doubles) has that score -- every
+       score is a sum of int8 table values, so it is a function of the pose alone -- and
+       is not scored again (after a move, 3-5 of the 8 translation neighbours were
+       neighbours or the centre before). */
+    double qt[MAX_MOVES + 1], qx[MAX_MOVES + 1], qy[MAX_MOVES + 1], qs[MAX_MOVES + 1];
+    int known[MAX_MOVES];
+    Py_ssize_t nq = 0;
     while (step >= min_step) {
+        nq = 0; /* a new step size: no pose of the last one recurs (in general) */
         for (Py_ssize_t move = 0; move < moves; move++) {
             for (Py_ssize_t k = 0; k < m; k++) {
                 pt[k] = theta + gt[k] * dtheta;
                 px[k] = tx + gx[k] * step;
                 py[k] = ty + gy[k] * step;
+                known[k] = 0;
+                for (Py_ssize_t j = 0; j < nq; j++) {
+                    if (qt[j] == pt[k] && qx[j] == px[k] && qy[j] == py[k]) {
+                        scores[k] = qs[j];
+                        known[k] = 1;
+                        break;
+                    }
+                }
             }
             if (theta != rot_theta) {
                 rotate(xs, ys, ns, cx, cy, theta, rxs, rys);
@@ -251,9 +276,15 @@ static PyObject *py_pattern(PyObject *self, PyObject *args) {
                 rot_theta = theta;
             }
             for (Py_ssize_t k = 0; k < m; k++) {
-                scores[k] = score_pose(lutb, hb, wb, xa, ya, na, cx, cy, pt[k], px[k], py[k], 1);
+                if (!known[k]) {
+                    scores[k] =
+                        score_pose(lutb, hb, wb, xa, ya, na, cx, cy, pt[k], px[k], py[k], 1);
+                }
             }
             for (Py_ssize_t k = 0; k < m; k++) {
+                if (known[k]) {
+                    continue;
+                }
                 if (pt[k] == theta) {
                     scores[k] += score_shifted(lut, h, w, rxs, rys, ns, px[k], py[k]);
                     scores[k] += score_shifted(lutf, hf, wf, rxf, ryf, nf, px[k], py[k]);
@@ -275,6 +306,17 @@ static PyObject *py_pattern(PyObject *self, PyObject *args) {
             if (scores[k] <= best + 1e-9) {
                 break;
             }
+            for (Py_ssize_t j = 0; j < m; j++) {
+                qt[j] = pt[j];
+                qx[j] = px[j];
+                qy[j] = py[j];
+                qs[j] = scores[j];
+            }
+            qt[m] = theta;
+            qx[m] = tx;
+            qy[m] = ty;
+            qs[m] = best;
+            nq = m + 1;
             best = scores[k];
             theta = theta + gt[k] * dtheta;
             tx = tx + gx[k] * step;
@@ -481,8 +523,8 @@ static PyObject *py_cross_counts(PyObject *self, PyObject *args) {
     const double *xs = b[2].view.buf, *ys = b[3].view.buf;
     int64_t out[6] = {0, 0, 0, 0, 0, 0};
     for (Py_ssize_t i = 0; i < n; i++) {
-        int64_t col = (int64_t)floor(c * xs[i] - s * ys[i] + tx);
-        int64_t row = (int64_t)floor(s * xs[i] + c * ys[i] + ty);
+        int64_t col = ifloor(c * xs[i] - s * ys[i] + tx);
+        int64_t row = ifloor(s * xs[i] + c * ys[i] + ty);
         if (row < 0 || row >= h || col < 0 || col >= w) {
             continue;
         }

@@ -34,6 +34,21 @@ def test_cross_counts_kernel_matches_reference(world: OccupancyGrid) -> None:
     assert fast[0] > 0 and fast[3] > 0
 
 
+def test_cross_counts_floor_negative_coordinates() -> None:
+    """Points just left of or below A's grid (x or y in (-1, 0)) are outside it, not in
+    cell row or column 0 (the kernel's inline floor against truncation)."""
+    cls = np.ones((3, 3), np.uint8)  # all free
+    dt = np.full((3, 3), 9.0, np.float32)
+    pts = np.array([[-0.5, 1.5], [1.5, -0.001], [0.0, 0.0], [2.999, 2.999], [3.0, 1.0]])
+    cls_pts = np.ones(5, np.uint8)
+    kw = {"match": 1.5, "clear": 2.5}
+    got = me.cross_counts(cls, dt, pts, cls_pts, Pose2D(), **kw)
+    assert got[0] == 2  # (0, 0) and (2.999, 2.999) only
+    np.testing.assert_array_equal(
+        got, me.cross_counts_reference(cls, dt, pts, cls_pts, Pose2D(), **kw)
+    )
+
+
 def test_evaluate_transform_prefers_truth(world: OccupancyGrid) -> None:
     a, b, true = pair(world, 30.0)
     good = me.evaluate_transform(a, b, true)

@@ -59,6 +59,41 @@ def test_pattern_search_matches_reference(world: OccupancyGrid) -> None:
     assert got.score > first  # it climbed
 
 
+def test_pattern_search_is_bit_identical_to_reference_from_many_starts(
+    world: OccupancyGrid,
+) -> None:
+    """The compiled search reuses the scores of poses it has just scored (the previous
+    move's neighbours and centre, matched exactly); every result must still be the
+    reference's to the last bit, from starts far enough off that it moves many times."""
+    a, b, true = pair(world, 25.0)
+    pa, pb = prepare(a, 0.05), prepare(b, 0.05)
+    scorer = ms.Scorer.of(ms.Tables.of(pa, pb, CFG), pa, pb, 300, CFG)
+    theta0, t0 = centre_form(world_to_cells(true, pa, pb), pb.centre)
+    rng = np.random.default_rng(3)
+    climbed = 0
+    for _ in range(12):
+        theta = theta0 + float(rng.uniform(-0.05, 0.05))
+        t = t0 + rng.uniform(-12.0, 12.0, 2)
+        got = ms.refine(scorer, theta, t, step=4.0, dtheta=0.01)
+        want = ms.refine_reference(scorer, theta, t, step=4.0, dtheta=0.01)
+        assert (got.score, got.theta, *got.t) == (want.score, want.theta, *want.t)
+        first = scorer.score(np.array([theta]), t[:1], t[1:])[0]
+        climbed += got.score > first
+    assert climbed >= 10
+
+
+def test_table_lookups_floor_negative_coordinates() -> None:
+    """A point at x or y in (-1, 0) lies outside the table (floor, not truncation towards
+    zero, which would put it in row or column 0); one at exactly 0 is inside."""
+    lut = np.zeros((4, 4), np.int8)
+    lut[0, 0] = 1
+    pts = np.array([[-0.5, 0.5], [0.5, -0.25], [-1e-9, -1e-9], [0.0, 0.0], [0.99, 0.5]])
+    identity = np.array([[0.0, 0.0, 0.0]])
+    got = ms.score_poses(lut, pts, np.zeros(2), identity)
+    assert got[0] == 2.0  # only (0, 0) and (0.99, 0.5)
+    np.testing.assert_array_equal(got, ms.score_poses_reference(lut, pts, np.zeros(2), identity))
+
+
 def test_refinement_converges_from_a_few_cells_off(world: OccupancyGrid) -> None:
     a, b, true = pair(world, -70.0)
     pa, pb = prepare(a, 0.05), prepare(b, 0.05)
