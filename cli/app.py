@@ -4,26 +4,22 @@ Start-up matters (docs/architecture.md, start-up): subcommand modules import hea
 (numpy, OpenCV, pymunk, numba) inside their command functions, so ``collabslam --help``
 loads none of them (tests/cli/test_startup.py checks it), and the help is click's plain
 text (``rich_markup_mode=None``): typer's rich help imports rich's Markdown renderer, which
-doubled the CPU time of ``--help``.
+doubled the CPU time of ``--help``. A command run from the shell (:func:`main`) builds an
+app with only its own subcommand (the others' modules are neither imported nor turned into
+click commands, about 20 ms of typer's work); ``app``, the whole app, is built on first
+use (``--help``, an unknown command, tests' ``CliRunner``).
 """
 
 from __future__ import annotations
 
+import importlib
+import sys
 from typing import Annotated
 
 import typer
 
-from collabslam.cli import detect, info, merge, plan, render, simulate, slam, sweep
-
-app = typer.Typer(
-    name="collabslam",
-    help="Multi-robot collaborative exploration and mapping in 2D simulation. "
-    "Subcommands read and write ROS map_server maps (YAML + PGM/PNG) and JSON logs.",
-    no_args_is_help=True,
-    add_completion=False,
-    rich_markup_mode=None,
-    pretty_exceptions_show_locals=False,
-)
+#: The subcommands, each a module of this package with ``register(app)``, in --help order.
+COMMANDS = ("simulate", "detect", "merge", "plan", "sweep", "render", "slam", "info")
 
 
 def _version(value: bool) -> None:
@@ -34,7 +30,6 @@ def _version(value: bool) -> None:
         raise typer.Exit(0)
 
 
-@app.callback()
 def _root(
     version: Annotated[
         bool,
@@ -44,8 +39,34 @@ def _root(
     """Multi-robot collaborative exploration and mapping in 2D simulation."""
 
 
-for _module in (simulate, detect, merge, plan, sweep, render, slam, info):
-    _module.register(app)
+def build(commands: tuple[str, ...] = COMMANDS) -> typer.Typer:
+    """The typer app with the given subcommands (their modules imported here)."""
+    out = typer.Typer(
+        name="collabslam",
+        help="Multi-robot collaborative exploration and mapping in 2D simulation. "
+        "Subcommands read and write ROS map_server maps (YAML + PGM/PNG) and JSON logs.",
+        no_args_is_help=True,
+        add_completion=False,
+        rich_markup_mode=None,
+        pretty_exceptions_show_locals=False,
+    )
+    out.callback()(_root)
+    for name in commands:
+        importlib.import_module(f"collabslam.cli.{name}").register(out)
+    return out
+
+
+_APP: typer.Typer | None = None
+
+
+def __getattr__(name: str) -> typer.Typer:
+    """``app``: the whole app (every subcommand), built once on first use."""
+    global _APP
+    if name != "app":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    if _APP is None:
+        _APP = build()
+    return _APP
 
 
 def _terminate(signum: int, frame: object) -> None:
@@ -60,4 +81,7 @@ def main() -> None:
 
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _terminate)
-    app()
+    # `collabslam CMD ...`: only CMD's module; anything else (--help, --version, a typo)
+    # gets the whole app, so its help and "No such command" list every subcommand
+    first = sys.argv[1] if len(sys.argv) > 1 else ""
+    build((first,) if first in COMMANDS else COMMANDS)()

@@ -86,3 +86,43 @@ print(json.dumps({"exit": 0, "output": "", "loaded": loaded}))
 """
     _, loaded = loaded_by([], code=code)
     assert not loaded & set(HEAVY), sorted(loaded & set(HEAVY))
+
+
+SHELL_PROBE = """
+import json, sys
+from collabslam.cli.app import main
+sys.argv = ["collabslam", *json.loads(sys.argv[1])]
+try:
+    main()
+except SystemExit as e:
+    code = e.code or 0
+else:
+    code = 0
+mods = sorted(m for m in sys.modules if m.startswith("collabslam.cli."))
+print(json.dumps({"exit": code, "output": "", "loaded": mods}), file=sys.__stdout__)
+"""
+
+
+@pytest.mark.parametrize(
+    ("args", "module"),
+    [
+        (["info", "maps/office.yaml", "--json"], "info"),
+        (["merge", "maps/office.yaml", "maps/office.yaml", "--json"], "merge"),
+    ],
+    ids=["info", "merge"],
+)
+def test_a_command_from_the_shell_builds_only_its_subcommand(args: list[str], module: str) -> None:
+    # main() registers only the named subcommand: the other seven modules (and their click
+    # commands) are not built for it
+    _, loaded = loaded_by(args, code=SHELL_PROBE)
+    commands = {m.removeprefix("collabslam.cli.") for m in loaded} - {"app", "options"}
+    assert commands == {module}, sorted(loaded)
+
+
+def test_the_whole_app_has_every_subcommand() -> None:
+    from typer.main import get_command
+
+    from collabslam.cli.app import COMMANDS, app
+
+    group = get_command(app)
+    assert sorted(group.commands) == sorted(COMMANDS)  # type: ignore[attr-defined]
