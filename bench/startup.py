@@ -26,6 +26,13 @@ degrees, W = ``--size``):
   process (no CLI): read the two maps, ORB features, ratio-test matches, RANSAC
   (:func:`collabslam.merge.features.estimate_features`), print the transform.
 
+Bytecode: the children import collabslam's modules from cached bytecode, as from an
+installed package (pip compiles it at install). An editable install run with
+``PYTHONDONTWRITEBYTECODE=1`` (as on the shared development machine) would otherwise
+compile every collabslam module in every process, 50-70 ms of CPU that no installed copy
+pays; the children get a private ``PYTHONPYCACHEPREFIX`` (filled before timing) and no
+``PYTHONDONTWRITEBYTECODE``. ``--no-bytecode-cache`` keeps the inherited environment.
+
 Usage (repo root; on a shared machine expect noise, compare CPU columns too)::
 
     nice python bench/startup.py                       # W = 1000, N = 15, 3 pairs, 7 repeats
@@ -93,12 +100,27 @@ def run_once(argv: Sequence[str], env: dict[str, str] | None = None) -> tuple[fl
     return wall, cpu, proc.returncode
 
 
-def cold_env(tmp: Path) -> dict[str, str]:
+def warm_env(tmp: Path, bytecode_cache: bool) -> dict[str, str]:
+    """The children's environment: with ``bytecode_cache``, collabslam's bytecode cached
+    in a private folder (compiled here, before any timing) as pip does at install."""
+    env = dict(os.environ)
+    if bytecode_cache:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")
+        import collabslam
+
+        package = str(Path(collabslam.__file__).parent)
+        compile_cmd = [sys.executable, "-m", "compileall", "-q", package]
+        subprocess.run(compile_cmd, env=env, check=True, stdout=subprocess.DEVNULL)
+    return env
+
+
+def cold_env(tmp: Path, base: dict[str, str]) -> dict[str, str]:
     """An environment with an empty numba cache: the first run after an install (which
     moves the package, so numba's cache no longer matches; pip compiles the libraries'
     bytecode at install, so that stays warm)."""
     folder = Path(tempfile.mkdtemp(dir=tmp, prefix="cold-"))
-    env = dict(os.environ)
+    env = dict(base)
     env["NUMBA_CACHE_DIR"] = str(folder / "numba")
     return env
 
@@ -140,6 +162,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default="help,info,plan,merge,features,orb")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache runs")
     ap.add_argument("--smoke", action="store_true", help="1 pair, 2 repeats, no cold runs")
+    ap.add_argument(
+        "--no-bytecode-cache",
+        action="store_true",
+        help="children inherit the environment (PYTHONDONTWRITEBYTECODE as set)",
+    )
     args = ap.parse_args(argv)
     if args.smoke:
         args.pairs, args.repeats, args.no_cold = 1, 2, True
@@ -197,7 +224,7 @@ def measure(
                     [*cli, "merge", str(a), str(b), "--json", "--hypotheses", str(n)]
                     for a, b in pairs
                 ],
-                lambda: [fusion.merge_maps([a, b], search=search) for a, b in grids],
+                lambda: [fusion.merge_maps([a, b], search=search, fused=False) for a, b in grids],
             )
         )
     if "features" in only:
@@ -208,7 +235,10 @@ def measure(
                     [*cli, "merge", str(a), str(b), "--json", "--method", "features"]
                     for a, b in pairs
                 ],
-                lambda: [fusion.merge_maps([a, b], method=MergeMethod.FEATURES) for a, b in grids],
+                lambda: [
+                    fusion.merge_maps([a, b], method=MergeMethod.FEATURES, fused=False)
+                    for a, b in grids
+                ],
             )
         )
     if "orb" in only:
@@ -220,15 +250,16 @@ def measure(
             )
         )
     rows = []
+    env = warm_env(tmp, not args.no_bytecode_cache)
     for name, argvs, fn in commands:
         cold = None
         if not args.no_cold:
-            cold = statistics.median(run_once(v, cold_env(tmp))[0] for v in argvs)
+            cold = statistics.median(run_once(v, cold_env(tmp, env))[0] for v in argvs)
         wall: list[float] = []
         cpu: list[float] = []
         for _ in range(args.repeats):
             for v in argvs:  # interleave the pairs
-                w, c, _ = run_once(v)
+                w, c, _ = run_once(v, env)
                 wall.append(w)
                 cpu.append(c)
         # per pair in-process: a list over pairs is one call; divide by the pairs
@@ -244,7 +275,8 @@ def report(args: argparse.Namespace, rows: list[Row]) -> None:
     print(
         f"start-up: {args.size} x {args.size} merge pairs x {args.pairs}, N = {args.hypotheses}; "
         f"medians of {args.repeats} fresh processes per input; load average {load:.1f} "
-        f"on {os.cpu_count()} cores"
+        f"on {os.cpu_count()} cores; bytecode "
+        + ("inherited environment" if args.no_bytecode_cache else "cached (as installed)")
     )
     print(
         f"{'command':<15} {'wall s':>7} {'min s':>6} {'cpu s':>6} {'in-proc s':>9} "
@@ -265,6 +297,14 @@ def report(args: argparse.Namespace, rows: list[Row]) -> None:
         print(
             f"{r.name:<15} {wall:7.3f} {min(r.wall):6.3f} {cpu:6.3f} {inproc} {in_cpu} "
             f"{cold}{ratios}"
+        )
+    merge = next((r for r in rows if r.name == "merge"), None)
+    bare = next((r for r in rows if r.name == "ORB pipeline"), None)
+    if merge is not None and bare is not None:
+        print(
+            f"merge / bare ORB pipeline: wall "
+            f"{statistics.median(merge.wall) / statistics.median(bare.wall):.2f}, cpu "
+            f"{statistics.median(merge.cpu) / statistics.median(bare.cpu):.2f}"
         )
     print(
         "ratios to `merge --method features` (the ORB pipeline run the same way); targets: "

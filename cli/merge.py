@@ -125,6 +125,7 @@ def _merge(
         method=method,
         search=SearchConfig(hypotheses=hypotheses, epsilon_deg=epsilon, theta_res_deg=theta_res),
         thresholds=Thresholds(min_acceptance=min_acceptance, min_overlap=min_overlap),
+        fused=out is not None,  # the fused grid only when it is written
     )
     for w in result.warnings:
         typer.echo(f"collabslam: warning: {w}", err=True)

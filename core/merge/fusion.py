@@ -50,6 +50,7 @@ def merge_maps(
     search: SearchConfig = SearchConfig(),
     thresholds: Thresholds = Thresholds(),
     labels: Sequence[str] | None = None,
+    fused: bool = True,
 ) -> MergeResult:
     """Merge n >= 2 maps into the first one's frame.
 
@@ -59,6 +60,8 @@ def merge_maps(
     are fused (:func:`fuse`). ``names`` match maps to robots in ``hints`` (default
     ``robot_0``, ``robot_1``, ...); ``labels`` name the maps in error messages (e.g. file
     paths); detections closer than ``hint_max_dt`` seconds pair up (equation 4).
+    ``fused=False`` skips the fused grid (``grid`` is None): a caller that only reports
+    the transforms need not pay for it (``collabslam merge`` without ``-o``).
 
     Detections naming robots that are not among ``names`` are skipped and reported in
     ``warnings``; a hints list in which no detection names two of the maps is an error.
@@ -106,7 +109,7 @@ def merge_maps(
     tree = spanning_tree(n, edges)
     transforms = chain(n, edges, tree)
     confident = all(t is not None for t in transforms)
-    grid = fuse(grids, transforms) if confident else None
+    grid = fuse(grids, transforms) if confident and fused else None
     return MergeResult(
         names,
         tuple(transforms),

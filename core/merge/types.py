@@ -347,7 +347,8 @@ class MergeResult:
     pairs: tuple[PairEdge, ...]
     #: The (i, j) pairs of the spanning tree used to chain the transforms.
     tree: tuple[tuple[int, int], ...]
-    #: The fused grid (in the first map's frame and resolution); None when not confident.
+    #: The fused grid (in the first map's frame and resolution); None when not confident
+    #: or not asked for (``merge_maps(..., fused=False)``).
     grid: OccupancyGrid | None
     confident: bool
     time_s: float

@@ -41,6 +41,16 @@ def test_three_maps_chain_into_the_first_frame(world: OccupancyGrid) -> None:
     assert {"transform", "acceptance", "confident", "hypotheses", "time_s"} <= set(doc)
 
 
+def test_without_the_fused_grid_the_transforms_are_the_same(world: OccupancyGrid) -> None:
+    a, b, _ = pair(world, 30.0)
+    full = fusion.merge_maps([a, b])
+    light = fusion.merge_maps([a, b], fused=False)
+    assert full.confident and full.grid is not None
+    assert light.confident and light.grid is None
+    assert light.transforms == full.transforms
+    assert light.pairs[0].result.hypotheses == full.pairs[0].result.hypotheses
+
+
 def test_thresholds_reach_every_pair(world: OccupancyGrid) -> None:
     a, b, _ = pair(world, 30.0)
     strict = Thresholds(min_overlap=10**7)
