@@ -47,13 +47,15 @@ from collabslam.merge.decision import (
     Scored,
     base_reasons,
     confidence_reasons,
+    distinct,
+    eligible,
     rank,
     rank_order,
 )
 from collabslam.merge.distortion import distorted
 from collabslam.merge.evidence import OmegaSample, evaluate, light, omega_sample, quality
 from collabslam.merge.fit import FitSide, fit, fit_answer
-from collabslam.merge.frames import cell_transform
+from collabslam.merge.frames import cell_transform, centre_form
 from collabslam.merge.prepare import Prepared, prepare, subsample, working_resolution
 from collabslam.merge.search import (
     Candidate,
@@ -141,12 +143,29 @@ def merge_pair(
             return confidence_reasons(best, m, qm, thresholds, wide), wide
         return reasons, None
 
+    def recheck(ranking: Ranking) -> Ranking:
+        # a confident answer with a narrow lead: its close rivals polished like it was
+        rivals = _close_rivals(ranking, margin_pts, thresholds, search)
+        if not rivals:
+            return ranking
+        out = list(ranking.ranked)
+        for k in rivals:
+            again = _polish_one(
+                pa, pb, _candidate(out[k], pb), fine, tables, sample, dtheta / 2.0, search, area
+            )
+            if quality(again.hypothesis) > quality(out[k].hypothesis):
+                out[k] = again
+        return rank(out, margin_pts, thresholds, search)
+
     cands = distinct_candidates(refined, pb, limit, search)
     cands = refine_finer(cands, fine, search.fine_refine, dtheta / 2.0)
     # 4. evidence
     scored = polished(cands, [_scored(pa, pb, c, sample, search, area) for c in cands])
     ranking = rank(scored, margin_pts, thresholds, search)
     reasons, wide = decide(ranking)
+    if not reasons:
+        ranking = recheck(ranking)
+        reasons, wide = decide(ranking)
     if reasons and ranking.best.hypothesis.score < thresholds.min_score and search.retry_peaks:
         # nothing credible and not confident: the right translation is often a weaker
         # coarse peak (a cluttered or self-similar map whose strongest peaks lay all of B
@@ -173,6 +192,9 @@ def merge_pair(
         scored = polished(cands, [*scored, *more_scored])
         ranking = rank(scored, margin_pts, thresholds, search)
         reasons, wide = decide(ranking)
+        if not reasons:
+            ranking = recheck(ranking)
+            reasons, wide = decide(ranking)
     best = ranking.best.hypothesis
     # 6. the winner's transform fitted (sub-cell, sub-degree); the evidence stays
     fitted = fit_answer(pa, pb, ranking.best.cell)
@@ -266,6 +288,24 @@ def _polish_best(
     (``search.sweep_points``, ``sweep_omega_cells``); the result is evaluated in full."""
     out = list(scored)
     i = rank_order([s.hypothesis for s in out], thresholds)[0]
+    polished = _polish_one(pa, pb, cands[i], fine, tables, sample, dtheta, search, area)
+    if quality(polished.hypothesis) > quality(out[i].hypothesis):
+        out[i] = polished
+    return out
+
+
+def _polish_one(
+    pa: Prepared,
+    pb: Prepared,
+    cand: Candidate,
+    fine: Scorer,
+    tables: Tables,
+    sample: OmegaSample,
+    dtheta: float,
+    search: SearchConfig,
+    area: float,
+) -> Scored:
+    """``cand`` polished to a quarter cell and swept in rotation, with its full evidence."""
     light_a, light_b = light(pa, search.sweep_points), light(pb, search.sweep_points)
     sweep_sample = omega_sample(pb, search.sweep_omega_cells)
 
@@ -274,11 +314,36 @@ def _polish_best(
         return quality(evaluate(light_a, light_b, m, sample=sweep_sample, search=search))
 
     sweep = Scorer.of(tables, pa, pb, search.sweep_points, search)
-    theta, t = polish(cands[i], fine, sweep, sweep_quality, dtheta, search.sweep_levels)
-    polished = _scored(pa, pb, replace(cands[i], theta=theta, t=t), sample, search, area)
-    if quality(polished.hypothesis) > quality(out[i].hypothesis):
-        out[i] = polished
-    return out
+    theta, t = polish(cand, fine, sweep, sweep_quality, dtheta, search.sweep_levels)
+    return _scored(pa, pb, replace(cand, theta=theta, t=t), sample, search, area)
+
+
+def _candidate(s: Scored, pb: Prepared) -> Candidate:
+    """An evaluated hypothesis back in the search's centre form."""
+    theta, t = centre_form(s.cell, pb.centre)
+    return Candidate(s.hypothesis.score, theta, t, s.hypothesis.source, s.hypothesis.score)
+
+
+def _close_rivals(
+    ranking: Ranking, pts: FloatArray, thresholds: Thresholds, search: SearchConfig
+) -> list[int]:
+    """Indices (in ``ranking.ranked``) of the rivals a confident answer's lead is checked
+    against by polishing them (``search.rival_polish_*``): clearly different, with a
+    confident-sized overlap and an omega x wall agreement within the band of the
+    answer's, best first; none when the lead is wide."""
+    if ranking.quality_margin >= search.rival_polish_lead:
+        return []
+    first = ranking.best
+    floor = quality(first.hypothesis) - search.rival_polish_band
+    close = [
+        k
+        for k, s in enumerate(ranking.ranked[1:], start=1)
+        if quality(s.hypothesis) >= floor
+        and eligible(s.hypothesis, thresholds)
+        and distinct(first, s, pts, search)
+    ]
+    close.sort(key=lambda k: -quality(ranking.ranked[k].hypothesis))
+    return close[: search.rival_polish_count]
 
 
 _KERNELS_LOADED = False

@@ -176,6 +176,16 @@ class SearchConfig:
     #: first (the score grows with the overlap, which favours the wrong half-turn of a
     #: nearly symmetric building); the overtaken score lead makes it not confident.
     quality_overtake: float = 0.01
+    #: Before a confident answer stands with an omega x walls lead below
+    #: rival_polish_lead, its clearly different rivals with a confident-sized overlap
+    #: and an omega x wall agreement within rival_polish_band of its own (at most
+    #: rival_polish_count of them, best first) are polished and swept like the answer
+    #: was, and the ranking and the decision are made again: only the answer is polished
+    #: otherwise, and in a self-similar building the truth, left a few cells off, can
+    #: look worse than a polished wrong answer (docs/merge.md, step 5). 0: off.
+    rival_polish_lead: float = 0.2
+    rival_polish_band: float = 0.15
+    rival_polish_count: int = 3
 
     def __post_init__(self) -> None:
         if self.hypotheses < 1:

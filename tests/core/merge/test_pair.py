@@ -200,3 +200,23 @@ def test_second_search_only_when_not_confident(world: OccupancyGrid) -> None:
     off = merge_pair(a, b, search=SearchConfig(retry_peaks=0))
     assert default.transform == off.transform
     assert [h.to_json() for h in default.hypotheses] == [h.to_json() for h in off.hypotheses]
+
+
+def test_a_narrow_lead_is_checked_against_polished_rivals() -> None:
+    """A `stage_simple_rooms` window pair at 31 % overlap (the widened set's tuning part,
+    seed 0): a wrong alignment 323 cells off, polished, led the truth left 2.6 cells off by
+    0.062 in omega x walls and was confident. With the close rivals polished too, the truth
+    is as good and the answer is declined."""
+    path = SHARED / "stage_simple_rooms.yaml"
+    if not path.exists():
+        pytest.skip(f"{path} not present (the real maps live in ../shared)")
+    world = mapio.read(path)
+    rng = ev.case_rng(0, "public/stage_simple_rooms/window", 0.3, 0)
+    case = ev.make_window_pair(world, overlap=0.3, rng=rng, name="stage_simple_rooms")
+    unchecked = merge_pair(case.a, case.b, search=replace(SearchConfig(), rival_polish_lead=0.0))
+    assert unchecked.confident  # the failure this guards against
+    assert ev.rms_error(case.b, unchecked.transform, case.transform) > 100
+    r = merge_pair(case.a, case.b)
+    assert not r.confident
+    assert r.quality_margin < 0.02
+    assert any("omega x walls lead" in x for x in r.reasons)
