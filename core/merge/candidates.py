@@ -26,7 +26,6 @@ from typing import TypeVar
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D
 from collabslam.io.hints import Anchor
@@ -97,11 +96,6 @@ def rotation_hypotheses(pa: Prepared, pb: Prepared, search: SearchConfig) -> lis
     return out
 
 
-def _f32(mask: NDArray[np.bool_]) -> F32:
-    """A boolean mask as 0.0 / 1.0 float32 (the same values as ``mask.astype(float32)``)."""
-    return mask.view(np.uint8).astype(np.float32)
-
-
 def _blocks(cls: U8, f: int) -> tuple[F32, F32]:
     """(wall, free fraction) per f x f block: wall 1 where any cell is occupied."""
     h, w = cls.shape
@@ -110,10 +104,9 @@ def _blocks(cls: U8, f: int) -> tuple[F32, F32]:
     padded[:h, :w] = cls
     # INTER_AREA with an integer factor is the block mean (and much faster than numpy's)
     size = (wc, hc)
-    # the 0/1 masks as float32 through uint8 (numpy's bool -> float32 cast is ~10x slower)
-    occ = cv2.resize(_f32(padded == C_OCC), size, interpolation=cv2.INTER_AREA)
-    free = cv2.resize(_f32(padded == C_FREE), size, interpolation=cv2.INTER_AREA)
-    wall = _f32(occ > 0)
+    occ = cv2.resize((padded == C_OCC).astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    free = cv2.resize((padded == C_FREE).astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    wall = (occ > 0).astype(np.float32)
     return wall, np.asarray(free, dtype=np.float32)
 
 
