@@ -46,7 +46,6 @@ from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import mapio
 from collabslam.nav import costmap
-from collabslam.sim import coverage as cov
 from collabslam.sim import loop as sim
 from collabslam.sim import scenario as scn
 
@@ -110,15 +109,10 @@ def run_one(
         "team_map": {**team_map, "interval": interval},
     }
     scenario = scn.parse(data, base=Path("."))
-    tracker = cov.CoverageTracker(
-        grid, starts, [r.radius for r in scenario.robots], {"a": tuple(range(n))}
-    )
 
     def stop(state: sim.TickState) -> bool:
-        if not tracker.due(state.t):
-            return False
-        tracker.sample(state.t, [None if s is None else s.grid() for s in state.slam])
-        return tracker.teams["a"].curve[-1][1] >= 0.95
+        # the run's own coverage (the team map service samples it every 5 s)
+        return state.coverage.get("a", 0.0) >= 0.95
 
     run_dir = out / f"{name}_{row}_s{seed}"
     result = sim.run(scenario, run_dir, overwrite=True, hooks=sim.SimHooks(stop=stop))

@@ -167,6 +167,18 @@ def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatAr
     return np.where(reached, ws.g.reshape(h + 2, w + 2)[1:-1, 1:-1], np.inf)
 
 
+def distance_at(
+    cost: NDArray[np.float32], start: tuple[int, int], rows: IntArray, cols: IntArray
+) -> FloatArray:
+    """:func:`distance_field` looked up at the cells ``(rows[k], cols[k])`` only (the same
+    values, without building the whole (H, W) result)."""
+    h, w = cost.shape
+    ws = workspace((h, w))
+    ws.run(cost, (start[0] + 1) * (w + 2) + start[1] + 1, -1, False)
+    idx = (np.asarray(rows, np.int64) + 1) * (w + 2) + np.asarray(cols, np.int64) + 1
+    return np.where(ws.stamp[idx] == ws.gen + 1, ws.g[idx], np.inf)
+
+
 def _backtrack(parent: NDArray[np.int32], goal: int, width: int) -> IntArray:
     idx = np.frombuffer(_astar.chain(np.ascontiguousarray(parent, np.int32), goal), np.int64)
     return np.stack([idx // width, idx % width], axis=1)

@@ -101,6 +101,7 @@ class WaypointFollower:
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config or ControllerConfig()
         self._path = np.zeros((0, 2))
+        self._after: list[float] = []
         self._index = 0
         self._driving = False
         self._leg_start = (0.0, 0.0)
@@ -123,6 +124,14 @@ class WaypointFollower:
         """Replace the waypoints: (N, 2) map-frame metres, in order."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         self._path = pts
+        # the length of the path from each waypoint to the end, once per path (summed in
+        # order from the end: the same figure whatever the memory layout, which numpy's
+        # vectorised sums are not)
+        legs = np.hypot(*np.diff(pts, axis=0).T).tolist() if len(pts) > 1 else []
+        after = [0.0] * len(pts)
+        for k in range(len(legs) - 1, -1, -1):
+            after[k] = after[k + 1] + legs[k]
+        self._after = after
         self._index = 0
         self._driving = False
         self.overshoots = 0
@@ -131,8 +140,8 @@ class WaypointFollower:
         """Distance to go along the remaining waypoints."""
         if self.done:
             return 0.0
-        pts = np.vstack([[pose.x, pose.y], self._path[self._index :]])
-        return float(np.hypot(*np.diff(pts, axis=0).T).sum())
+        tx, ty = self._path[self._index]
+        return float(np.hypot(tx - pose.x, ty - pose.y)) + self._after[self._index]
 
     def step(self, pose: Pose2D) -> FollowCommand:
         """The command for the robot at ``pose`` (same frame as the waypoints)."""

@@ -144,6 +144,19 @@ def summarise(
     )
 
 
+_TRIG: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+
+
+def _cos_sin(angles: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """cos and sin of a scan's beam angles, kept for the last array seen (a LIDAR's
+    angles are one array for the whole run; any other array is computed afresh)."""
+    if _TRIG and _TRIG[0][0] is angles and _TRIG[0][0].shape == angles.shape:
+        return _TRIG[0][1], _TRIG[0][2]
+    pair = (np.cos(angles), np.sin(angles))
+    _TRIG[:] = [(angles, *pair)]
+    return pair
+
+
 def free_ahead(
     ranges: FloatArray, angles: FloatArray, max_range: float, half_width: float
 ) -> float:
@@ -151,8 +164,9 @@ def free_ahead(
     heading; ``max_range`` when it is clear."""
     hit = np.isfinite(ranges) & (ranges < max_range)
     r = np.where(hit, ranges, 0.0)
-    x = r * np.cos(angles)
-    y = r * np.sin(angles)
+    cos, sin = _cos_sin(angles)
+    x = r * cos
+    y = r * sin
     inside = hit & (x > 0.0) & (np.abs(y) <= half_width)
     return float(x[inside].min()) if inside.any() else max_range
 

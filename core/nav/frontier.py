@@ -13,7 +13,7 @@ Method, all vectorised on the grid:
    ``approach_m`` of the region (OpenCV distance transform with labels gives each cell its
    nearest frontier cell, hence its region). The robot cannot stand *on* a frontier when
    unknown space is forbidden, so it drives to where it can see it.
-4. Travel cost: one Dijkstra from the robot over the A* graph (:func:`astar.distance_field`);
+4. Travel cost: one Dijkstra from the robot over the A* graph (:func:`astar.distance_at`);
    each region's goal is its cheapest reachable approach cell at least ``min_travel_m``
    away; regions with none are unreachable (or already in view) and dropped.
 5. Utility, larger is better::
@@ -226,43 +226,48 @@ def find_unexplored(
     start = astar.snap(cm, (pose.x, pose.y), what="robot pose", max_snap_m=cfg.max_snap_m)
     front = frontier_cells(grid)
     n_comp, comp_labels = cv2.connectedComponents(front.astype(np.uint8), connectivity=8)
-    comp = np.asarray(comp_labels, np.int64)
     if n_comp <= 1:
         return ()
+    # Work on the frontier cells and the approach cells only, never on whole-grid copies
+    # (the same figures as whole-grid label arrays, a fraction of the cost).
+    fr, fc = np.nonzero(front)
+    fcomp = comp_labels[fr, fc].astype(np.int64)
     res = grid.resolution
-    sizes = np.bincount(comp.ravel(), minlength=n_comp)
+    sizes = np.bincount(fcomp, minlength=n_comp)
     keep = sizes * res >= cfg.min_size_m
     keep[0] = False
     if not keep.any():
         return ()
-    kept = front & keep[comp]
+    on = keep[fcomp]
+    fr, fc, fcomp = fr[on], fc[on], fcomp[on]
+    kept = np.zeros(grid.shape, np.bool_)
+    kept[fr, fc] = True
     # Each cell's nearest kept-frontier cell, hence its region (label per zero pixel).
-    dist, pixel_labels = cv2.distanceTransformWithLabels(
+    dist, labels_mat = cv2.distanceTransformWithLabels(
         (~kept).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
     )
-    lab = np.asarray(pixel_labels, np.int64)
-    lut = np.zeros(int(lab.max()) + 1, np.int64)
-    lut[lab[kept]] = comp[kept]
-    region = lut[lab]
-    travel = astar.distance_field(cm.cost, start.cell) * res
+    pixel_labels: NDArray[np.int32] = np.asarray(labels_mat, np.int32)  # no copy
+    lut = np.zeros(int(pixel_labels.max()) + 1, np.int64)
+    lut[pixel_labels[fr, fc]] = fcomp
     reach = (cm.config.robot_radius_m + cfg.approach_m) / res
-    approach = (dist <= reach) & np.isfinite(travel) & (travel >= cfg.min_travel_m)
+    near = dist <= reach
     if blacklist is not None and len(blacklist):
-        approach &= ~blacklist.mask(grid, cfg.blacklist_radius_m)
-    rr, cc = np.nonzero(approach)
+        near &= ~blacklist.mask(grid, cfg.blacklist_radius_m)
+    rr, cc = np.nonzero(near)
+    travel = astar.distance_at(cm.cost, start.cell, rr, cc) * res
+    ok = np.isfinite(travel) & (travel >= cfg.min_travel_m)
+    rr, cc, cost = rr[ok], cc[ok], travel[ok]
     if rr.size == 0:
         return ()
-    reg = region[rr, cc]
-    cost = travel[rr, cc]
+    reg = lut[pixel_labels[rr, cc]]
     order = np.lexsort((cost, reg))
     reg_sorted = reg[order]
     first = order[np.flatnonzero(np.r_[True, reg_sorted[1:] != reg_sorted[:-1]])]
-    fr, fc = np.nonzero(kept)
     count = np.maximum(sizes, 1)
     mean_rc = np.stack(
         [
-            np.bincount(comp[fr, fc], weights=fr, minlength=n_comp) / count,
-            np.bincount(comp[fr, fc], weights=fc, minlength=n_comp) / count,
+            np.bincount(fcomp, weights=fr, minlength=n_comp) / count,
+            np.bincount(fcomp, weights=fc, minlength=n_comp) / count,
         ],
         axis=1,
     )

@@ -148,6 +148,10 @@ class CoverageTracker:
                     seen |= fraction_free(g, self.starts[i], cov.world_xy, own_xy=self._own[key])
             cov.curve.append((t, float(seen.mean())))
 
+    def latest(self) -> dict[str, float]:
+        """Each team's last sampled coverage fraction (0 before the first sample)."""
+        return {team: cov.curve[-1][1] if cov.curve else 0.0 for team, cov in self.teams.items()}
+
     def to_json(self) -> dict[str, Any]:
         return {team: cov.to_json() for team, cov in self.teams.items()}
 

@@ -23,7 +23,7 @@ import math
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,6 +73,9 @@ class TickState:
     odom: tuple[Pose2D, ...]
     slam: tuple[SlamLike | None, ...]
     detections: tuple[Detection, ...]
+    #: each team's latest coverage fraction (with a ``team_map`` section; sampled every
+    #: 5 s, :mod:`collabslam.sim.coverage`), so a caller need not measure it again
+    coverage: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True)
@@ -619,6 +622,7 @@ def _run(
                         tuple(o.pose for o in state.odoms),
                         tuple(state.slams),
                         tuple(found),
+                        {} if state.team is None else state.team.coverage.latest(),
                     )
                     if hooks.on_tick is not None:
                         hooks.on_tick(tick_state)

@@ -239,6 +239,9 @@ class TeamMapConfig:
     min_known_m2 : a map is offered to the merge only when it has this much known area.
     mask_robots : the beams that end at a robot Algorithm 1 detects are dropped from the
         scan SLAM sees (:mod:`collabslam.sim.bodymask`); needs detection on.
+    confirm : a confident answer of the maps alone (no rendezvous detections agree with
+        it) is adopted only once a later attempt, on grown maps, gives a confident answer
+        close to it; False adopts it at once.
     """
 
     enabled: bool = True
@@ -250,6 +253,7 @@ class TeamMapConfig:
     recheck_every: int = field(default=3, metadata={"ge": 1})
     min_known_m2: float = field(default=6.0, metadata={"ge": 0.0})
     mask_robots: bool = True
+    confirm: bool = True
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -262,6 +266,7 @@ class TeamMapConfig:
             "recheck_every": self.recheck_every,
             "min_known_m2": self.min_known_m2,
             "mask_robots": self.mask_robots,
+            "confirm": self.confirm,
         }
 
 

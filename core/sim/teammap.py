@@ -74,6 +74,9 @@ GROWTH = 0.05
 #: this fraction since its last one (re-checks were three quarters of the merge calls of a
 #: 4-robot run, and once a map is placed little moves it).
 RECHECK_GROWTH = 0.15
+#: ... doubled after every re-check that found the transform where it was (confident,
+#: moved less than the re-fit minimum), up to this; back to RECHECK_GROWTH on any change.
+RECHECK_GROWTH_MAX = 0.6
 #: A re-check answer this close to the current transform is the same one, re-fitted.
 SAME_M = 0.5
 SAME_DEG = 3.0
@@ -97,6 +100,14 @@ CONSENSUS_DEG = 1.5
 #: The consensus replaces such a map answer only with this much support on the maps.
 CONSENSUS_OMEGA_SLACK = 0.01
 CONSENSUS_MIN_WALLS = 0.85
+#: A map-only answer (no rendezvous consensus agrees with it) is held until a later
+#: attempt, on maps grown by CONFIRM_GROWTH, gives a confident answer this close to it.
+CONFIRM_M = 0.2
+CONFIRM_DEG = 2.0
+CONFIRM_GROWTH = 0.1
+#: ... or one-way detections put the detected robot within this of where the answer does
+#: (median over the pair's anchors; at least CONSENSUS_MIN of them).
+ANCHOR_M = 0.15
 
 
 class VersionCache:
@@ -143,6 +154,10 @@ class _Member:
     connected: bool = True
     radius: float = 0.225
     pose: Pose2D | None = None  # its latest SLAM pose (own frame)
+    held: Pose2D | None = None  # a map-only answer waiting for a consistent second one
+    held_t: float = 0.0
+    recheck_growth: float = 0.15  # growth its next re-check waits for (RECHECK_GROWTH, doubled
+    # after every re-check that found its transform where it was)
 
 
 @dataclass(slots=True)
@@ -299,6 +314,21 @@ def consensus(transforms: Sequence[Pose2D]) -> Pose2D | None:
 def _near(a: Pose2D, b: Pose2D) -> bool:
     dm, ddeg = _apart(a, b)
     return dm <= CONSENSUS_M and ddeg <= CONSENSUS_DEG
+
+
+def _anchored(t: Pose2D, anchors: Sequence[Anchor]) -> bool:
+    """Do one-way detections support ``t``: at least CONSENSUS_MIN anchors, and ``t`` puts
+    the median of them within ANCHOR_M of where the detector saw the robot?"""
+    if len(anchors) < CONSENSUS_MIN:
+        return False
+    p_b = np.array([a.p_b for a in anchors], np.float64)
+    p_a = np.array([a.p_a for a in anchors], np.float64)
+    return float(np.median(np.hypot(*(apply(t, p_b) - p_a).T))) <= ANCHOR_M
+
+
+def _confirms(new: Pose2D, held: Pose2D) -> bool:
+    dm, ddeg = _apart(new, held)
+    return dm <= CONFIRM_M and ddeg <= CONFIRM_DEG
 
 
 def _known_m2(g: OccupancyGrid) -> float:
@@ -540,6 +570,7 @@ class TeamMapService:
 
     def _set(self, tm: TeamMap, m: _Member, new: Pose2D | None, source: str) -> None:
         m.transform, m.source, m.weak = new, source, 0
+        m.recheck_growth = RECHECK_GROWTH
         if new is not None:
             self.adoptions.append(Adoption(tm.name, m.name, self._t, new, source))
         tm.changed()
@@ -555,16 +586,36 @@ class TeamMapService:
         if _known_m2(team_grid) < self.config.min_known_m2:
             m.pending = rendezvous
             return []
-        if not rendezvous and not self._grown(m, g, team_grid):
+        growth = GROWTH if m.held is None else CONFIRM_GROWTH
+        if not rendezvous and not self._grown(m, g, team_grid, growth):
             return []
         hints, anchors, partner = self._hints(tm, m)
         ans = self._merge(team_grid, g, hints, anchors, m)
         if ans is None:
             return []
         if ans.confident:
-            new, source, why = self._checked(team_grid, g, ans, consensus(hints))
+            rv = consensus(hints)
+            new, source, why = self._checked(team_grid, g, ans, rv)
             if new is None:
                 return [self._event(tm, m, partner, None, None, ans.evidence.omega, source, why)]
+            supported = (rv is not None and _near(new, rv)) or _anchored(new, anchors)
+            if not supported and self.config.confirm:  # the maps alone: confirm it first
+                held, held_t = m.held, m.held_t
+                m.held, m.held_t = new, self._t
+                if held is None or not _confirms(new, held):
+                    if rendezvous:  # a rendezvous attempt does not wait for growth
+                        m.tried_at = (_known_m2(g), _known_m2(team_grid))
+                    what = "first" if held is None else "a different"
+                    why = (
+                        f"held: {what} map-only answer ({why}), adopted once a later one on "
+                        f"grown maps agrees within {CONFIRM_M:g} m, {CONFIRM_DEG:g} deg"
+                    )
+                    return [
+                        self._event(tm, m, partner, None, None, ans.evidence.omega, source, why)
+                    ]
+                dm, ddeg = _apart(new, held)
+                why += f"; confirms the answer held at {held_t:g} s ({dm:.3f} m, {ddeg:.2f} deg)"
+            m.held = None
             self._set(tm, m, new, source)
             if hints or anchors:
                 why += f" with {len(hints)} rendezvous transforms, {len(anchors)} anchors"
@@ -630,7 +681,7 @@ class TeamMapService:
         if not others or g is None:
             return []
         rest = tm.grid(without=m)
-        if not self._grown(m, g, rest, RECHECK_GROWTH):
+        if not self._grown(m, g, rest, m.recheck_growth):
             return []
         ans = self._merge(rest, g, [old], [], m)
         current = teammerge.evidence(rest, g, old)
@@ -653,6 +704,8 @@ class TeamMapService:
                     return [
                         self._event(tm, m, "", old, ans.transform, ans.evidence.omega, "refit", why)
                     ]
+                if dm < REFIT_MIN_M and ddeg < REFIT_MIN_DEG:  # found where it was: look less often
+                    m.recheck_growth = min(RECHECK_GROWTH_MAX, 2.0 * m.recheck_growth)
                 return []
             if ans.evidence.score >= (1.0 + REPLACE_MARGIN) * cur_score:
                 self._set(tm, m, ans.transform, ans.origin)

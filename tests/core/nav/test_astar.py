@@ -242,3 +242,15 @@ def test_real_map_path_keeps_body_free_and_is_near_shortest() -> None:
     res = astar.plan(cm0, start, goal)
     assert res.length_m <= 1.1 * shortest
     assert res.length_m == pytest.approx(shortest, rel=1e-6)
+
+
+def test_distance_at_is_the_field_at_those_cells() -> None:
+    rng = np.random.default_rng(4)
+    cost = rng.random((40, 50)).astype(np.float32)
+    cost[rng.random(cost.shape) < 0.25] = np.inf
+    r0, c0 = np.argwhere(np.isfinite(cost))[0]
+    start = (int(r0), int(c0))
+    field = astar.distance_field(cost, start)
+    rr, cc = rng.integers(0, 40, 300), rng.integers(0, 50, 300)
+    np.testing.assert_array_equal(astar.distance_at(cost, start, rr, cc), field[rr, cc])
+    assert np.isinf(astar.distance_at(cost, start, rr, cc)).any()  # blocked cells included

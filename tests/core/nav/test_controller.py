@@ -73,3 +73,18 @@ def test_config_is_checked() -> None:
         ControllerConfig(delta_xy=0.0)
     with pytest.raises(CollabslamError, match="realign_rad"):
         ControllerConfig(realign_rad=0.1)
+
+
+def test_remaining_is_the_robot_leg_plus_the_rest_of_the_path() -> None:
+    rng = np.random.default_rng(2)
+    for n in (1, 2, 9, 40):
+        path = rng.normal(size=(n, 2)) * 3
+        f = WaypointFollower()
+        f.set_path(path)
+        for _ in range(3):
+            x, y = rng.normal(size=2)
+            pose = Pose2D(float(x), float(y), 0.0)
+            pts = np.vstack([[pose.x, pose.y], path[f.index :]])
+            want = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+            assert f.remaining_m(pose) == pytest.approx(want, rel=1e-12)
+            f.step(pose)

@@ -2,13 +2,15 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
 from collabslam.errors import CollabslamError
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
-from collabslam.nav.costmap import CostmapConfig, build
+from collabslam.nav import astar
+from collabslam.nav.costmap import Costmap, CostmapConfig, build
 from collabslam.nav.frontier import (
     Blacklist,
     FrontierConfig,
@@ -118,3 +120,69 @@ def test_unreachable_and_explored_maps_have_no_frontier() -> None:
 def test_pose_outside_the_map_is_refused() -> None:
     with pytest.raises(CollabslamError, match="robot pose"):
         find_unexplored(corridor_world(), Pose2D(-3.0, 1.0))
+
+
+def _reference_frontiers(
+    grid: OccupancyGrid, pose: Pose2D, cm: Costmap, blacklist: Blacklist | None
+) -> list[tuple[tuple[int, int], int, float, tuple[float, float]]]:
+    """find_unexplored written on whole-grid label arrays (the code before it worked on the
+    frontier and approach cells only): (goal cell, cells, travel, centroid) best first."""
+    cfg = FrontierConfig()
+    start = astar.snap(cm, (pose.x, pose.y), max_snap_m=cfg.max_snap_m)
+    front = frontier_cells(grid)
+    n, comp_mat = cv2.connectedComponents(front.astype(np.uint8), connectivity=8)
+    comp = np.asarray(comp_mat, np.int64)
+    sizes = np.bincount(comp.ravel(), minlength=n)
+    keep = sizes * grid.resolution >= cfg.min_size_m
+    keep[0] = False
+    kept = front & keep[comp]
+    dist, lab_mat = cv2.distanceTransformWithLabels(
+        (~kept).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    lab = np.asarray(lab_mat, np.int64)
+    lut = np.zeros(int(lab.max()) + 1, np.int64)
+    lut[lab[kept]] = comp[kept]
+    region = lut[lab]
+    travel = astar.distance_field(cm.cost, start.cell) * grid.resolution
+    reach = (cm.config.robot_radius_m + cfg.approach_m) / grid.resolution
+    approach = (dist <= reach) & np.isfinite(travel) & (travel >= cfg.min_travel_m)
+    if blacklist is not None:
+        approach &= ~blacklist.mask(grid, cfg.blacklist_radius_m)
+    out = []
+    for rid in np.unique(region[approach]).tolist():
+        rr, cc = np.nonzero(approach & (region == rid))
+        k = int(np.lexsort((rr * grid.width + cc, travel[rr, cc]))[0])
+        fr, fc = np.nonzero(kept & (comp == rid))
+        centroid = grid.cell_to_world(np.array([[fr.mean(), fc.mean()]]))[0]
+        goal = (int(rr[k]), int(cc[k]))
+        utility = sizes[rid] * grid.resolution - float(travel[goal])
+        out.append((utility, goal, int(sizes[rid]), float(travel[goal]), tuple(centroid)))
+    out.sort(key=lambda f: -f[0])
+    return [f[1:] for f in out]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_find_unexplored_matches_the_whole_grid_reference(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    data = np.full((90, 120), -1, np.int8)
+    for _ in range(12):  # seen rooms, some walls
+        r, c = rng.integers(5, 70), rng.integers(5, 100)
+        data[r : r + rng.integers(8, 20), c : c + rng.integers(8, 25)] = 0
+    data[rng.random(data.shape) < 0.01] = 100
+    grid = OccupancyGrid(data, 0.05, Pose2D())
+    cm = build(grid, CostmapConfig(robot_radius_m=0.15))
+    free = np.argwhere(cm.traversable)
+    for k in rng.choice(len(free), 4):
+        x, y = grid.cell_to_world(free[k : k + 1])[0]
+        pose = Pose2D(float(x), float(y), 0.0)
+        bl = Blacklist(
+            [tuple(grid.cell_to_world(free[j : j + 1])[0]) for j in rng.choice(len(free), 2)]
+        )
+        for blacklist in (None, bl):
+            ours = find_unexplored(grid, pose, costmap=cm, blacklist=blacklist)
+            ref = _reference_frontiers(grid, pose, cm, blacklist)
+            assert len(ours) == len(ref) > 0
+            for f, (goal, cells, travel, centroid) in zip(ours, ref, strict=True):
+                assert f.goal_cell == goal and f.cells == cells
+                assert f.travel_m == pytest.approx(travel, abs=1e-12)
+                assert f.centroid == pytest.approx(centroid, abs=1e-9)

@@ -3,7 +3,10 @@ rendezvous, re-checks, teams, communication range; the coverage measure."""
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +17,7 @@ from collabslam.io import mapio
 from collabslam.io.hints import Detection
 from collabslam.robot import SlamLike
 from collabslam.sim import coverage as cov
-from collabslam.sim import teammerge
+from collabslam.sim import loop, scenario, teammerge
 from collabslam.sim.scenario import TeamMapConfig
 from collabslam.sim.teammap import TeamMapService, VersionCache, consensus, segment_blocked
 from tests.helpers.maps import OFFICE, partial_view
@@ -59,7 +62,7 @@ XY = np.zeros((2, 2))
 
 
 def test_a_confident_merge_is_adopted_at_the_interval_and_logged() -> None:
-    svc = service(TeamMapConfig(interval=5.0))
+    svc = service(TeamMapConfig(confirm=False, interval=5.0))
     assert svc.view(0) is not None and svc.view(1) is None  # the anchor is in from the start
     assert svc.update(1.0, XY, []) == []  # not due yet
     events = svc.update(5.0, XY, [])
@@ -94,7 +97,7 @@ def test_a_confident_merge_is_adopted_at_the_interval_and_logged() -> None:
 
 
 def test_a_rendezvous_triggers_an_attempt_at_once_with_the_detections_as_candidates() -> None:
-    svc = service(TeamMapConfig(interval=100.0))
+    svc = service(TeamMapConfig(confirm=False, interval=100.0))
     # r0 (at the world origin frame, pose (9, 7, 0)) sees r1, and r1 sees r0, at t = 2 s
     p0 = Pose2D(9.0, 7.0, 0.0)
     p1_world = Pose2D(10.5, 7.0, math.pi)
@@ -111,7 +114,7 @@ def test_a_rendezvous_triggers_an_attempt_at_once_with_the_detections_as_candida
 def test_a_wrong_transform_is_replaced_at_a_recheck() -> None:
     world = mapio.read(OFFICE)
     c = partial_view(world, Pose2D(3.0, 2.0, 0.4), (4.0, 16.0), 0.05)
-    svc = service(TeamMapConfig(interval=1.0, recheck_every=1), c)
+    svc = service(TeamMapConfig(confirm=False, interval=1.0, recheck_every=1), c)
     svc.update(1.0, XY, [])
     assert svc.transform(1) is not None and svc.transform(2) is not None
     wrong = Pose2D(3.0 + 1.5, 2.0 - 1.0, 0.4 + 0.5)
@@ -125,7 +128,7 @@ def test_a_wrong_transform_is_replaced_at_a_recheck() -> None:
 
 
 def test_teammates_bodies_are_cleared_from_the_fused_map() -> None:
-    svc = service(TeamMapConfig(interval=1.0))
+    svc = service(TeamMapConfig(confirm=False, interval=1.0))
     svc.update(1.0, XY, [])
     fused = svc.teams["t"].grid()
     wall = fused.cell_to_world(np.argwhere(fused.occupied)[:1])[0]  # r0 "stands" on a wall
@@ -141,7 +144,7 @@ def test_teammates_bodies_are_cleared_from_the_fused_map() -> None:
 
 
 def test_coordination_passes_teammates_goals_and_team_frame_positions() -> None:
-    svc = service(TeamMapConfig(interval=1.0))
+    svc = service(TeamMapConfig(confirm=False, interval=1.0))
     p1_team = Pose2D(10.0, 7.0, 0.0)
     svc.update(1.0, XY, [])
     t1 = svc.transform(1)
@@ -152,7 +155,7 @@ def test_coordination_passes_teammates_goals_and_team_frame_positions() -> None:
     assert v0 is not None and v1 is not None
     assert v0.claims == ((8.0, 8.0),) and v1.claims == ((3.0, 4.0),)
     assert np.allclose(v0.mates, [(10.0, 7.0)]) and np.allclose(v1.mates, [(1.0, 2.0)])
-    off = service(TeamMapConfig(interval=1.0, coordination=False))
+    off = service(TeamMapConfig(confirm=False, interval=1.0, coordination=False))
     off.update(1.0, XY, [], [Pose2D(), Pose2D()])
     off.set_goals({0: (3.0, 4.0)})
     v = off.view(1)
@@ -160,7 +163,7 @@ def test_coordination_passes_teammates_goals_and_team_frame_positions() -> None:
 
 
 def test_nothing_is_retried_until_a_map_grew() -> None:
-    svc = service(TeamMapConfig(interval=1.0, recheck_every=1))
+    svc = service(TeamMapConfig(confirm=False, interval=1.0, recheck_every=1))
     svc.update(1.0, XY, [])
     calls = svc.stats.merge_calls
     svc.update(2.0, XY, [])
@@ -178,16 +181,18 @@ def test_nothing_is_retried_until_a_map_grew() -> None:
 
 
 def test_teams_merge_only_within_themselves_and_sharing_can_be_off() -> None:
-    apart = service(TeamMapConfig(interval=1.0), teams={"red": ("r0",), "blue": ("r1",)})
+    apart = service(
+        TeamMapConfig(confirm=False, interval=1.0), teams={"red": ("r0",), "blue": ("r1",)}
+    )
     assert apart.update(1.0, XY, []) == []
     assert apart.transform(1) == Pose2D()  # r1 anchors its own team
-    off = service(TeamMapConfig(enabled=False, interval=1.0))
+    off = service(TeamMapConfig(confirm=False, enabled=False, interval=1.0))
     assert off.update(1.0, XY, []) == [] and off.view(0) is None and off.view(1) is None
     assert off.team_grids() == {}
 
 
 def test_out_of_range_robots_do_not_exchange_maps() -> None:
-    svc = service(TeamMapConfig(interval=1.0, comm_range=5.0))
+    svc = service(TeamMapConfig(confirm=False, interval=1.0, comm_range=5.0))
     far = np.array([[0.0, 0.0], [9.0, 0.0]])
     assert svc.update(1.0, far, []) == [] and svc.transform(1) is None
     near = np.array([[0.0, 0.0], [4.0, 0.0]])
@@ -218,7 +223,7 @@ def test_rendezvous_consensus_is_robust_to_an_outlier_and_needs_a_few() -> None:
 
 def test_a_map_fit_far_from_the_rendezvous_consensus_is_not_taken_as_it_is() -> None:
     a, b, truth = maps()
-    svc = service(TeamMapConfig())
+    svc = service(TeamMapConfig(confirm=False))
     slid = Pose2D(truth.x + 0.3, truth.y, truth.theta)  # a fit slid along a corridor
     ans = teammerge.PairAnswer(
         slid, True, teammerge.Evidence(0.97, 0.9, 0.4, 1000), "hough", (), 0.1
@@ -279,3 +284,93 @@ def test_adoption_errors_against_the_true_starts() -> None:
     )["t"]
     assert rows[0]["error_m"] < 1e-6 and not rows[0]["wrong"]
     assert rows[1]["error_m"] == pytest.approx(0.6) and rows[1]["wrong"]
+
+
+class GrowingSlam(FakeSlam):
+    """A fake SLAM whose map can be swapped for a larger one (the robot explored)."""
+
+    def grow(self, grid: OccupancyGrid) -> None:
+        self._grid = grid
+
+
+def test_a_map_only_answer_is_held_until_a_later_one_on_grown_maps_agrees() -> None:
+    world = mapio.read(OFFICE)
+    a = partial_view(world, Pose2D(), (-1.0, 12.5), 0.05)
+    small = partial_view(world, FRAME_B, (7.0, 17.0), 0.05)
+    b = GrowingSlam(small)
+    svc = TeamMapService(TeamMapConfig(interval=5.0), ["r0", "r1"], {"t": ("r0", "r1")}, [
+        FakeSlam(a), b])  # fmt: skip
+    [held] = svc.update(5.0, XY, [])
+    assert held["new"] is None and held["reason"].startswith("held: first map-only answer")
+    assert svc.transform(1) is None and svc.view(1) is None
+    assert svc.update(10.0, XY, []) == []  # nothing grew: no second attempt, still held
+    assert svc.transform(1) is None
+    b.grow(partial_view(world, FRAME_B, (7.0, 21.0), 0.05))
+    [adopted] = svc.update(15.0, XY, [])
+    assert "confirms the answer held at 5 s" in adopted["reason"]
+    t = svc.transform(1)
+    assert t is not None and math.hypot(t.x - FRAME_B.x, t.y - FRAME_B.y) < 0.1
+    assert [(x.robot, x.t) for x in svc.adoptions] == [("r0", 0.0), ("r1", 15.0)]
+
+
+def test_an_answer_the_rendezvous_consensus_agrees_with_is_adopted_at_once() -> None:
+    svc = service(TeamMapConfig(interval=100.0))  # confirm on (the default)
+    p0 = Pose2D(9.0, 7.0, 0.0)
+    p1_own = compose(invert(FRAME_B), Pose2D(10.5, 7.0, math.pi))
+    dets = [
+        d
+        for t in (2.0, 2.1, 2.2)
+        for d in (
+            Detection(t, "r0", "r1", 1.5, 0.0, p0, p1_own),
+            Detection(t, "r1", "r0", 1.5, 0.0, p1_own, p0),
+        )
+    ]
+    events = svc.update(2.2, XY, dets)
+    assert len(events) == 1 and events[0]["new"] is not None, events
+    t = svc.transform(1)
+    assert t is not None and math.hypot(t.x - FRAME_B.x, t.y - FRAME_B.y) < 0.1
+
+
+def test_the_early_wrong_hough_answer_of_battle_seed_15_is_not_adopted(tmp_path: Path) -> None:
+    """battle_2v2.yaml, seed 15: at 5 s, with a few square metres of map each, the merge
+    called a transform 10.8 m / 90 degrees off confident (omega 0.989) and it was adopted
+    (no detection supported it). Now it is held, and nothing wrong is adopted."""
+    s = replace(scenario.load("scenarios/battle_2v2.yaml"), seed=15, duration=12.0)
+    result = loop.run(s, tmp_path / "run", overwrite=True)
+    blue = result.team["team_maps"]["blue"]
+    assert all(not a["wrong"] for a in blue["adopted"]), blue["adopted"]
+    merges = [
+        json.loads(line)
+        for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()
+        if '"type":"merge"' in line
+    ]
+    assert any(m["t"] == 5.0 and m["reason"].startswith("held") for m in merges), merges
+
+
+def test_a_recheck_that_finds_the_transform_in_place_makes_the_next_wait_longer() -> None:
+    svc = service(TeamMapConfig(confirm=False, interval=1.0, recheck_every=1))
+    svc.update(1.0, XY, [])
+    m = svc._members[1]
+    assert m.transform is not None and m.recheck_growth == pytest.approx(0.15)
+    m.tried_at = (0.0, 0.0)  # as if both maps had grown
+    calls = svc.stats.merge_calls
+    assert svc.update(2.0, XY, []) == []  # re-checked: found where it was, nothing logged
+    assert svc.stats.merge_calls == calls + 1
+    assert m.recheck_growth == pytest.approx(0.3)
+    known = m.tried_at
+    m.tried_at = (known[0] / 1.2, known[1])  # grown 20 %: enough before, not now
+    assert svc.update(3.0, XY, []) == [] and svc.stats.merge_calls == calls + 1
+    m.tried_at = (known[0] / 1.35, known[1])  # grown 35 %: re-checked again
+    svc.update(4.0, XY, [])
+    assert svc.stats.merge_calls == calls + 2 and m.recheck_growth == pytest.approx(0.6)
+
+
+def test_each_tick_state_carries_the_runs_latest_coverage(tmp_path: Path) -> None:
+    s = replace(scenario.load("scenarios/office_team.yaml"), duration=6.0)
+    seen: dict[float, float] = {}
+    hooks = loop.SimHooks(on_tick=lambda st: seen.__setitem__(st.t, st.coverage["blue"]))
+    loop.run(s, tmp_path / "run", overwrite=True, hooks=hooks)
+    curve = json.loads((tmp_path / "run" / "metrics.json").read_text())["coverage"]["blue"]
+    for t, fraction in curve["curve"][:-1]:  # the last sample is taken after the run
+        assert seen[t] == pytest.approx(fraction, abs=1e-4)
+    assert seen[4.9] == seen[0.0] and seen[5.0] > 0.0  # held until the next sample
