@@ -33,9 +33,13 @@ from collabslam.sim.teammap import Adoption
 
 BoolGrid = NDArray[np.bool_]
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 SEEN_M = 1.5
 SAMPLE_S = 5.0
+#: How far (cells) a map's origin may lie off the first map's cell lattice and still be
+#: looked up by a whole-cell shift (CoverageTracker).
+LATTICE_TOL = 1e-6
 #: An adopted transform further than this from the truth is wrong (confident-but-wrong).
 WRONG_M = 0.5
 WRONG_DEG = 5.0
@@ -128,6 +132,7 @@ class CoverageTracker:
             self.teams[team] = TeamCoverage(idx, xy, float(mask.sum()) * truth.resolution**2)
         self._next = 0.0
         self._own: dict[tuple[str, int], FloatArray] = {}
+        self._cells: dict[tuple[str, int], tuple[Pose2D, float, IntArray]] = {}
 
     def due(self, t: float) -> bool:
         return t + 1e-9 >= self._next
@@ -145,8 +150,35 @@ class CoverageTracker:
                     key = (team, i)
                     if key not in self._own:  # the points in robot i's frame, once
                         self._own[key] = apply(invert(self.starts[i]), cov.world_xy)
-                    seen |= fraction_free(g, self.starts[i], cov.world_xy, own_xy=self._own[key])
+                    seen |= self._free(key, g)
             cov.curve.append((t, float(seen.mean())))
+
+    def _free(self, key: tuple[str, int], g: OccupancyGrid) -> BoolGrid:
+        """:func:`fraction_free` of the key's points on ``g``. A SLAM map is an unrotated
+        window of one fixed grid whose origin moves by whole cells as it grows, so each
+        point's cell is found once (against the first map's origin) and later maps shift
+        it by their origin's whole-cell offset; an origin off that lattice (another map
+        type, a rotated frame) is looked up afresh."""
+        own = self._own[key]
+        base = self._cells.get(key)
+        if base is None or g.origin.theta != 0.0 or base[1] != g.resolution:
+            if g.origin.theta == 0.0:
+                base = (g.origin, g.resolution, g.world_to_cell(own))
+                self._cells[key] = base
+            else:
+                return fraction_free(g, Pose2D(), own, own_xy=own)
+        ref, res, cells = base
+        kx, ky = (g.origin.x - ref.x) / res, (g.origin.y - ref.y) / res
+        dc, dr = round(kx), round(ky)
+        if abs(kx - dc) > LATTICE_TOL or abs(ky - dr) > LATTICE_TOL:
+            return fraction_free(g, Pose2D(), own, own_xy=own)
+        r = cells[:, 0] - dr
+        c = cells[:, 1] - dc
+        ok = (r >= 0) & (r < g.height) & (c >= 0) & (c < g.width)
+        free = np.zeros(len(own), np.bool_)
+        v = g.data[r[ok], c[ok]]
+        free[ok] = (v >= 0) & (v <= FREE_MAX)
+        return free
 
     def latest(self) -> dict[str, float]:
         """Each team's last sampled coverage fraction (0 before the first sample)."""

@@ -155,6 +155,7 @@ class _Member:
     radius: float = 0.225
     pose: Pose2D | None = None  # its latest SLAM pose (own frame)
     held: Pose2D | None = None  # a map-only answer waiting for a consistent second one
+    team_xy: tuple[Any, tuple[float, float]] | None = None  # ((transform, pose), team x, y)
     held_t: float = 0.0
     recheck_growth: float = 0.15  # growth its next re-check waits for (RECHECK_GROWTH, doubled
     # after every re-check that found its transform where it was)
@@ -409,9 +410,18 @@ class TeamMapService:
             for o in tm.members:
                 if o is m or o.transform is None or o.pose is None or not o.connected:
                     continue
-                p = compose(o.transform, o.pose)
-                mates.append((p.x, p.y))
+                mates.append(self._team_xy(o))
         return TeamView(tm.name, tm.version, tm, m.transform, tm.cache, claims, tuple(mates))
+
+    def _team_xy(self, o: _Member) -> tuple[float, float]:
+        """A merged member's position in the team frame (kept until its pose or transform
+        changes: every teammate's view asks for it on every tick)."""
+        key = (o.transform, o.pose)
+        if o.team_xy is None or o.team_xy[0] != key:
+            assert o.transform is not None and o.pose is not None
+            p = compose(o.transform, o.pose)
+            o.team_xy = (key, (p.x, p.y))
+        return o.team_xy[1]
 
     def set_goals(self, goals: dict[int, tuple[float, float]]) -> None:
         """Teammates' current goals in their team frame (robot index -> goal)."""

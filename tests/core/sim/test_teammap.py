@@ -374,3 +374,24 @@ def test_each_tick_state_carries_the_runs_latest_coverage(tmp_path: Path) -> Non
     for t, fraction in curve["curve"][:-1]:  # the last sample is taken after the run
         assert seen[t] == pytest.approx(fraction, abs=1e-4)
     assert seen[4.9] == seen[0.0] and seen[5.0] > 0.0  # held until the next sample
+
+
+def test_coverage_of_a_growing_map_is_looked_up_by_whole_cell_shifts() -> None:
+    world = mapio.read(OFFICE)
+    start = Pose2D(9.0, 7.0, 0.3)
+    tracker = cov.CoverageTracker(world, [start], [0.25], {"t": (0,)})
+    xy = tracker.teams["t"].world_xy
+    full = partial_view(world, start, (-1.0, 21.0), 0.05)
+    assert len(xy) > 1000
+    for x1 in (8.0, 12.0, 21.0):  # the map grows: windows of one grid, origins cells apart
+        rows, cols = np.nonzero(full.data >= 0)
+        keep = full.cell_to_world(np.stack([rows, cols], axis=1))[:, 0] <= x1 - start.x
+        r0, c0 = rows[keep].min(), cols[keep].min()
+        data = full.data[r0 : rows[keep].max() + 1, c0 : cols[keep].max() + 1]
+        origin = Pose2D(full.origin.x + c0 * 0.05, full.origin.y + r0 * 0.05, 0.0)
+        g = OccupancyGrid(data.copy(), 0.05, origin)
+        tracker.sample(x1, [g])
+        want = cov.fraction_free(g, start, xy).mean()
+        assert tracker.teams["t"].curve[-1][1] == pytest.approx(want, abs=1e-4)
+    assert tracker.teams["t"].curve[-1][1] > tracker.teams["t"].curve[0][1] > 0.0
+    assert len(tracker._cells) == 1  # one lookup, then shifts
