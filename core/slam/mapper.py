@@ -763,9 +763,21 @@ def _match_kernel(
     n_b = (2 * n_xy) // k + 1
     n_cand = n_t * n_b * n_b
     bounds = np.empty(n_cand, np.float64)
+    # Per rotation, each point's coarse row for every row block and column for every
+    # column block (-1: off the table), computed once instead of per (row, column) block.
+    rows_b = np.empty((n_b, n), np.int64)
+    cols_b = np.empty((n_b, n), np.int64)
     for jj in range(n_t):
         dth = (jj - n_theta) * theta_step
         prior_t = dth * dth * inv_2st2
+        for bb in range(n_b):
+            o = -n_xy + bb * k
+            for p in range(n):
+                # A block hanging over the low edge is bounded by the edge cell's block.
+                r = max(cv[jj, p] + o, 0) if cv[jj, p] + o > -k else -1
+                c = max(cu[jj, p] + o, 0) if cu[jj, p] + o > -k else -1
+                rows_b[bb, p] = r if r < h else -1
+                cols_b[bb, p] = c if c < w else -1
         for bi in range(n_b):
             i0 = -n_xy + bi * k
             i_near = 0 if i0 <= 0 <= i0 + k - 1 else min(abs(i0), abs(i0 + k - 1))
@@ -774,10 +786,9 @@ def _match_kernel(
                 l_near = 0 if l0 <= 0 <= l0 + k - 1 else min(abs(l0), abs(l0 + k - 1))
                 s = 0.0
                 for p in range(n):
-                    # A block hanging over the low edge is bounded by the edge cell's block.
-                    r = max(cv[jj, p] + l0, 0) if cv[jj, p] + l0 > -k else -1
-                    c = max(cu[jj, p] + i0, 0) if cu[jj, p] + i0 > -k else -1
-                    if 0 <= r < h and 0 <= c < w:
+                    r = rows_b[bl, p]
+                    c = cols_b[bi, p]
+                    if r >= 0 and c >= 0:
                         s += coarse[r, c]
                 factor = math.exp(-(i_near * i_near + l_near * l_near) * inv_2sxy2 - prior_t)
                 bounds[(jj * n_b + bi) * n_b + bl] = s / n * factor
@@ -832,6 +843,13 @@ def _refine_kernel(
     y = pose[1]
     t = pose[2]
     best_mean = 0.0
+    # Per rotation, the cell (c0, r0) and weights of every point for each of the three x
+    # and y shifts are computed once, not once per (x, y) candidate: the same expressions
+    # in the same order, so the same values (tests/core/slam compare with the plain loop).
+    c0s = np.empty((3, n), np.int64)
+    r0s = np.empty((3, n), np.int64)
+    fus = np.empty((3, n))
+    fvs = np.empty((3, n))
     for _level in range(levels):
         best = -1.0
         bx, by, bt = x, y, t
@@ -839,18 +857,31 @@ def _refine_kernel(
             th = t + dt
             ct = math.cos(th)
             st = math.sin(th)
-            for dx in (-step_xy, 0.0, step_xy):
-                for dy in (-step_xy, 0.0, step_xy):
+            for q in range(3):
+                d = (q - 1) * step_xy if q != 1 else 0.0
+                xd = x + d
+                yd = y + d
+                for p in range(n):
+                    # Cell centres sit at +0.5: shift so floor() picks the lower-left centre.
+                    u = xd + ct * points[p, 0] - st * points[p, 1] - 0.5
+                    v = yd + st * points[p, 0] + ct * points[p, 1] - 0.5
+                    cu = int(math.floor(u))
+                    rv = int(math.floor(v))
+                    c0s[q, p] = cu
+                    r0s[q, p] = rv
+                    fus[q, p] = u - cu
+                    fvs[q, p] = v - rv
+            for qx in range(3):
+                dx = (qx - 1) * step_xy if qx != 1 else 0.0
+                for qy in range(3):
+                    dy = (qy - 1) * step_xy if qy != 1 else 0.0
                     s = 0.0
                     for p in range(n):
-                        # Cell centres sit at +0.5: shift so floor() picks the lower-left centre.
-                        u = x + dx + ct * points[p, 0] - st * points[p, 1] - 0.5
-                        v = y + dy + st * points[p, 0] + ct * points[p, 1] - 0.5
-                        c0 = int(math.floor(u))
-                        r0 = int(math.floor(v))
+                        c0 = c0s[qx, p]
+                        r0 = r0s[qy, p]
                         if 0 <= r0 < h - 1 and 0 <= c0 < w - 1:
-                            fu = u - c0
-                            fv = v - r0
+                            fu = fus[qx, p]
+                            fv = fvs[qy, p]
                             s += (
                                 (1 - fu) * (1 - fv) * fine[r0, c0]
                                 + fu * (1 - fv) * fine[r0, c0 + 1]
