@@ -45,6 +45,7 @@ from collabslam.nav import astar
 from collabslam.nav.costmap import Costmap, CostmapConfig, build
 
 BoolGrid = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,6 +192,34 @@ def frontier_cells(grid: OccupancyGrid) -> BoolGrid:
     return grid.free & near_unknown
 
 
+def near_regions(
+    shape: tuple[int, int], fr: IntArray, fc: IntArray, fcomp: IntArray, reach: float
+) -> tuple[IntArray, IntArray, IntArray]:
+    """The cells within ``reach`` cells (OpenCV's 5 x 5 chamfer distance) of a frontier
+    cell ``(fr[k], fc[k])``, row-major, and the region ``fcomp`` of their nearest one.
+
+    The distance transform runs on the frontier cells' bounding box grown by ``reach`` + 3
+    cells only: a chamfer step costs at least one cell of Chebyshev distance, so every
+    cell within ``reach``, and every cell the transform passes such a value through, lies
+    in that window, where the values and labels are those of the whole grid (the tests
+    compare the two)."""
+    h, w = shape
+    m = int(math.ceil(reach)) + 3
+    r0, r1 = max(int(fr.min()) - m, 0), min(int(fr.max()) + m + 1, h)
+    c0, c1 = max(int(fc.min()) - m, 0), min(int(fc.max()) + m + 1, w)
+    kept = np.zeros((r1 - r0, c1 - c0), np.bool_)
+    kept[fr - r0, fc - c0] = True
+    # Each cell's nearest kept-frontier cell, hence its region (label per zero pixel).
+    dist, labels_mat = cv2.distanceTransformWithLabels(
+        (~kept).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    pixel_labels: NDArray[np.int32] = np.asarray(labels_mat, np.int32)  # no copy
+    lut = np.zeros(int(pixel_labels.max()) + 1, np.int64)
+    lut[pixel_labels[fr - r0, fc - c0]] = fcomp
+    rr, cc = np.nonzero(dist <= reach)
+    return rr + r0, cc + c0, lut[pixel_labels[rr, cc]]
+
+
 def find_unexplored(
     grid: OccupancyGrid,
     pose: Pose2D,
@@ -240,26 +269,16 @@ def find_unexplored(
         return ()
     on = keep[fcomp]
     fr, fc, fcomp = fr[on], fc[on], fcomp[on]
-    kept = np.zeros(grid.shape, np.bool_)
-    kept[fr, fc] = True
-    # Each cell's nearest kept-frontier cell, hence its region (label per zero pixel).
-    dist, labels_mat = cv2.distanceTransformWithLabels(
-        (~kept).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
-    )
-    pixel_labels: NDArray[np.int32] = np.asarray(labels_mat, np.int32)  # no copy
-    lut = np.zeros(int(pixel_labels.max()) + 1, np.int64)
-    lut[pixel_labels[fr, fc]] = fcomp
     reach = (cm.config.robot_radius_m + cfg.approach_m) / res
-    near = dist <= reach
-    if blacklist is not None and len(blacklist):
-        near &= ~blacklist.mask(grid, cfg.blacklist_radius_m)
-    rr, cc = np.nonzero(near)
+    rr, cc, reg = near_regions(grid.shape, fr, fc, fcomp, reach)
+    if blacklist is not None and len(blacklist) and rr.size:
+        off = ~blacklist.mask(grid, cfg.blacklist_radius_m)[rr, cc]
+        rr, cc, reg = rr[off], cc[off], reg[off]
     travel = astar.distance_at(cm.cost, start.cell, rr, cc) * res
     ok = np.isfinite(travel) & (travel >= cfg.min_travel_m)
-    rr, cc, cost = rr[ok], cc[ok], travel[ok]
+    rr, cc, cost, reg = rr[ok], cc[ok], travel[ok], reg[ok]
     if rr.size == 0:
         return ()
-    reg = lut[pixel_labels[rr, cc]]
     order = np.lexsort((cost, reg))
     reg_sorted = reg[order]
     first = order[np.flatnonzero(np.r_[True, reg_sorted[1:] != reg_sorted[:-1]])]

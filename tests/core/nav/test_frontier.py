@@ -16,6 +16,7 @@ from collabslam.nav.frontier import (
     FrontierConfig,
     find_unexplored,
     frontier_cells,
+    near_regions,
     still_useful,
 )
 
@@ -186,3 +187,32 @@ def test_find_unexplored_matches_the_whole_grid_reference(seed: int) -> None:
                 assert f.goal_cell == goal and f.cells == cells
                 assert f.travel_m == pytest.approx(travel, abs=1e-12)
                 assert f.centroid == pytest.approx(centroid, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_near_regions_on_a_window_equal_the_whole_grid_transform(seed: int) -> None:
+    """The windowed distance transform gives the whole grid's near cells and regions."""
+    rng = np.random.default_rng(seed)
+    h, w = (int(v) for v in rng.integers(20, 160, size=2))
+    kept = np.zeros((h, w), bool)
+    for _ in range(int(rng.integers(1, 6))):  # a few frontier blobs, some on the edges
+        r, c = int(rng.integers(0, h)), int(rng.integers(0, w))
+        kept[r : r + int(rng.integers(1, 12)), c : c + int(rng.integers(1, 3))] = True
+    kept &= rng.random((h, w)) < 0.8
+    if not kept.any():
+        kept[0, 0] = True
+    n, comp_mat = cv2.connectedComponents(kept.astype(np.uint8), connectivity=8)
+    fr, fc = np.nonzero(kept)
+    fcomp = np.asarray(comp_mat, np.int64)[fr, fc]
+    reach = float(rng.uniform(0.5, 20.0))
+    dist, lab_mat = cv2.distanceTransformWithLabels(
+        (~kept).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    lab = np.asarray(lab_mat, np.int64)
+    lut = np.zeros(int(lab.max()) + 1, np.int64)
+    lut[lab[fr, fc]] = fcomp
+    want_r, want_c = np.nonzero(dist <= reach)
+    rr, cc, reg = near_regions((h, w), fr, fc, fcomp, reach)
+    assert np.array_equal(rr, want_r) and np.array_equal(cc, want_c)
+    assert np.array_equal(reg, lut[lab[want_r, want_c]])
+    assert n > 1 and rr.size >= fr.size
