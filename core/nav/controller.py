@@ -101,6 +101,7 @@ class WaypointFollower:
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config or ControllerConfig()
         self._path = np.zeros((0, 2))
+        self._points: list[list[float]] = []  # the waypoints as Python floats (cheaper)
         self._after: list[float] = []
         self._index = 0
         self._driving = False
@@ -124,6 +125,7 @@ class WaypointFollower:
         """Replace the waypoints: (N, 2) map-frame metres, in order."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         self._path = pts
+        self._points = pts.tolist()
         # the length of the path from each waypoint to the end, once per path (summed in
         # order from the end: the same figure whatever the memory layout, which numpy's
         # vectorised sums are not)
@@ -140,14 +142,14 @@ class WaypointFollower:
         """Distance to go along the remaining waypoints."""
         if self.done:
             return 0.0
-        tx, ty = self._path[self._index]
+        tx, ty = self._points[self._index]
         return float(np.hypot(tx - pose.x, ty - pose.y)) + self._after[self._index]
 
     def step(self, pose: Pose2D) -> FollowCommand:
         """The command for the robot at ``pose`` (same frame as the waypoints)."""
         cfg = self.config
         while not self.done:
-            tx, ty = self._path[self._index]
+            tx, ty = self._points[self._index]
             dist = math.hypot(tx - pose.x, ty - pose.y)
             last = self._index == len(self._path) - 1
             tol = cfg.delta_xy if last else max(cfg.pass_radius_m, cfg.delta_xy)
@@ -157,10 +159,10 @@ class WaypointFollower:
             break
         if self.done:
             return FollowCommand(0.0, 0.0, FollowStatus.ARRIVED, self._index)
-        tx, ty = self._path[self._index]
+        tx, ty = self._points[self._index]
         dist = math.hypot(tx - pose.x, ty - pose.y)
         error = wrap_angle(math.atan2(ty - pose.y, tx - pose.x) - pose.theta)
-        omega = float(np.clip(cfg.k_omega * error, -cfg.max_omega, cfg.max_omega))
+        omega = float(min(max(cfg.k_omega * error, -cfg.max_omega), cfg.max_omega))  # np.clip
         if self._driving and self._overshot(pose):
             self.overshoots += 1
             self._driving = False
@@ -184,7 +186,7 @@ class WaypointFollower:
         """Projection of the pose onto the current leg, as a fraction of the leg (1 = at
         the waypoint)."""
         sx, sy = self._leg_start
-        tx, ty = self._path[self._index]
+        tx, ty = self._points[self._index]
         lx, ly = tx - sx, ty - sy
         norm = lx * lx + ly * ly
         if norm < 1e-12:

@@ -116,6 +116,7 @@ class TeamRun:
         self._logged_goal: list[Any] = [object()] * len(self.names)
         self._logged_path: list[Any] = [object()] * len(self.names)
         self._path_key: list[Any] = [None] * len(self.names)
+        self._goal_key: list[Any] = [None] * len(self.names)
         self._done_t: float | None = None
         #: the caller ended the run (:attr:`collabslam.sim.loop.SimHooks.stop`)
         self.stopped = False
@@ -183,13 +184,16 @@ class TeamRun:
             else:
                 rec["team_pose"] = None
             goal, path, team_frame = _goal_of(controllers[i])
-            g = self._in_team_frame(
-                i, None if goal is None else np.array([goal], np.float64), team_frame
-            )
-            g_log = None if g is None else np.round(g[0], PATH_DECIMALS).tolist()
-            if g_log != self._logged_goal[i]:
-                rec["goal"] = g_log
-                self._logged_goal[i] = g_log
+            goal_key = (goal, t, team_frame)
+            if goal_key != self._goal_key[i]:  # else the same goal logged as last tick
+                self._goal_key[i] = goal_key
+                g = self._in_team_frame(
+                    i, None if goal is None else np.array([goal], np.float64), team_frame
+                )
+                g_log = None if g is None else np.round(g[0], PATH_DECIMALS).tolist()
+                if g_log != self._logged_goal[i]:
+                    rec["goal"] = g_log
+                    self._logged_goal[i] = g_log
             key = (path, t, team_frame)
             if not _same_key(key, self._path_key[i]):  # the same path in the same frame
                 self._path_key[i] = key

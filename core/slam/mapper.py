@@ -1030,24 +1030,48 @@ def surface_normals(points: FloatArray, sensor: FloatArray, *, max_gap: float) -
     >>> surface_normals(wall, np.array([0.0, 1.0]), max_gap=0.3).round(3)[2].tolist()
     [-1.0, 0.0]
     """
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    back = np.asarray(sensor, dtype=np.float64).reshape(1, 2) - p
-    back /= np.maximum(np.hypot(back[:, 0], back[:, 1]), 1e-12)[:, None]
-    if p.shape[0] < 3:
-        return back
-    nxt = np.vstack((p[1:], p[-1:]))
-    prv = np.vstack((p[:1], p[:-1]))
-    gap_n = np.hypot(*(nxt - p).T)
-    gap_p = np.hypot(*(p - prv).T)
-    near_n = gap_n <= max_gap
-    near_p = gap_p <= max_gap
-    tangent = np.where(near_n[:, None], nxt, p) - np.where(near_p[:, None], prv, p)
-    length = np.hypot(tangent[:, 0], tangent[:, 1])
-    ok = (near_n | near_p) & (length > 1e-9)
-    normal = np.column_stack((-tangent[:, 1], tangent[:, 0])) / np.maximum(length, 1e-12)[:, None]
-    flip = np.einsum("ij,ij->i", normal, back) < 0
-    normal[flip] *= -1.0
-    return np.where(ok[:, None], normal, back)
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    out = np.empty_like(p)
+    sx, sy = (float(v) for v in np.asarray(sensor, dtype=np.float64).ravel()[:2])
+    _normals_kernel(p, sx, sy, float(max_gap), out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _normals_kernel(p: FloatArray, sx: float, sy: float, max_gap: float, out: FloatArray) -> None:
+    """:func:`surface_normals` per return, the same operations as its array form (kept in
+    tests/core/slam as the reference; finite points)."""
+    n = p.shape[0]
+    for i in range(n):
+        bx = sx - p[i, 0]
+        by = sy - p[i, 1]
+        d = math.hypot(bx, by)
+        d = d if d > 1e-12 else 1e-12
+        bx /= d
+        by /= d
+        out[i, 0] = bx
+        out[i, 1] = by
+        if n < 3:
+            continue
+        j_n = i + 1 if i + 1 < n else n - 1
+        j_p = i - 1 if i > 0 else 0
+        near_n = math.hypot(p[j_n, 0] - p[i, 0], p[j_n, 1] - p[i, 1]) <= max_gap
+        near_p = math.hypot(p[i, 0] - p[j_p, 0], p[i, 1] - p[j_p, 1]) <= max_gap
+        a = j_n if near_n else i
+        b = j_p if near_p else i
+        tx = p[a, 0] - p[b, 0]
+        ty = p[a, 1] - p[b, 1]
+        length = math.hypot(tx, ty)
+        if not ((near_n or near_p) and length > 1e-9):
+            continue
+        scale = length if length > 1e-12 else 1e-12
+        nx = -ty / scale
+        ny = tx / scale
+        if nx * bx + ny * by < 0:
+            nx *= -1.0
+            ny *= -1.0
+        out[i, 0] = nx
+        out[i, 1] = ny
 
 
 def _distance_table(resolution: float, sigma_hit: float) -> tuple[int, Float32Grid]:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from collabslam.errors import CollabslamError
-from collabslam.geometry import Pose2D
+from collabslam.geometry import Pose2D, wrap_angle
 from collabslam.nav.controller import ControllerConfig, FollowStatus, WaypointFollower
 
 
@@ -88,3 +88,65 @@ def test_remaining_is_the_robot_leg_plus_the_rest_of_the_path() -> None:
             want = float(np.hypot(*np.diff(pts, axis=0).T).sum())
             assert f.remaining_m(pose) == pytest.approx(want, rel=1e-12)
             f.step(pose)
+
+
+class _PlainFollower(WaypointFollower):
+    """The follower as it was: waypoints read from the array, the turn rate by np.clip."""
+
+    def plain(self, pose: Pose2D) -> tuple[float, float, FollowStatus, int]:
+        cfg = self.config
+        while not self.done:
+            tx, ty = self._path[self._index]
+            dist = math.hypot(tx - pose.x, ty - pose.y)
+            last = self._index == len(self._path) - 1
+            tol = cfg.delta_xy if last else max(cfg.pass_radius_m, cfg.delta_xy)
+            if dist <= tol or (not last and self._passed(pose, dist)):
+                self._advance(pose)
+                continue
+            break
+        if self.done:
+            return (0.0, 0.0, FollowStatus.ARRIVED, self._index)
+        tx, ty = self._path[self._index]
+        error = wrap_angle(math.atan2(ty - pose.y, tx - pose.x) - pose.theta)
+        omega = float(np.clip(cfg.k_omega * error, -cfg.max_omega, cfg.max_omega))
+        if self._driving and self._progress(pose) > 1.0:
+            self.overshoots += 1
+            self._driving = False
+        if self._driving and abs(error) > cfg.realign_rad:
+            self._driving = False
+        if not self._driving:
+            if abs(error) < cfg.delta_theta:
+                self._driving = True
+                self._leg_start = (pose.x, pose.y)
+            else:
+                return (0.0, omega, FollowStatus.TURNING, self._index)
+        to_go = float(np.hypot(tx - pose.x, ty - pose.y)) + self._after[self._index]
+        v = max(cfg.min_speed, min(cfg.max_speed, cfg.k_v * to_go)) * max(0.0, math.cos(error))
+        return (v, omega, FollowStatus.DRIVING, self._index)
+
+
+def _plain_remaining(f: _PlainFollower, pose: Pose2D) -> float:
+    if f.done:
+        return 0.0
+    tx, ty = f.path[f.index]
+    return float(np.hypot(tx - pose.x, ty - pose.y)) + f._after[f.index]
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_follower_commands_equal_the_plain_array_version(seed: int) -> None:
+    """Driving a unicycle along random paths: every command bit for bit the same."""
+    rng = np.random.default_rng(seed)
+    path = np.cumsum(rng.uniform(-0.6, 0.6, (int(rng.integers(1, 12)), 2)), axis=0)
+    ours, plain = WaypointFollower(), _PlainFollower()
+    ours.set_path(path)
+    plain.set_path(path)
+    x, y, th = 0.0, 0.0, float(rng.uniform(-math.pi, math.pi))
+    for _ in range(600):
+        pose = Pose2D(x, y, th)
+        assert ours.remaining_m(pose) == _plain_remaining(plain, pose)
+        c, p = ours.step(pose), plain.plain(pose)
+        assert (c.v, c.omega, c.status, c.waypoint) == p
+        x += 0.1 * c.v * math.cos(th)
+        y += 0.1 * c.v * math.sin(th)
+        th = math.remainder(th + 0.1 * c.omega, 2 * math.pi)
+    assert ours.done, "the drive ended at the goal"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from collabslam.io import log, mapio
 from collabslam.render.run import read_run
 from collabslam.sim import loop as sim
 from collabslam.sim import scenario
+from collabslam.sim import team as team_mod
 from tests.helpers.teams import office_team
 
 
@@ -160,3 +162,53 @@ def test_bad_team_map_sections_are_one_clear_line(
 def test_a_team_map_needs_slam() -> None:
     with pytest.raises(ScenarioError, match="slam.enabled"):
         make({}, slam={"enabled": False})
+
+
+def _add_records_plain(
+    self: team_mod.TeamRun,
+    out: list[dict[str, Any]],
+    controllers: Sequence[Any],
+    slam_poses: Sequence[Any],
+) -> None:
+    """TeamRun.add_records as it was: every tick's goal moved to the team frame, rounded
+    and compared with the last logged one (no per-robot key of goal, transform, frame)."""
+    robots = out[0]["robots"]
+    for i, name in enumerate(self.names):
+        rec = robots[name]
+        t = self.service.transform(i)
+        s = slam_poses[i]
+        if t is not None and s is not None:
+            p = team_mod.compose(t, s)
+            rec["team_pose"] = team_mod.runlog.pose_list(p.x, p.y, p.theta)
+        else:
+            rec["team_pose"] = None
+        goal, path, team_frame = team_mod._goal_of(controllers[i])
+        g = self._in_team_frame(
+            i, None if goal is None else np.array([goal], np.float64), team_frame
+        )
+        g_log = None if g is None else np.round(g[0], team_mod.PATH_DECIMALS).tolist()
+        if g_log != self._logged_goal[i]:
+            rec["goal"] = g_log
+            self._logged_goal[i] = g_log
+        key = (path, t, team_frame)
+        if not team_mod._same_key(key, self._path_key[i]):
+            self._path_key[i] = key
+            pth = self._in_team_frame(i, path, team_frame)
+            p_log = None if pth is None else np.round(pth, team_mod.PATH_DECIMALS).tolist()
+            if p_log != self._logged_path[i]:
+                rec["path"] = p_log
+                self._logged_path[i] = p_log
+    out += self._events
+    self._events = []
+
+
+def test_goal_records_are_those_of_the_plain_per_tick_version(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Skipping an unchanged (goal, transform, frame) writes the same log bytes."""
+    sim.run(make({"interval": 2.0}, duration=6.0), tmp_path / "new")
+    monkeypatch.setattr(team_mod.TeamRun, "add_records", _add_records_plain)
+    sim.run(make({"interval": 2.0}, duration=6.0), tmp_path / "plain")
+    new, plain = ((tmp_path / n / "log.jsonl").read_bytes() for n in ("new", "plain"))
+    assert b'"goal":[' in new and b'"team_pose":[' in new
+    assert new == plain

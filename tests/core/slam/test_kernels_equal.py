@@ -1,4 +1,4 @@
-"""The optimised matching kernels give bit-for-bit the results of their plain versions.
+"""The optimised matching and normals kernels give bit-for-bit the results of their plain versions.
 
 ``_match_kernel`` and ``_refine_kernel`` hoist per-point work out of their candidate loops
 (round 7). The plain versions below are the kernels as they were before, compiled the same
@@ -13,7 +13,7 @@ import numba
 import numpy as np
 import pytest
 
-from collabslam.slam.mapper import _match_kernel, _refine_kernel, lookup_tables
+from collabslam.slam.mapper import _match_kernel, _refine_kernel, lookup_tables, surface_normals
 
 
 @numba.njit(nogil=True)
@@ -163,3 +163,44 @@ def test_refine_kernel_equals_the_plain_version(seed: int) -> None:
     levels = int(rng.integers(1, 5))
     args = (fine, pts, start, prior, 0.5, 0.005, levels, 0.02, 0.5)
     assert _refine_kernel(*args) == _refine_plain(*args)
+
+
+def _normals_plain(points: np.ndarray, sensor: np.ndarray, max_gap: float) -> np.ndarray:
+    """surface_normals as it was written on whole arrays (before the per-return kernel)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    back = np.asarray(sensor, dtype=np.float64).reshape(1, 2) - p
+    back /= np.maximum(np.hypot(back[:, 0], back[:, 1]), 1e-12)[:, None]
+    if p.shape[0] < 3:
+        return back
+    nxt = np.vstack((p[1:], p[-1:]))
+    prv = np.vstack((p[:1], p[:-1]))
+    gap_n = np.hypot(*(nxt - p).T)
+    gap_p = np.hypot(*(p - prv).T)
+    near_n = gap_n <= max_gap
+    near_p = gap_p <= max_gap
+    tangent = np.where(near_n[:, None], nxt, p) - np.where(near_p[:, None], prv, p)
+    length = np.hypot(tangent[:, 0], tangent[:, 1])
+    ok = (near_n | near_p) & (length > 1e-9)
+    normal = np.column_stack((-tangent[:, 1], tangent[:, 0])) / np.maximum(length, 1e-12)[:, None]
+    flip = np.einsum("ij,ij->i", normal, back) < 0
+    normal[flip] *= -1.0
+    return np.asarray(np.where(ok[:, None], normal, back))
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_surface_normals_equal_the_array_version(seed: int) -> None:
+    rng = np.random.default_rng(3000 + seed)
+    n = int(rng.integers(0, 400))
+    ang = np.sort(rng.uniform(-math.pi, math.pi, n))
+    dist = rng.uniform(0.1, 6.0, n)
+    if n > 10:  # a run of exact repeats (zero tangents) and a straight wall
+        dist[3:6] = dist[3]
+        ang[3:6] = ang[3]
+    pts = np.column_stack((dist * np.cos(ang), dist * np.sin(ang)))
+    sensor = rng.uniform(-0.2, 0.2, 2)
+    if seed == 0:
+        pts[:2] = sensor  # a return on the sensor itself
+    gap = float(rng.uniform(0.01, 0.5))
+    ours = surface_normals(pts, sensor, max_gap=gap)
+    assert ours.shape == (n, 2)
+    assert np.array_equal(ours, _normals_plain(pts, sensor, gap))
