@@ -44,12 +44,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from collabslam.errors import CollabslamError
-from collabslam.geometry import Pose2D, compose, wrap_angle
+from collabslam.geometry import Pose2D, compose, invert, wrap_angle
 from collabslam.grid import OccupancyGrid
 from collabslam.io.config import check_bounds, read_config
 from collabslam.nav import astar, costmap
 from collabslam.nav.controller import ControllerConfig, FollowStatus, WaypointFollower
-from collabslam.nav.exploration import Algorithm3, ExplorationConfig
+from collabslam.nav.exploration import Algorithm3, ExplorationConfig, Phase
 from collabslam.nav.explorer import free_ahead
 from collabslam.robot import ControllerContext, EnemyReport, GameView, Observation
 
@@ -86,6 +86,24 @@ class TacticsConfig:
     retreat_health : at or below this health the robot keeps its distance (0 = never).
     keep_distance_m : how far it backs away from an enemy when retreating.
     max_snap_m : how far the path's goal may snap from the reported position.
+    hold_s : **standoff**: an enemy in sight that faces this robot (the estimate of
+        :class:`EnemyTrack`), at least ``range - hold_from_m`` away, is held just out of
+        the gun's range (``range`` to ``range + hold_band_m``: neither can hit) while a
+        teammate in play is known, up to this long in all per target, so the teammate
+        can come round behind it (0 = never holds).
+    hold_band_m, hold_from_m : the standoff's band beyond the gun's range, and how far
+        inside the range a robot still backs out to it (closer, it fights).
+    flank_m : **flanking**: a target seen by a teammate is approached at a point this far
+        from it outside its view (0 = straight at the report).
+    flank_deg : the least angle between the enemy's facing and the line from it to the
+        flanking point.
+    view_deg, view_m : what the tactics assume an enemy sees (its LIDAR's field of view
+        and range: the same robots), for the facing estimate.
+    track_s, moving_m : an enemy whose reports moved this far within ``track_s`` is moving
+        (its heading is its motion); otherwise it faces the nearest of this team it can
+        see.
+    patrol_s : with no enemy reported for this long, or the exploration done, the robot
+        patrols: it drives to seeded random free places of its map (0 = never).
     costmap : the approach costmap (unknown cells allowed at a cost).
     follow : the waypoint controller of the approach.
     explore : Algorithm 3, used while no enemy is reported.
@@ -109,6 +127,16 @@ class TacticsConfig:
     retreat_health: float = field(default=0.0, metadata={"ge": 0.0})
     keep_distance_m: float = field(default=4.0, metadata={"gt": 0.0})
     max_snap_m: float = field(default=1.5, metadata={"gt": 0.0})
+    hold_s: float = field(default=60.0, metadata={"ge": 0.0})
+    hold_band_m: float = field(default=0.5, metadata={"gt": 0.0})
+    hold_from_m: float = field(default=1.0, metadata={"ge": 0.0})
+    flank_m: float = field(default=2.5, metadata={"ge": 0.0})
+    flank_deg: float = field(default=110.0, metadata={"ge": 0.0, "le": 180.0})
+    view_deg: float = field(default=180.0, metadata={"gt": 0.0, "le": 360.0})
+    view_m: float = field(default=5.6, metadata={"gt": 0.0})
+    track_s: float = field(default=1.5, metadata={"gt": 0.0})
+    moving_m: float = field(default=0.15, metadata={"gt": 0.0})
+    patrol_s: float = field(default=120.0, metadata={"ge": 0.0})
     costmap: costmap.CostmapConfig = field(
         default_factory=lambda: costmap.CostmapConfig(
             robot_radius_m=0.25, unknown=costmap.UnknownPolicy.ALLOW, unknown_cost=2.0
@@ -197,6 +225,131 @@ def covering(
     return OccupancyGrid(data, grid.resolution, origin)
 
 
+def _turn(a: float, b: float) -> float:
+    """Absolute angle between two directions, radians in [0, pi]."""
+    return abs(wrap_angle(a - b))
+
+
+class EnemyTrack:
+    """What this robot can tell of one enemy from its reports: where it went over the last
+    ``track_s`` seconds and so where it faces. A moving enemy faces its motion (robots
+    drive forward); a standing one faces the nearest of this team's robots that it can
+    see from its last facing (an enemy that stops has stopped for someone), and keeps its
+    facing when it sees none of them.
+
+    >>> tr = EnemyTrack()
+    >>> for k in range(6):
+    ...     tr.update(0.2 * k, 0.1 * k, 0.0, [], track_s=1.0, moving_m=0.15)
+    >>> round(tr.facing, 3), tr.moving
+    (0.0, True)
+    >>> for k in range(12):
+    ...     tr.update(1.2 + 0.2 * k, 0.5, 0.0, [(0.5, -3.0)], track_s=1.0, moving_m=0.15)
+    >>> round(tr.facing, 3), tr.moving
+    (-1.571, False)
+    """
+
+    def __init__(self) -> None:
+        self.points: list[tuple[float, float, float]] = []
+        self.facing: float | None = None
+        self.moving = False
+        self.view = math.pi
+        self.view_m = 5.6
+
+    def update(
+        self,
+        t: float,
+        x: float,
+        y: float,
+        robots: list[tuple[float, float]],
+        *,
+        track_s: float,
+        moving_m: float,
+    ) -> None:
+        """A report at ``t`` of the enemy at (x, y); ``robots`` are this team's positions
+        (the same frame)."""
+        if not self.points or t > self.points[-1][0] + 1e-9:
+            self.points.append((t, x, y))
+        while len(self.points) > 2 and self.points[0][0] < t - track_s:
+            self.points.pop(0)
+        t0, x0, y0 = self.points[0]
+        self.moving = t - t0 >= 0.5 * track_s and math.hypot(x - x0, y - y0) >= moving_m
+        if self.moving:
+            self.facing = math.atan2(y - y0, x - x0)
+            return
+        seen = [
+            (math.hypot(rx - x, ry - y), math.atan2(ry - y, rx - x))
+            for rx, ry in robots
+            if math.hypot(rx - x, ry - y) <= self.view_m
+            and (
+                self.facing is None
+                or _turn(math.atan2(ry - y, rx - x), self.facing) <= self.view / 2.0
+            )
+        ]
+        if seen:
+            self.facing = min(seen)[1]
+
+    def sees(self, x: float, y: float, px: float, py: float, margin: float) -> bool:
+        """Whether the enemy at (x, y) may see a robot at (px, py): within its view (widened
+        by ``margin`` radians each side) of the estimated facing; True without an
+        estimate."""
+        if self.facing is None:
+            return True
+        return _turn(math.atan2(py - y, px - x), self.facing) <= self.view / 2.0 + margin
+
+
+def flank_point(
+    grid: OccupancyGrid,
+    enemy: tuple[float, float],
+    facing: float,
+    me: tuple[float, float],
+    *,
+    radii: tuple[float, ...],
+    min_angle: float,
+    clearance: float = 0.3,
+) -> tuple[float, float] | None:
+    """A place ``radii`` metres from ``enemy`` (in ``grid``'s frame), at least
+    ``min_angle`` radians off the enemy's ``facing`` (outside its view), in known free
+    space with ``clearance`` and a line of sight to the enemy on the map; the one nearest
+    to ``me``. None when there is none.
+
+    >>> g = OccupancyGrid(np.zeros((100, 100), np.int8), 0.1)
+    >>> x, y = flank_point(g, (5.0, 5.0), 0.0, (9.0, 5.0), radii=(2.0,), min_angle=2.5)
+    >>> round(x, 2), round(y, 2)
+    (3.27, 6.0)
+    """
+    occ = grid.occupied
+    free_ok = grid.free
+    res = grid.resolution
+    ring = int(math.ceil(clearance / res))
+    best: tuple[float, tuple[float, float]] | None = None
+    for r in radii:
+        for k in range(24):
+            a = facing + math.pi + (k - 12) * (2.0 * math.pi / 24.0)
+            if _turn(a, facing) < min_angle - 1e-9:
+                continue
+            p = (enemy[0] + r * math.cos(a), enemy[1] + r * math.sin(a))
+            cell = grid.world_to_cell(np.array([p]))
+            if not bool(grid.in_bounds(cell)[0]):
+                continue
+            row, col = int(cell[0, 0]), int(cell[0, 1])
+            if not free_ok[row, col]:
+                continue
+            r0, r1 = max(0, row - ring), min(grid.height, row + ring + 1)
+            c0, c1 = max(0, col - ring), min(grid.width, col + ring + 1)
+            if occ[r0:r1, c0:c1].any():
+                continue
+            n = max(2, int(r / res))
+            line = np.linspace(p, enemy, n)[: -int(math.ceil(0.3 / res)) or None]
+            cells = grid.world_to_cell(line)
+            inside = grid.in_bounds(cells)
+            if not inside.all() or occ[cells[:, 0], cells[:, 1]].any():
+                continue
+            score = math.dist(p, me)
+            if best is None or score < best[0]:
+                best = (score, p)
+    return None if best is None else best[1]
+
+
 class TacticsController:
     """Team tactics (module docstring); controller and :class:`~collabslam.robot.Aiming`
     protocols."""
@@ -216,6 +369,13 @@ class TacticsController:
         self._failed: tuple[float, float] | None = None
         self._frame = Pose2D()  # T_plan_own of the path being followed
         self._wait: tuple[str, float, float] | None = None  # target, seconds waited, last t
+        self._tracks: dict[str, EnemyTrack] = {}
+        self._held: dict[str, float] = {}  # seconds of standoff per target
+        self._last_t: float | None = None
+        self._flank: tuple[str, tuple[float, float], tuple[float, float]] | None = None
+        self._contact_t = 0.0  # last time an enemy was reported
+        self._patrol: tuple[float, float] | None = None
+        self._rng = rng
         self.mode = "explore"
 
     @property
@@ -249,6 +409,9 @@ class TacticsController:
             return self.explorer.command(obs)
         hit = self._health is not None and game.health < self._health
         self._health = game.health
+        dt = 0.0 if self._last_t is None else max(0.0, obs.t - self._last_t)
+        self._last_t = obs.t
+        self._track(obs, game)
         sight = self._in_sight(obs, game)
         if sight:  # an enemy in front of the gun comes first (the team's focus among them)
             rep = focus_target(replace(game, enemies=tuple(sight)))
@@ -271,6 +434,10 @@ class TacticsController:
             self.mode = "retreat"
             # back away (the LIDAR does not see behind: the body's bumper is the physics')
             return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
+        if sight and self._hold(obs, game, rep, d, dt):
+            self.mode = "hold"
+            self._goal = None
+            return self._face(bearing, self._hold_speed(obs, game, d, bearing))
         if sight:
             v = self._closing(obs, d, bearing)
             if v == 0.0 and d > cfg.close_m > 0.0 and game.cooldown_left > cfg.reface_s:
@@ -296,11 +463,103 @@ class TacticsController:
             self._goal = None
             return self._face(bearing)
         self.mode = "approach"
-        cmd = self._approach(obs, pose, (rep.x, rep.y))
+        goal = self._flank_goal(obs, game, rep)
+        if goal is not None:
+            self.mode = "flank"
+        cmd = self._approach(obs, pose, goal or (rep.x, rep.y))
         if cmd is None:
             self._lost[rep.target] = rep.t
             return self.explorer.command(obs)
         return cmd
+
+    def _track(self, obs: Observation, game: GameView) -> None:
+        """Update every reported enemy's track (and so its facing estimate)."""
+        cfg = self.config
+        pose = obs.pose
+        ours = [(pose.x, pose.y)] + [(m.x, m.y) for m in game.teammates if m.health > 0]
+        for e in game.enemies:
+            tr = self._tracks.get(e.target)
+            if tr is None:
+                tr = self._tracks[e.target] = EnemyTrack()
+                tr.view, tr.view_m = math.radians(cfg.view_deg), cfg.view_m
+            tr.update(e.t, e.x, e.y, ours, track_s=cfg.track_s, moving_m=cfg.moving_m)
+        if game.enemies:
+            self._contact_t = max(self._contact_t, max(e.t for e in game.enemies))
+
+    def _faces_me(self, obs: Observation, rep: EnemyReport) -> bool:
+        tr = self._tracks.get(rep.target)
+        pose = obs.pose
+        return tr is None or tr.sees(rep.x, rep.y, pose.x, pose.y, math.radians(15.0))
+
+    def _hold(
+        self, obs: Observation, game: GameView, rep: EnemyReport, d: float, dt: float
+    ) -> bool:
+        """Whether to keep a standoff with ``rep`` (in sight, ``d`` m away): it faces this
+        robot, a teammate in play is known (it can come round), and the robot is not yet
+        committed inside the gun's range; at most ``hold_s`` in all per target."""
+        cfg = self.config
+        if cfg.hold_s <= 0.0 or not any(m.health > 0 for m in game.teammates):
+            return False
+        if d < game.fire_range - cfg.hold_from_m or not self._faces_me(obs, rep):
+            return False
+        held = self._held.get(rep.target, 0.0)
+        if held >= cfg.hold_s:
+            return False
+        self._held[rep.target] = held + dt
+        return True
+
+    def _hold_speed(self, obs: Observation, game: GameView, d: float, bearing: float) -> float:
+        """Back out of the gun's range, or edge nearer to its rim along a clear line."""
+        cfg = self.config
+        if d < game.fire_range + 0.05:
+            return -0.2
+        if d > game.fire_range + cfg.hold_band_m and abs(bearing) < 0.35:
+            half = cfg.explore.explorer.radius + 0.05
+            ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
+            return 0.1 if ahead >= d - 0.6 else 0.0
+        return 0.0
+
+    def _flank_goal(
+        self, obs: Observation, game: GameView, rep: EnemyReport
+    ) -> tuple[float, float] | None:
+        """Where to approach a teammate's sighting from: a flanking point outside the
+        enemy's estimated view (own frame), kept while the report and its reporter stay
+        put; None: straight at the report."""
+        cfg = self.config
+        tr = self._tracks.get(rep.target)
+        if cfg.flank_m <= 0.0 or rep.reporter == obs.robot or tr is None or tr.facing is None:
+            self._flank = None
+            return None
+        if (
+            self._flank is not None
+            and self._flank[0] == rep.target
+            and math.dist(self._flank[1], (rep.x, rep.y)) < cfg.moved_m
+        ):
+            return self._flank[2]
+        frame = Pose2D() if obs.team is None else obs.team.transform
+        source = obs.team.map if obs.team is not None else obs.slam
+        if source is None:
+            return None
+        pose = compose(frame, obs.pose)
+        enemy = _place(frame, (rep.x, rep.y))
+        try:
+            grid = source.grid()
+        except CollabslamError:
+            return None
+        point = flank_point(
+            grid,
+            enemy,
+            tr.facing + frame.theta,
+            (pose.x, pose.y),
+            radii=(cfg.flank_m, cfg.flank_m + 0.5),
+            min_angle=math.radians(cfg.flank_deg),
+        )
+        if point is None:
+            self._flank = None
+            return None
+        own = _place(invert(frame), point)
+        self._flank = (rep.target, (rep.x, rep.y), own)
+        return own
 
     def _regroup(self, obs: Observation, game: GameView, rep: EnemyReport, d: float) -> bool:
         """Whether to wait for a teammate before going for ``rep`` (``d`` m away): at most
@@ -333,6 +592,11 @@ class TacticsController:
         the first name, when it is not this robot)."""
         cfg = self.config
         leaders = [m for m in game.teammates if m.name < obs.robot]
+        if self._patrolling(obs):
+            cmd = self._patrol_step(obs)
+            if cmd is not None:
+                self.mode = "patrol"
+                return cmd
         if cfg.escort_m <= 0.0 or not leaders:
             self.mode, self._escorting = "explore", False
             return self.explorer.command(obs)
@@ -353,6 +617,45 @@ class TacticsController:
             self._goal = None
             return self.explorer.command(obs)
         return cmd
+
+    def _patrolling(self, obs: Observation) -> bool:
+        """No enemy reported for ``patrol_s``, or nothing left to explore."""
+        cfg = self.config
+        if cfg.patrol_s <= 0.0:
+            return False
+        return self.explorer.phase is Phase.DONE or obs.t - self._contact_t > cfg.patrol_s
+
+    def _patrol_step(self, obs: Observation) -> tuple[float, float] | None:
+        """A step toward a seeded random free place of the map at least 4 m away (a new
+        one on arrival or when it cannot be reached)."""
+        pose = obs.pose
+        for _ in range(2):
+            if self._patrol is None or math.dist(self._patrol, (pose.x, pose.y)) < 1.0:
+                self._patrol = self._patrol_goal(obs)
+                self._goal = None
+            if self._patrol is None:
+                return None
+            cmd = self._approach(obs, pose, self._patrol)
+            if cmd is not None:
+                return cmd
+            self._patrol = None
+        return None
+
+    def _patrol_goal(self, obs: Observation) -> tuple[float, float] | None:
+        frame = Pose2D() if obs.team is None else obs.team.transform
+        source = obs.team.map if obs.team is not None else obs.slam
+        if source is None:
+            return None
+        grid = source.grid()
+        cells = np.argwhere(grid.free)
+        if len(cells) == 0:
+            return None
+        world = grid.cell_to_world(cells[self._rng.integers(0, len(cells), size=64)])
+        me = compose(frame, obs.pose)
+        far = world[np.hypot(world[:, 0] - me.x, world[:, 1] - me.y) >= 4.0]
+        if len(far) == 0:
+            return None
+        return _place(invert(frame), (float(far[0, 0]), float(far[0, 1])))
 
     def _approach(
         self, obs: Observation, pose: Pose2D, goal: tuple[float, float]

@@ -256,7 +256,7 @@ def test_on_a_team_map_the_path_is_planned_in_the_team_frame_with_the_shared_cos
     frame = Pose2D(2.0, 1.0, math.pi / 2)
     cache = DictCache()
     team = TeamView("blue", 1, BigMap(), frame, cache)
-    c = tactics()
+    c = tactics(flank_m=0.0)  # straight at the report (flanking: its own test)
     far = EnemyReport("red_0", 4.0, 0.0, 1.0, "blue_0")  # own frame: 4 m ahead
     o = replace(obs(view(far)), team=team)
     c.command(o)
