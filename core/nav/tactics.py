@@ -264,9 +264,11 @@ class EnemyTrack:
         *,
         track_s: float,
         moving_m: float,
+        reporter: tuple[float, float] | None = None,
     ) -> None:
         """A report at ``t`` of the enemy at (x, y); ``robots`` are this team's positions
-        (the same frame)."""
+        (the same frame), ``reporter`` the reporter's (it sees the enemy: the first guess
+        of whom a standing enemy faces)."""
         if not self.points or t > self.points[-1][0] + 1e-9:
             self.points.append((t, x, y))
         while len(self.points) > 2 and self.points[0][0] < t - track_s:
@@ -276,6 +278,8 @@ class EnemyTrack:
         if self.moving:
             self.facing = math.atan2(y - y0, x - x0)
             return
+        if self.facing is None and reporter is not None:
+            self.facing = math.atan2(reporter[1] - y, reporter[0] - x)
         seen = [
             (math.hypot(rx - x, ry - y), math.atan2(ry - y, rx - x))
             for rx, ry in robots
@@ -388,15 +392,17 @@ class TacticsController:
         return v, float(np.clip(cfg.face_gain * bearing, -cfg.max_omega, cfg.max_omega))
 
     def _in_sight(self, obs: Observation, game: GameView) -> list[EnemyReport]:
-        """Enemies this robot sees itself now, in the gun's range with a clear beam."""
+        """Enemies this robot sees itself now, with a clear beam, in the gun's range (or in
+        the standoff's band beyond it)."""
         pose = obs.pose
+        reach = game.fire_range + (self.config.hold_band_m + 0.1 if self.config.hold_s else 0.0)
         out = []
         for e in game.enemies:
             if e.reporter != obs.robot or obs.t - e.t > self.config.sight_s:
                 continue
             d = math.hypot(e.x - pose.x, e.y - pose.y)
             bearing = wrap_angle(math.atan2(e.y - pose.y, e.x - pose.x) - pose.theta)
-            if d <= game.fire_range and beam_clear(obs, bearing, d):
+            if d <= reach and beam_clear(obs, bearing, d):
                 out.append(e)
         return out
 
@@ -477,12 +483,22 @@ class TacticsController:
         cfg = self.config
         pose = obs.pose
         ours = [(pose.x, pose.y)] + [(m.x, m.y) for m in game.teammates if m.health > 0]
+        where = {m.name: (m.x, m.y) for m in game.teammates}
+        where[obs.robot] = (pose.x, pose.y)
         for e in game.enemies:
             tr = self._tracks.get(e.target)
             if tr is None:
                 tr = self._tracks[e.target] = EnemyTrack()
                 tr.view, tr.view_m = math.radians(cfg.view_deg), cfg.view_m
-            tr.update(e.t, e.x, e.y, ours, track_s=cfg.track_s, moving_m=cfg.moving_m)
+            tr.update(
+                e.t,
+                e.x,
+                e.y,
+                ours,
+                track_s=cfg.track_s,
+                moving_m=cfg.moving_m,
+                reporter=where.get(e.reporter),
+            )
         if game.enemies:
             self._contact_t = max(self._contact_t, max(e.t for e in game.enemies))
 

@@ -107,7 +107,7 @@ def test_an_enemy_in_sight_far_off_is_closed_on_only_along_a_clear_line() -> Non
 def test_the_nearer_robot_waits_for_its_teammate_before_going_in() -> None:
     far = EnemyReport("red_0", 6.0, 0.0, 1.0, "blue_0")
     behind = Teammate("blue_0", -4.0, 0.0, 100.0)  # 10 m from the target, this robot 6 m
-    c = tactics(regroup_m=1.5, regroup_s=3.0, escort_m=0.0)
+    c = tactics(regroup_m=1.5, regroup_s=3.0, escort_m=0.0, flank_m=0.0)
     v, _ = c.command(obs(view(far, teammates=(behind,))))
     assert c.mode == "regroup" and v == 0.0
     close = Teammate("blue_0", -1.0, 0.0, 100.0)  # within 1.5 m more than this one: go
@@ -116,7 +116,7 @@ def test_the_nearer_robot_waits_for_its_teammate_before_going_in() -> None:
     modes = [c.command(obs(view(far, teammates=(behind,)), t=1.2 + 0.5 * k)) and c.mode
              for k in range(10)]  # fmt: skip
     assert modes[0] == "regroup" and modes[-1] == "approach"  # waits 3 s at most in all
-    alone = tactics(regroup_m=1.5)
+    alone = tactics(regroup_m=1.5, flank_m=0.0)
     alone.command(obs(view(far)))
     assert alone.mode == "approach"  # no teammate known (not merged): no waiting
 
@@ -266,3 +266,74 @@ def test_on_a_team_map_the_path_is_planned_in_the_team_frame_with_the_shared_cos
     assert len(cache.built) == 1  # the costmap, for teammates to reuse
     v, _ = c.command(replace(o, t=1.1))
     assert v >= 0.0
+
+
+def test_an_enemy_facing_it_is_held_just_out_of_range_while_a_teammate_can_come() -> None:
+    mate = Teammate("blue_0", -6.0, 3.0, 100.0)
+    ahead = EnemyReport("red_0", 4.6, 0.0, 1.0, "blue_1")  # its own sighting, inside 5 m
+    c = tactics()
+    v, _ = c.command(obs(view(ahead, teammates=(mate,))))
+    assert c.mode == "hold" and v < 0.0  # backs out of the gun's range, facing it
+    rim = EnemyReport("red_0", 5.2, 0.0, 1.1, "blue_1")
+    v, _ = c.command(obs(view(rim, teammates=(mate,)), t=1.1))
+    assert c.mode == "hold" and v == 0.0  # in the band: neither can hit
+    alone = tactics()
+    v, _ = alone.command(obs(view(ahead)))
+    assert alone.mode == "engage" and v > 0.0  # no teammate known: it closes and fights
+    brief = tactics(hold_s=0.5)
+    modes = [
+        brief.command(obs(view(replace(rim, t=1.0 + 0.1 * k), teammates=(mate,)), t=1.0 + 0.1 * k))
+        and brief.mode
+        for k in range(10)
+    ]
+    assert modes[0] == "hold" and modes[-1] != "hold"  # the standoff is bounded
+
+
+def test_an_enemy_moving_away_is_attacked_not_held() -> None:
+    mate = Teammate("blue_0", -6.0, 3.0, 100.0)
+    c = tactics()
+    for k in range(12):  # the enemy drives away from this robot (+x): its back is turned
+        t = 1.0 + 0.1 * k
+        rep = EnemyReport("red_0", 4.0 + 0.03 * k, 0.0, t, "blue_1")
+        v, _ = c.command(obs(view(rep, teammates=(mate,)), t=t))
+    assert c.mode == "engage" and v > 0.0
+
+
+def test_a_teammates_sighting_is_flanked_from_outside_the_enemys_view() -> None:
+    # blue_0 at (8, 0) holds red_0 at (3, 0): red_0 faces it (+x); this robot comes round
+    # to the enemy's back, not straight at the report
+    holder = Teammate("blue_0", 8.0, 0.0, 100.0)
+    rep = EnemyReport("red_0", 3.0, 0.0, 1.0, "blue_0")
+    c = tactics(regroup_m=0.0)
+    c.command(obs(view(rep, teammates=(holder,)), pose=Pose2D(0.0, -3.0, 0.0)))
+    assert c.mode == "flank" and c.target == "red_0"
+    gx, gy = c.follower.path[-1]
+    assert math.hypot(gx - 3.0, gy) == pytest.approx(2.5, abs=0.6)
+    off = abs(math.atan2(gy, gx - 3.0))  # from the enemy's facing (+x)
+    assert off >= math.radians(110.0) - 0.05
+    straight = tactics(regroup_m=0.0, flank_m=0.0)
+    straight.command(obs(view(rep, teammates=(holder,)), pose=Pose2D(0.0, -3.0, 0.0)))
+    assert straight.mode == "approach"
+    assert straight.follower.path[-1] == pytest.approx((3.0, 0.0), abs=0.1)
+
+
+def test_two_tactics_robots_pick_the_same_target() -> None:
+    # each sees nothing itself; both have the team's two reports (different reporters)
+    a = EnemyReport("red_0", 6.0, 2.0, 3.0, "blue_0")
+    b = EnemyReport("red_1", -6.0, 0.0, 4.0, "blue_1")
+    targets = set()
+    for robot in ("blue_0", "blue_1"):
+        c = tactics(flank_m=0.0)
+        c.command(obs(view(a, b, team_hits={"red_0": 1}), t=4.1, robot=robot))
+        targets.add(c.target)
+    assert targets == {"red_0"}  # focus fire: the one the team has hit
+
+
+def test_with_nothing_reported_for_long_it_patrols_the_map() -> None:
+    c = tactics(patrol_s=30.0)
+    c.command(obs(view(), t=10.0))
+    assert c.mode == "explore"
+    c.command(obs(view(), t=40.0))
+    assert c.mode == "patrol"
+    gx, gy = c.follower.path[-1]
+    assert math.hypot(gx, gy) >= 3.5  # a place of the map away from it
