@@ -6,11 +6,12 @@
 # tactics the same controller without it (so without a team frame: each robot keeps its
 # own enemy reports), baseline is wander_shoot.
 #   collabslam sweep scenarios/sweep_battle.yaml -o runs/battle_sweep --workers 2
-# Held-out seeds are 100-119 (tuning looked at 0-9); the grid's map key adds the second
-# battle map (maps/office_annex.yaml).
+# Held-out seeds are 100-119 (tuning looked at 0-19): 20 seeds x 4 cases = 80 games, about
+# 15 CPU minutes. The second battle map has its own starts: its own specification
+# (simulate.scenario: battle_2v2_rooms.yaml).
 name: battle
-seed: 100        # seeds 100, 101, ... (seed + repeat), each played both ways
-repeats: 10
+seed: 100        # seeds 100, 101, ..., 119 (seed + repeat), each played both ways
+repeats: 20
 simulate:
   scenario: battle_2v2.yaml
   duration: 600.0

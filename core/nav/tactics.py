@@ -89,14 +89,17 @@ class TacticsConfig:
     hold_s : **standoff**: an enemy in sight that faces this robot (the estimate of
         :class:`EnemyTrack`), at least ``range - hold_from_m`` away, is held just out of
         the gun's range (``range`` to ``range + hold_band_m``: neither can hit) while a
-        teammate in play is known, up to this long in all per target, so the teammate
-        can come round behind it (0 = never holds).
+        teammate in play is known and farther than ``pair_m``, up to this long in all
+        per target, so the teammate can come round behind it (0 = never holds).
     hold_band_m, hold_from_m : the standoff's band beyond the gun's range, and how far
         inside the range a robot still backs out to it (closer, it fights).
     flank_m : **flanking**: a target seen by a teammate is approached at a point this far
         from it outside its view (0 = straight at the report).
     flank_deg : the least angle between the enemy's facing and the line from it to the
         flanking point.
+    flank_retry_s : a flanking point it cannot reach: straight at the report for this
+        long.
+    pair_m : a teammate within this distance fights beside the robot: no standoff.
     view_deg, view_m : what the tactics assume an enemy sees (its LIDAR's field of view
         and range: the same robots), for the facing estimate.
     track_s, moving_m : an enemy whose reports moved this far within ``track_s`` is moving
@@ -127,11 +130,13 @@ class TacticsConfig:
     retreat_health: float = field(default=0.0, metadata={"ge": 0.0})
     keep_distance_m: float = field(default=4.0, metadata={"gt": 0.0})
     max_snap_m: float = field(default=1.5, metadata={"gt": 0.0})
-    hold_s: float = field(default=60.0, metadata={"ge": 0.0})
+    hold_s: float = field(default=30.0, metadata={"ge": 0.0})
     hold_band_m: float = field(default=0.5, metadata={"gt": 0.0})
     hold_from_m: float = field(default=1.0, metadata={"ge": 0.0})
     flank_m: float = field(default=2.5, metadata={"ge": 0.0})
     flank_deg: float = field(default=110.0, metadata={"ge": 0.0, "le": 180.0})
+    flank_retry_s: float = field(default=30.0, metadata={"ge": 0.0})
+    pair_m: float = field(default=3.0, metadata={"ge": 0.0})
     view_deg: float = field(default=180.0, metadata={"gt": 0.0, "le": 360.0})
     view_m: float = field(default=5.6, metadata={"gt": 0.0})
     track_s: float = field(default=1.5, metadata={"gt": 0.0})
@@ -379,6 +384,7 @@ class TacticsController:
         self._flank: tuple[str, tuple[float, float], tuple[float, float]] | None = None
         self._contact_t = 0.0  # last time an enemy was reported
         self._patrol: tuple[float, float] | None = None
+        self._no_flank: dict[str, float] = {}  # target: until when it is not flanked
         self._rng = rng
         self.mode = "explore"
 
@@ -418,9 +424,11 @@ class TacticsController:
         dt = 0.0 if self._last_t is None else max(0.0, obs.t - self._last_t)
         self._last_t = obs.t
         self._track(obs, game)
-        sight = self._in_sight(obs, game)
-        if sight:  # an enemy in front of the gun comes first (the team's focus among them)
-            rep = focus_target(replace(game, enemies=tuple(sight)))
+        seen = self._in_sight(obs, game)
+        pose = obs.pose
+        sight = [e for e in seen if math.hypot(e.x - pose.x, e.y - pose.y) <= game.fire_range]
+        if seen:  # an enemy in front of the gun comes first (the team's focus among them)
+            rep = focus_target(replace(game, enemies=tuple(sight or seen)))
         else:
             rep = focus_target(game, self._lost)
             if hit and cfg.spin_s > 0.0:  # shot by someone it cannot see: look around
@@ -432,7 +440,6 @@ class TacticsController:
             self._target = None
             return self._escort(obs, game)
         self._target = rep.target
-        pose = obs.pose
         dx, dy = rep.x - pose.x, rep.y - pose.y
         d = math.hypot(dx, dy)
         bearing = wrap_angle(math.atan2(dy, dx) - pose.theta)
@@ -440,11 +447,11 @@ class TacticsController:
             self.mode = "retreat"
             # back away (the LIDAR does not see behind: the body's bumper is the physics')
             return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
-        if sight and self._hold(obs, game, rep, d, dt):
+        if seen and self._hold(obs, game, rep, d, dt):
             self.mode = "hold"
             self._goal = None
             return self._face(bearing, self._hold_speed(obs, game, d, bearing))
-        if sight:
+        if sight and d <= game.fire_range:
             v = self._closing(obs, d, bearing)
             if v == 0.0 and d > cfg.close_m > 0.0 and game.cooldown_left > cfg.reface_s:
                 # no straight line to close along: go round on the map while the gun
@@ -473,6 +480,10 @@ class TacticsController:
         if goal is not None:
             self.mode = "flank"
         cmd = self._approach(obs, pose, goal or (rep.x, rep.y))
+        if cmd is None and goal is not None:  # no way round: go straight at it for a while
+            self._no_flank[rep.target] = obs.t + cfg.flank_retry_s
+            self._flank = None
+            cmd = self._approach(obs, pose, (rep.x, rep.y))
         if cmd is None:
             self._lost[rep.target] = rep.t
             return self.explorer.command(obs)
@@ -514,8 +525,10 @@ class TacticsController:
         robot, a teammate in play is known (it can come round), and the robot is not yet
         committed inside the gun's range; at most ``hold_s`` in all per target."""
         cfg = self.config
-        if cfg.hold_s <= 0.0 or not any(m.health > 0 for m in game.teammates):
-            return False
+        pose = obs.pose
+        mates = [math.hypot(m.x - pose.x, m.y - pose.y) for m in game.teammates if m.health > 0]
+        if cfg.hold_s <= 0.0 or not mates or min(mates) < cfg.pair_m:
+            return False  # nobody to come round, or the teammate is here: fight together
         if d < game.fire_range - cfg.hold_from_m or not self._faces_me(obs, rep):
             return False
         held = self._held.get(rep.target, 0.0)
@@ -543,7 +556,13 @@ class TacticsController:
         put; None: straight at the report."""
         cfg = self.config
         tr = self._tracks.get(rep.target)
-        if cfg.flank_m <= 0.0 or rep.reporter == obs.robot or tr is None or tr.facing is None:
+        if (
+            cfg.flank_m <= 0.0
+            or rep.reporter == obs.robot
+            or tr is None
+            or tr.facing is None
+            or obs.t < self._no_flank.get(rep.target, -math.inf)
+        ):
             self._flank = None
             return None
         if (
