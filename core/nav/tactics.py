@@ -105,8 +105,9 @@ class TacticsConfig:
     track_s, moving_m : an enemy whose reports moved this far within ``track_s`` is moving
         (its heading is its motion); otherwise it faces the nearest of this team it can
         see.
-    patrol_s : with no enemy reported for this long, or the exploration done, the robot
-        patrols: it drives to seeded random free places of its map (0 = never).
+    patrol_s : once the exploration is done (Algorithm 3 found nothing left) and no enemy
+        was reported for this long, the robot patrols: it drives to seeded random free
+        places of its map, far from it (0 = never).
     costmap : the approach costmap (unknown cells allowed at a cost).
     follow : the waypoint controller of the approach.
     explore : Algorithm 3, used while no enemy is reported.
@@ -141,7 +142,7 @@ class TacticsConfig:
     view_m: float = field(default=5.6, metadata={"gt": 0.0})
     track_s: float = field(default=1.5, metadata={"gt": 0.0})
     moving_m: float = field(default=0.15, metadata={"gt": 0.0})
-    patrol_s: float = field(default=120.0, metadata={"ge": 0.0})
+    patrol_s: float = field(default=30.0, metadata={"ge": 0.0})
     costmap: costmap.CostmapConfig = field(
         default_factory=lambda: costmap.CostmapConfig(
             robot_radius_m=0.25, unknown=costmap.UnknownPolicy.ALLOW, unknown_cost=2.0
@@ -654,15 +655,15 @@ class TacticsController:
         return cmd
 
     def _patrolling(self, obs: Observation) -> bool:
-        """No enemy reported for ``patrol_s``, or nothing left to explore."""
+        """Nothing left to explore, and no enemy reported for ``patrol_s``."""
         cfg = self.config
         if cfg.patrol_s <= 0.0:
             return False
-        return self.explorer.phase is Phase.DONE or obs.t - self._contact_t > cfg.patrol_s
+        return self.explorer.phase is Phase.DONE and obs.t - self._contact_t > cfg.patrol_s
 
     def _patrol_step(self, obs: Observation) -> tuple[float, float] | None:
-        """A step toward a seeded random free place of the map at least 4 m away (a new
-        one on arrival or when it cannot be reached)."""
+        """A step toward a seeded random free place of the map, the farthest of 64 drawn
+        (at least 4 m away; a new one on arrival or when it cannot be reached)."""
         pose = obs.pose
         for _ in range(2):
             if self._patrol is None or math.dist(self._patrol, (pose.x, pose.y)) < 1.0:
@@ -687,10 +688,11 @@ class TacticsController:
             return None
         world = grid.cell_to_world(cells[self._rng.integers(0, len(cells), size=64)])
         me = compose(frame, obs.pose)
-        far = world[np.hypot(world[:, 0] - me.x, world[:, 1] - me.y) >= 4.0]
-        if len(far) == 0:
+        gap = np.hypot(world[:, 0] - me.x, world[:, 1] - me.y)
+        k = int(np.argmax(gap))
+        if gap[k] < 4.0:
             return None
-        return _place(invert(frame), (float(far[0, 0]), float(far[0, 1])))
+        return _place(invert(frame), (float(world[k, 0]), float(world[k, 1])))
 
     def _approach(
         self, obs: Observation, pose: Pose2D, goal: tuple[float, float]

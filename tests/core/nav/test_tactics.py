@@ -14,6 +14,7 @@ import pytest
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import log
+from collabslam.nav.exploration import Phase
 from collabslam.nav.tactics import (
     TacticsConfig,
     TacticsController,
@@ -329,11 +330,17 @@ def test_two_tactics_robots_pick_the_same_target() -> None:
     assert targets == {"red_0"}  # focus fire: the one the team has hit
 
 
-def test_with_nothing_reported_for_long_it_patrols_the_map() -> None:
+def test_with_the_map_explored_and_nothing_reported_for_long_it_patrols() -> None:
     c = tactics(patrol_s=30.0)
-    c.command(obs(view(), t=10.0))
-    assert c.mode == "explore"
     c.command(obs(view(), t=40.0))
+    assert c.mode == "explore"  # frontiers left: it explores
+    c.explorer.phase = Phase.DONE  # Algorithm 3 found nothing left to explore
+    c.command(obs(view(), t=41.0))
     assert c.mode == "patrol"
     gx, gy = c.follower.path[-1]
-    assert math.hypot(gx, gy) >= 3.5  # a place of the map away from it
+    assert math.hypot(gx, gy) >= 4.0  # a place of the map away from it
+    fresh = tactics(patrol_s=30.0)
+    fresh.explorer.phase = Phase.DONE
+    fresh.command(obs(view(EnemyReport("red_0", 9.0, 3.0, 20.0, "blue_0")), t=21.0))
+    fresh.command(obs(view(), t=40.0))
+    assert fresh.mode != "patrol"  # an enemy was reported 20 s ago: not yet
