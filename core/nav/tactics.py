@@ -33,7 +33,14 @@ protocol), and
   goes back to the leader when it strays farther than ``2 escort_m``, so a fight is
   two against one whenever the enemy is alone;
 - **keeps distance** when its health is at or below ``retreat_health`` (option, off by
-  default): it backs away while facing an enemy nearer than ``keep_distance_m``.
+  default): it backs away while facing an enemy nearer than ``keep_distance_m``;
+- **estimates where each enemy faces** (:class:`EnemyTrack`: its motion, or the nearest of
+  this team it can see) and **holds a standoff** just out of the gun's range with an
+  enemy that faces it while a teammate (known, not beside it) can come round;
+- **flanks**: a teammate's sighting is approached at a point outside the enemy's
+  estimated view (:func:`flank_point`, on the team map), so the enemy's back is turned;
+- **patrols** seeded random places of its map once the exploration is done and nothing
+  was reported for ``patrol_s``, to hunt a last enemy down.
 """
 
 from __future__ import annotations
