@@ -93,19 +93,21 @@ class TacticsConfig:
     retreat_health : at or below this health the robot keeps its distance (0 = never).
     keep_distance_m : how far it backs away from an enemy when retreating.
     max_snap_m : how far the path's goal may snap from the reported position.
-    hold_s : **standoff**: an enemy in sight that faces this robot (the estimate of
-        :class:`EnemyTrack`), at least ``range - hold_from_m`` away, is held just out of
+    hold_s : **standoff**: an enemy in sight that stands and faces this robot (the estimate
+        of :class:`EnemyTrack`), at least ``range - hold_from_m`` away, is held just out of
         the gun's range (``range`` to ``range + hold_band_m``: neither can hit) while a
         teammate in play is known and farther than ``pair_m``, up to this long in all
         per target, so the teammate can come round behind it (0 = never holds).
     hold_band_m, hold_from_m : the standoff's band beyond the gun's range, and how far
         inside the range a robot still backs out to it (closer, it fights).
-    flank_m : **flanking**: a target seen by a teammate is approached at a point this far
-        from it outside its view (0 = straight at the report).
+    flank_m : **flanking**: a standing target seen by a teammate is approached at a point
+        this far from it outside its view (0 = straight at the report).
     flank_deg : the least angle between the enemy's facing and the line from it to the
         flanking point.
     flank_retry_s : a flanking point it cannot reach: straight at the report for this
         long.
+    flank_detour_m : a flanking point farther from the robot than the enemy by more than
+        this is not used (straight at the report: the teammate is alone meanwhile).
     pair_m : a teammate within this distance fights beside the robot: no standoff.
     view_deg, view_m : what the tactics assume an enemy sees (its LIDAR's field of view
         and range: the same robots), for the facing estimate.
@@ -144,6 +146,7 @@ class TacticsConfig:
     flank_m: float = field(default=2.5, metadata={"ge": 0.0})
     flank_deg: float = field(default=110.0, metadata={"ge": 0.0, "le": 180.0})
     flank_retry_s: float = field(default=30.0, metadata={"ge": 0.0})
+    flank_detour_m: float = field(default=2.0, metadata={"ge": 0.0})
     pair_m: float = field(default=3.0, metadata={"ge": 0.0})
     view_deg: float = field(default=180.0, metadata={"gt": 0.0, "le": 360.0})
     view_m: float = field(default=5.6, metadata={"gt": 0.0})
@@ -537,6 +540,9 @@ class TacticsController:
         mates = [math.hypot(m.x - pose.x, m.y - pose.y) for m in game.teammates if m.health > 0]
         if cfg.hold_s <= 0.0 or not mates or min(mates) < cfg.pair_m:
             return False  # nobody to come round, or the teammate is here: fight together
+        tr = self._tracks.get(rep.target)
+        if tr is None or tr.moving:  # one coming at it is fought, not backed away from
+            return False
         if d < game.fire_range - cfg.hold_from_m or not self._faces_me(obs, rep):
             return False
         held = self._held.get(rep.target, 0.0)
@@ -569,6 +575,7 @@ class TacticsController:
             or rep.reporter == obs.robot
             or tr is None
             or tr.facing is None
+            or tr.moving  # a moving enemy is met, not gone round
             or obs.t < self._no_flank.get(rep.target, -math.inf)
         ):
             self._flank = None
@@ -600,6 +607,12 @@ class TacticsController:
         if point is None:
             self._flank = None
             return None
+        if (
+            math.dist(point, (pose.x, pose.y))
+            > math.dist(enemy, (pose.x, pose.y)) + cfg.flank_detour_m
+        ):
+            self._flank = None
+            return None  # too far round: the teammate fights alone meanwhile
         own = _place(invert(frame), point)
         self._flank = (rep.target, (rep.x, rep.y), own)
         return own
