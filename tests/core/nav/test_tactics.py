@@ -300,6 +300,16 @@ def test_an_enemy_moving_away_is_attacked_not_held() -> None:
     assert c.mode == "engage" and v > 0.0
 
 
+def test_an_enemy_coming_at_it_is_fought_not_backed_away_from() -> None:
+    mate = Teammate("blue_0", -6.0, 3.0, 100.0)
+    c = tactics()
+    for k in range(12):  # the enemy drives at this robot (-x): it faces it, but it comes
+        t = 1.0 + 0.1 * k
+        rep = EnemyReport("red_0", 4.9 - 0.03 * k, 0.0, t, "blue_1")
+        c.command(obs(view(rep, teammates=(mate,)), t=t))
+    assert c.mode == "engage"
+
+
 def test_a_teammates_sighting_is_flanked_from_outside_the_enemys_view() -> None:
     # blue_0 at (8, 0) holds red_0 at (3, 0): red_0 faces it (+x); this robot comes round
     # to the enemy's back, not straight at the report
@@ -312,6 +322,12 @@ def test_a_teammates_sighting_is_flanked_from_outside_the_enemys_view() -> None:
     assert math.hypot(gx - 3.0, gy) == pytest.approx(2.5, abs=0.6)
     off = abs(math.atan2(gy, gx - 3.0))  # from the enemy's facing (+x)
     assert off >= math.radians(110.0) - 0.05
+    moving = tactics(regroup_m=0.0)
+    for k in range(12):  # the same sighting, but the enemy drives off: met, not gone round
+        t = 1.0 + 0.1 * k
+        r = EnemyReport("red_0", 3.0, 0.05 * k, t, "blue_0")
+        moving.command(obs(view(r, teammates=(holder,)), t=t, pose=Pose2D(0.0, -3.0, 0.0)))
+    assert moving.mode == "approach"
     straight = tactics(regroup_m=0.0, flank_m=0.0)
     straight.command(obs(view(rep, teammates=(holder,)), pose=Pose2D(0.0, -3.0, 0.0)))
     assert straight.mode == "approach"
