@@ -24,7 +24,7 @@ the runs' whole CPU time: what the game adds to a simulation.
 
 Run from the repository root (20 seeds take a while on a shared machine)::
 
-    nice python bench/battle_bench.py --seeds 20 --jobs 2
+    nice python bench/battle_bench.py --seeds 20 --jobs 1
 """
 
 from __future__ import annotations
