@@ -26,14 +26,19 @@ protocol), and
   progress for ``stuck_s`` (the report is ignored until a newer one of that enemy comes);
 - **shoots back first**: an enemy it sees itself, in the gun's range with a clear beam,
   is faced at once (the team's focus rule among those in sight), before any other plan;
-- **looks around when hit** by an enemy it cannot see: it turns on the spot for
-  ``spin_s`` (the LIDAR covers only the front);
+- **turns toward the shooter when hit** by an enemy it cannot see (the game tells only
+  that it was hit, not from where): toward the nearest enemy it remembers (reports kept
+  ``memory_s`` after they age out) outside its scan's view, the short way round, then on
+  the spot for the rest of ``spin_s`` (the LIDAR covers only the front); it turns at the
+  robot's full turning speed, so of two robots turning to face each other it fires first;
 - **keeps the team together**: with no enemy reported, a robot that is not the team's
   leader (the first name among the teammates in play, whose positions the team shares)
   goes back to the leader when it strays farther than ``2 escort_m``, so a fight is
   two against one whenever the enemy is alone;
-- **keeps distance** when its health is at or below ``retreat_health`` (option, off by
-  default): it backs away while facing an enemy nearer than ``keep_distance_m``;
+- **retreats while its gun cools** when its health is at or below ``retreat_health``:
+  toward its teammate (on its map) when one is known and not beside it, else backing away
+  facing the enemy; with ``turn_back_s`` of cooldown left it faces the enemy again;
+- **backs off while its gun cools** without a teammate beside it (``cool_back``, option);
 - **estimates where each enemy faces** (:class:`EnemyTrack`: its motion, or the nearest of
   this team it can see) and **holds a standoff** just out of the gun's range with an
   enemy that faces it while a teammate (known, not beside it) can come round;
@@ -89,9 +94,21 @@ class TacticsConfig:
         teammate with the first name) goes back to the leader once farther than twice this
         and explores again within this (0 = every robot explores on its own).
     face_gain : rad/s per radian of bearing error when facing.
-    max_omega : turning speed cap when facing, rad/s.
-    retreat_health : at or below this health the robot keeps its distance (0 = never).
-    keep_distance_m : how far it backs away from an enemy when retreating.
+    max_omega : turning speed cap when facing, rad/s (the robot's own cap is 1.5 rad/s:
+        the faster of two robots turning to face each other fires first).
+    memory_s : how long it remembers where an enemy was last reported (own frame) after
+        the report aged out: hit by an enemy it cannot see, it turns toward the nearest
+        remembered enemy outside its scan's view (the shooter is behind it: one in front
+        would be seen) instead of turning blindly (0 = it always turns blindly).
+    retreat_health : at or below this health the robot keeps its distance while its gun
+        cools down (more than ``turn_back_s`` left): toward a teammate farther than
+        ``pair_m`` (on its map), else backing away facing the enemy; with the gun nearly
+        ready it faces the enemy and fights (0 = never).
+    keep_distance_m : how near an enemy must be for the retreat.
+    turn_back_s : the retreat ends with this much cooldown left (time to face again).
+    cool_back : a robot without a teammate beside it (none known within ``pair_m``) that
+        sees an enemy in the gun's range while its gun cools (more than ``turn_back_s``
+        left) backs away facing it (its shots come from farther, where it is hit less).
     max_snap_m : how far the path's goal may snap from the reported position.
     hold_s : **standoff**: an enemy in sight that stands and faces this robot (the estimate
         of :class:`EnemyTrack`), at least ``range - hold_from_m`` away, is held just out of
@@ -135,10 +152,13 @@ class TacticsConfig:
     sight_s: float = field(default=0.5, metadata={"gt": 0.0})
     spin_s: float = field(default=3.0, metadata={"ge": 0.0})
     escort_m: float = field(default=1.5, metadata={"ge": 0.0})
-    face_gain: float = field(default=2.5, metadata={"gt": 0.0})
-    max_omega: float = field(default=1.2, metadata={"gt": 0.0})
-    retreat_health: float = field(default=0.0, metadata={"ge": 0.0})
-    keep_distance_m: float = field(default=4.0, metadata={"gt": 0.0})
+    face_gain: float = field(default=4.0, metadata={"gt": 0.0})
+    max_omega: float = field(default=1.5, metadata={"gt": 0.0})
+    memory_s: float = field(default=30.0, metadata={"ge": 0.0})
+    retreat_health: float = field(default=50.0, metadata={"ge": 0.0})
+    keep_distance_m: float = field(default=5.0, metadata={"gt": 0.0})
+    turn_back_s: float = field(default=2.0, metadata={"ge": 0.0})
+    cool_back: bool = False
     max_snap_m: float = field(default=1.5, metadata={"gt": 0.0})
     hold_s: float = field(default=30.0, metadata={"ge": 0.0})
     hold_band_m: float = field(default=0.5, metadata={"gt": 0.0})
@@ -397,6 +417,8 @@ class TacticsController:
         self._patrol: tuple[float, float] | None = None
         self._no_flank: dict[str, float] = {}  # target: until when it is not flanked
         self._rng = rng
+        self._memory: dict[str, tuple[float, float, float]] = {}  # target: t, x, y
+        self._turn_to: str | None = None  # the remembered enemy it turns to after a hit
         self.mode = "explore"
 
     @property
@@ -435,6 +457,7 @@ class TacticsController:
         dt = 0.0 if self._last_t is None else max(0.0, obs.t - self._last_t)
         self._last_t = obs.t
         self._track(obs, game)
+        self._remember(obs, game)
         seen = self._in_sight(obs, game)
         pose = obs.pose
         sight = [e for e in seen if math.hypot(e.x - pose.x, e.y - pose.y) <= game.fire_range]
@@ -444,9 +467,9 @@ class TacticsController:
             rep = focus_target(game, self._lost)
             if hit and cfg.spin_s > 0.0:  # shot by someone it cannot see: look around
                 self._spin_until = obs.t + cfg.spin_s
+                self._turn_to = self._shooter(obs)
             if obs.t < self._spin_until:
-                self.mode = "spin"
-                return 0.0, cfg.max_omega
+                return self._spin(obs)
         if rep is None:
             self._target = None
             return self._escort(obs, game)
@@ -454,9 +477,17 @@ class TacticsController:
         dx, dy = rep.x - pose.x, rep.y - pose.y
         d = math.hypot(dx, dy)
         bearing = wrap_angle(math.atan2(dy, dx) - pose.theta)
-        if 0.0 < game.health <= cfg.retreat_health and d < cfg.keep_distance_m:
+        cooling = game.cooldown_left > cfg.turn_back_s
+        if 0.0 < game.health <= cfg.retreat_health and d < cfg.keep_distance_m and cooling:
             self.mode = "retreat"
+            cmd = self._to_teammate(obs, game)
+            if cmd is not None:
+                return cmd
             # back away (the LIDAR does not see behind: the body's bumper is the physics')
+            return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
+        if cfg.cool_back and sight and cooling and not self._paired(obs, game):
+            self.mode = "back"
+            self._goal = None
             return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
         if seen and self._hold(obs, game, rep, d, dt):
             self.mode = "hold"
@@ -499,6 +530,64 @@ class TacticsController:
             self._lost[rep.target] = rep.t
             return self.explorer.command(obs)
         return cmd
+
+    def _remember(self, obs: Observation, game: GameView) -> None:
+        """Keep the last reported place of every enemy for ``memory_s``; one whose fresh
+        report (under 5 s old) vanished was eliminated and is forgotten."""
+        now = {e.target for e in game.enemies}
+        for name, (t, _, _) in list(self._memory.items()):
+            if name not in now and (obs.t - t < 5.0 or obs.t - t > self.config.memory_s):
+                del self._memory[name]
+        for e in game.enemies:
+            self._memory[e.target] = (e.t, e.x, e.y)
+
+    def _shooter(self, obs: Observation) -> str | None:
+        """The remembered enemy that most likely shot this robot: the nearest outside the
+        scan's view (one in view, in line of sight, would be seen)."""
+        pose = obs.pose
+        best: tuple[float, str] | None = None
+        for name, (_, x, y) in self._memory.items():
+            bearing = wrap_angle(math.atan2(y - pose.y, x - pose.x) - pose.theta)
+            if in_scan_view(obs, bearing):
+                continue
+            d = math.hypot(x - pose.x, y - pose.y)
+            if best is None or d < best[0]:
+                best = (d, name)
+        return None if best is None else best[1]
+
+    def _spin(self, obs: Observation) -> tuple[float, float]:
+        """After a hit from an unseen enemy: turn toward the remembered shooter until it
+        lies ahead, else (or then) turn on the spot."""
+        cfg = self.config
+        where = self._memory.get(self._turn_to) if self._turn_to is not None else None
+        if where is not None:
+            pose = obs.pose
+            bearing = wrap_angle(math.atan2(where[2] - pose.y, where[1] - pose.x) - pose.theta)
+            if abs(bearing) > 0.3:
+                self.mode = "turn"
+                return 0.0, math.copysign(cfg.max_omega, bearing)
+            self._turn_to = None  # it lies ahead, and nothing is seen there: look around
+        self.mode = "spin"
+        return 0.0, cfg.max_omega
+
+    def _paired(self, obs: Observation, game: GameView) -> bool:
+        """Whether a teammate in play is known within ``pair_m``."""
+        pose = obs.pose
+        return any(
+            math.hypot(m.x - pose.x, m.y - pose.y) < self.config.pair_m
+            for m in game.teammates
+            if m.health > 0
+        )
+
+    def _to_teammate(self, obs: Observation, game: GameView) -> tuple[float, float] | None:
+        """A step toward the nearest teammate in play farther than ``pair_m``; None when
+        none is known, one is beside it, or there is no way."""
+        pose = obs.pose
+        mates = [m for m in game.teammates if m.health > 0]
+        if not mates or self._paired(obs, game):
+            return None
+        mate = min(mates, key=lambda m: math.hypot(m.x - pose.x, m.y - pose.y))
+        return self._approach(obs, pose, (mate.x, mate.y))
 
     def _track(self, obs: Observation, game: GameView) -> None:
         """Update every reported enemy's track (and so its facing estimate)."""

@@ -167,13 +167,64 @@ def test_a_follower_goes_back_to_its_leader() -> None:
     assert tactics(escort_m=0.0).command(obs(view(teammates=(lead,)))) is not None
 
 
-def test_retreat_backs_away_when_weak() -> None:
-    c = tactics(retreat_health=50.0)
+def test_weak_and_cooling_it_retreats_and_fights_again_with_the_gun_ready() -> None:
     close = EnemyReport("red_0", 2.0, 0.0, 1.0, "blue_1")
-    v, _ = c.command(obs(view(close, health=25.0)))
-    assert c.mode == "retreat" and v < 0.0
-    v, _ = tactics().command(obs(view(close, health=25.0)))
+    cooling = replace(view(close, health=25.0), cooldown_left=4.0)
+    c = tactics(retreat_health=50.0)
+    v, _ = c.command(obs(cooling))
+    assert c.mode == "retreat" and v < 0.0  # no teammate known: backs away facing it
+    ready = replace(cooling, cooldown_left=1.0)  # the gun is nearly ready: face and fight
+    v, _ = c.command(obs(ready, t=1.1))
+    assert c.mode == "engage" and v == 0.0
+    strong = replace(cooling, health=75.0)
+    c = tactics(retreat_health=50.0)
+    c.command(obs(strong))
+    assert c.mode == "engage"  # above retreat_health: it fights
+    v, _ = tactics(retreat_health=0.0).command(obs(cooling))
     assert v == 0.0  # without the option it stands and fights
+
+
+def test_a_hit_robot_at_low_health_goes_toward_its_teammate() -> None:
+    close = EnemyReport("red_0", 2.0, 0.0, 1.0, "blue_1")
+    mate = Teammate("blue_0", -5.0, 0.0, 100.0)
+    c = tactics(retreat_health=50.0)
+    c.command(obs(replace(view(close, health=75.0, teammates=(mate,)), cooldown_left=4.0)))
+    assert c.mode == "engage"
+    hit = replace(view(close, health=50.0, teammates=(mate,)), cooldown_left=3.9)
+    c.command(obs(hit, t=1.1))
+    assert c.mode == "retreat"
+    assert c.follower.path[-1] == pytest.approx((-5.0, 0.0), abs=0.1)  # the way to blue_0
+    beside = Teammate("blue_0", -1.0, 0.0, 100.0)  # the teammate is here: backs off facing
+    v, _ = c.command(obs(replace(hit, teammates=(beside,)), t=1.2))
+    assert c.mode == "retreat" and v < 0.0
+
+
+def test_hit_from_behind_it_turns_toward_the_enemy_it_remembers_there() -> None:
+    behind = EnemyReport("red_0", -3.0, -1.0, 0.5, "blue_1")  # seen earlier, behind it now
+    for memory_s, mode, sign in ((30.0, "turn", -1.0), (0.0, "spin", 1.0)):
+        c = tactics(memory_s=memory_s)
+        c.command(obs(view(behind), t=0.5))
+        c.command(obs(view(), t=11.0))  # the report aged out
+        v, omega = c.command(obs(view(health=75.0), t=11.1))
+        assert c.mode == mode and v == 0.0
+        assert omega == pytest.approx(sign * c.config.max_omega)  # right: the short way
+
+
+def test_a_lone_robot_backs_off_while_its_gun_cools() -> None:
+    ahead = EnemyReport("red_0", 3.0, 0.0, 1.0, "blue_1")
+    cooling = replace(view(ahead), cooldown_left=4.0)
+    c = tactics(cool_back=True)
+    v, _ = c.command(obs(cooling))
+    assert c.mode == "back" and v < 0.0
+    c.command(obs(replace(cooling, cooldown_left=0.0), t=1.1))
+    assert c.mode == "engage"  # ready: it fights
+    paired = replace(cooling, teammates=(Teammate("blue_0", 0.0, 1.0, 100.0),))
+    c = tactics(cool_back=True)
+    c.command(obs(paired))
+    assert c.mode == "engage"  # its teammate is beside it: the two fight
+    c = tactics(cool_back=False)
+    c.command(obs(cooling))
+    assert c.mode == "engage"  # the option off
 
 
 def test_wander_shoot_faces_only_what_it_sees_itself() -> None:
