@@ -36,8 +36,9 @@ protocol), and
   goes back to the leader when it strays farther than ``2 escort_m``, so a fight is
   two against one whenever the enemy is alone;
 - **retreats while its gun cools** when its health is at or below ``retreat_health``:
-  toward its teammate (on its map) when one is known and not beside it, else backing away
-  facing the enemy; with ``turn_back_s`` of cooldown left it faces the enemy again;
+  toward its teammate (on its map) when one is known and not beside it (or, option
+  ``retreat_back``, backing away facing the enemy); with ``turn_back_s`` of cooldown left
+  it faces the enemy again;
 - **backs off while its gun cools** without a teammate beside it (``cool_back``, option);
 - **estimates where each enemy faces** (:class:`EnemyTrack`: its motion, or the nearest of
   this team it can see) and **holds a standoff** just out of the gun's range with an
@@ -100,12 +101,14 @@ class TacticsConfig:
         the report aged out: hit by an enemy it cannot see, it turns toward the nearest
         remembered enemy outside its scan's view (the shooter is behind it: one in front
         would be seen) instead of turning blindly (0 = it always turns blindly).
-    retreat_health : at or below this health the robot keeps its distance while its gun
-        cools down (more than ``turn_back_s`` left): toward a teammate farther than
-        ``pair_m`` (on its map), else backing away facing the enemy; with the gun nearly
-        ready it faces the enemy and fights (0 = never).
+    retreat_health : at or below this health the robot retreats while its gun cools down
+        (more than ``turn_back_s`` left) toward a known teammate farther than ``pair_m``
+        (on its map; with ``retreat_back`` and no such teammate it backs away facing the
+        enemy instead); with the gun nearly ready it faces the enemy and fights (0 = never).
     keep_distance_m : how near an enemy must be for the retreat.
     turn_back_s : the retreat ends with this much cooldown left (time to face again).
+    retreat_back : without a teammate to retreat to, back away facing the enemy (else it
+        stands and fights).
     cool_back : a robot without a teammate beside it (none known within ``pair_m``) that
         sees an enemy in the gun's range while its gun cools (more than ``turn_back_s``
         left) backs away facing it (its shots come from farther, where it is hit less).
@@ -158,6 +161,7 @@ class TacticsConfig:
     retreat_health: float = field(default=50.0, metadata={"ge": 0.0})
     keep_distance_m: float = field(default=5.0, metadata={"gt": 0.0})
     turn_back_s: float = field(default=2.0, metadata={"ge": 0.0})
+    retreat_back: bool = False
     cool_back: bool = False
     max_snap_m: float = field(default=1.5, metadata={"gt": 0.0})
     hold_s: float = field(default=30.0, metadata={"ge": 0.0})
@@ -479,12 +483,14 @@ class TacticsController:
         bearing = wrap_angle(math.atan2(dy, dx) - pose.theta)
         cooling = game.cooldown_left > cfg.turn_back_s
         if 0.0 < game.health <= cfg.retreat_health and d < cfg.keep_distance_m and cooling:
-            self.mode = "retreat"
             cmd = self._to_teammate(obs, game)
             if cmd is not None:
+                self.mode = "retreat"
                 return cmd
-            # back away (the LIDAR does not see behind: the body's bumper is the physics')
-            return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
+            if cfg.retreat_back:
+                self.mode = "retreat"
+                # back away (the LIDAR does not see behind: the bumper is the physics')
+                return self._face(bearing, -0.2 if abs(bearing) < 0.5 else 0.0)
         if cfg.cool_back and sight and cooling and not self._paired(obs, game):
             self.mode = "back"
             self._goal = None

@@ -170,16 +170,19 @@ def test_a_follower_goes_back_to_its_leader() -> None:
 def test_weak_and_cooling_it_retreats_and_fights_again_with_the_gun_ready() -> None:
     close = EnemyReport("red_0", 2.0, 0.0, 1.0, "blue_1")
     cooling = replace(view(close, health=25.0), cooldown_left=4.0)
-    c = tactics(retreat_health=50.0)
+    c = tactics(retreat_health=50.0, retreat_back=True)
     v, _ = c.command(obs(cooling))
     assert c.mode == "retreat" and v < 0.0  # no teammate known: backs away facing it
     ready = replace(cooling, cooldown_left=1.0)  # the gun is nearly ready: face and fight
     v, _ = c.command(obs(ready, t=1.1))
     assert c.mode == "engage" and v == 0.0
     strong = replace(cooling, health=75.0)
-    c = tactics(retreat_health=50.0)
+    c = tactics(retreat_health=50.0, retreat_back=True)
     c.command(obs(strong))
     assert c.mode == "engage"  # above retreat_health: it fights
+    c = tactics(retreat_health=50.0)
+    c.command(obs(cooling))
+    assert c.mode == "engage"  # no teammate to retreat to, and backing off is off
     v, _ = tactics(retreat_health=0.0).command(obs(cooling))
     assert v == 0.0  # without the option it stands and fights
 
@@ -194,9 +197,9 @@ def test_a_hit_robot_at_low_health_goes_toward_its_teammate() -> None:
     c.command(obs(hit, t=1.1))
     assert c.mode == "retreat"
     assert c.follower.path[-1] == pytest.approx((-5.0, 0.0), abs=0.1)  # the way to blue_0
-    beside = Teammate("blue_0", -1.0, 0.0, 100.0)  # the teammate is here: backs off facing
+    beside = Teammate("blue_0", -1.0, 0.0, 100.0)  # the teammate is here: the two fight
     v, _ = c.command(obs(replace(hit, teammates=(beside,)), t=1.2))
-    assert c.mode == "retreat" and v < 0.0
+    assert c.mode == "engage" and v == 0.0
 
 
 def test_hit_from_behind_it_turns_toward_the_enemy_it_remembers_there() -> None:
