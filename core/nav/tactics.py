@@ -445,9 +445,7 @@ class TacticsController:
                 continue
             d = math.hypot(e.x - pose.x, e.y - pose.y)
             bearing = wrap_angle(math.atan2(e.y - pose.y, e.x - pose.x) - pose.theta)
-            # a report of this very scan passed Algorithm 1's line-of-sight test already
-            fresh = e.t >= obs.scan_t - 1e-6
-            if d <= reach and (fresh or beam_clear(obs, bearing, d)):
+            if d <= reach and beam_clear(obs, bearing, d):
                 out.append(e)
         return out
 
@@ -469,7 +467,6 @@ class TacticsController:
         sight = [e for e in seen if math.hypot(e.x - pose.x, e.y - pose.y) <= game.fire_range]
         if seen:  # an enemy in front of the gun comes first (the team's focus among them)
             rep = focus_target(replace(game, enemies=tuple(sight or seen)))
-            self._spin_until = -math.inf  # found: no more looking around
         else:
             rep = focus_target(game, self._lost)
             if hit and cfg.spin_s > 0.0:  # shot by someone it cannot see: look around

@@ -152,22 +152,6 @@ def test_hit_by_an_unseen_enemy_it_turns_around() -> None:
     assert c.mode != "spin"
 
 
-def test_once_it_sees_the_shooter_it_stops_looking_around() -> None:
-    c = tactics()
-    c.command(obs(view(), t=1.0))
-    c.command(obs(view(health=75.0), t=1.1))
-    assert c.mode == "spin"
-    found = EnemyReport("red_0", 2.0, 0.5, 1.2, "blue_1")
-    c.command(obs(view(found, health=75.0), t=1.2))
-    assert c.mode == "engage"
-    walled = np.full(len(ANGLES), 0.5)  # the scan shows a wall before it, the report is old
-    c.command(obs(view(found, health=75.0), t=1.3, ranges=walled))
-    assert c.mode != "spin"  # out of sight for a scan: it does not go back to turning
-    fresh = replace(found, t=1.4)  # a report of this very scan is in sight, whatever the
-    c.command(obs(view(fresh, health=75.0), t=1.4, ranges=walled))  # beam says
-    assert c.mode == "engage"
-
-
 def test_a_follower_goes_back_to_its_leader() -> None:
     lead = Teammate("blue_0", 5.0, 0.0, 100.0)
     c = tactics()
