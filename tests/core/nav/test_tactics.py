@@ -14,6 +14,7 @@ import pytest
 from collabslam.geometry import Pose2D
 from collabslam.grid import OccupancyGrid
 from collabslam.io import log
+from collabslam.nav.exploration import Phase
 from collabslam.nav.tactics import (
     TacticsConfig,
     TacticsController,
@@ -107,7 +108,7 @@ def test_an_enemy_in_sight_far_off_is_closed_on_only_along_a_clear_line() -> Non
 def test_the_nearer_robot_waits_for_its_teammate_before_going_in() -> None:
     far = EnemyReport("red_0", 6.0, 0.0, 1.0, "blue_0")
     behind = Teammate("blue_0", -4.0, 0.0, 100.0)  # 10 m from the target, this robot 6 m
-    c = tactics(regroup_m=1.5, regroup_s=3.0, escort_m=0.0)
+    c = tactics(regroup_m=1.5, regroup_s=3.0, escort_m=0.0, flank_m=0.0)
     v, _ = c.command(obs(view(far, teammates=(behind,))))
     assert c.mode == "regroup" and v == 0.0
     close = Teammate("blue_0", -1.0, 0.0, 100.0)  # within 1.5 m more than this one: go
@@ -116,7 +117,7 @@ def test_the_nearer_robot_waits_for_its_teammate_before_going_in() -> None:
     modes = [c.command(obs(view(far, teammates=(behind,)), t=1.2 + 0.5 * k)) and c.mode
              for k in range(10)]  # fmt: skip
     assert modes[0] == "regroup" and modes[-1] == "approach"  # waits 3 s at most in all
-    alone = tactics(regroup_m=1.5)
+    alone = tactics(regroup_m=1.5, flank_m=0.0)
     alone.command(obs(view(far)))
     assert alone.mode == "approach"  # no teammate known (not merged): no waiting
 
@@ -166,13 +167,67 @@ def test_a_follower_goes_back_to_its_leader() -> None:
     assert tactics(escort_m=0.0).command(obs(view(teammates=(lead,)))) is not None
 
 
-def test_retreat_backs_away_when_weak() -> None:
-    c = tactics(retreat_health=50.0)
+def test_weak_and_cooling_it_retreats_and_fights_again_with_the_gun_ready() -> None:
     close = EnemyReport("red_0", 2.0, 0.0, 1.0, "blue_1")
-    v, _ = c.command(obs(view(close, health=25.0)))
-    assert c.mode == "retreat" and v < 0.0
-    v, _ = tactics().command(obs(view(close, health=25.0)))
+    cooling = replace(view(close, health=25.0), cooldown_left=4.0)
+    c = tactics(retreat_health=50.0, retreat_back=True)
+    v, _ = c.command(obs(cooling))
+    assert c.mode == "retreat" and v < 0.0  # no teammate known: backs away facing it
+    ready = replace(cooling, cooldown_left=1.0)  # the gun is nearly ready: face and fight
+    v, _ = c.command(obs(ready, t=1.1))
+    assert c.mode == "engage" and v == 0.0
+    strong = replace(cooling, health=75.0)
+    c = tactics(retreat_health=50.0, retreat_back=True)
+    c.command(obs(strong))
+    assert c.mode == "engage"  # above retreat_health: it fights
+    c = tactics(retreat_health=50.0)
+    c.command(obs(cooling))
+    assert c.mode == "engage"  # no teammate to retreat to, and backing off is off
+    v, _ = tactics(retreat_health=0.0).command(obs(cooling))
     assert v == 0.0  # without the option it stands and fights
+
+
+def test_a_hit_robot_at_low_health_goes_toward_its_teammate() -> None:
+    close = EnemyReport("red_0", 2.0, 0.0, 1.0, "blue_1")
+    mate = Teammate("blue_0", -5.0, 0.0, 100.0)
+    c = tactics(retreat_health=50.0)
+    c.command(obs(replace(view(close, health=75.0, teammates=(mate,)), cooldown_left=4.0)))
+    assert c.mode == "engage"
+    hit = replace(view(close, health=50.0, teammates=(mate,)), cooldown_left=3.9)
+    c.command(obs(hit, t=1.1))
+    assert c.mode == "retreat"
+    assert c.follower.path[-1] == pytest.approx((-5.0, 0.0), abs=0.1)  # the way to blue_0
+    beside = Teammate("blue_0", -1.0, 0.0, 100.0)  # the teammate is here: the two fight
+    v, _ = c.command(obs(replace(hit, teammates=(beside,)), t=1.2))
+    assert c.mode == "engage" and v == 0.0
+
+
+def test_hit_from_behind_it_turns_toward_the_enemy_it_remembers_there() -> None:
+    behind = EnemyReport("red_0", -3.0, -1.0, 0.5, "blue_1")  # seen earlier, behind it now
+    for memory_s, mode, sign in ((30.0, "turn", -1.0), (0.0, "spin", 1.0)):
+        c = tactics(memory_s=memory_s)
+        c.command(obs(view(behind), t=0.5))
+        c.command(obs(view(), t=11.0))  # the report aged out
+        v, omega = c.command(obs(view(health=75.0), t=11.1))
+        assert c.mode == mode and v == 0.0
+        assert omega == pytest.approx(sign * c.config.max_omega)  # right: the short way
+
+
+def test_a_lone_robot_backs_off_while_its_gun_cools() -> None:
+    ahead = EnemyReport("red_0", 3.0, 0.0, 1.0, "blue_1")
+    cooling = replace(view(ahead), cooldown_left=4.0)
+    c = tactics(cool_back=True)
+    v, _ = c.command(obs(cooling))
+    assert c.mode == "back" and v < 0.0
+    c.command(obs(replace(cooling, cooldown_left=0.0), t=1.1))
+    assert c.mode == "engage"  # ready: it fights
+    paired = replace(cooling, teammates=(Teammate("blue_0", 0.0, 1.0, 100.0),))
+    c = tactics(cool_back=True)
+    c.command(obs(paired))
+    assert c.mode == "engage"  # its teammate is beside it: the two fight
+    c = tactics(cool_back=False)
+    c.command(obs(cooling))
+    assert c.mode == "engage"  # the option off
 
 
 def test_wander_shoot_faces_only_what_it_sees_itself() -> None:
@@ -256,7 +311,7 @@ def test_on_a_team_map_the_path_is_planned_in_the_team_frame_with_the_shared_cos
     frame = Pose2D(2.0, 1.0, math.pi / 2)
     cache = DictCache()
     team = TeamView("blue", 1, BigMap(), frame, cache)
-    c = tactics()
+    c = tactics(flank_m=0.0)  # straight at the report (flanking: its own test)
     far = EnemyReport("red_0", 4.0, 0.0, 1.0, "blue_0")  # own frame: 4 m ahead
     o = replace(obs(view(far)), team=team)
     c.command(o)
@@ -266,3 +321,96 @@ def test_on_a_team_map_the_path_is_planned_in_the_team_frame_with_the_shared_cos
     assert len(cache.built) == 1  # the costmap, for teammates to reuse
     v, _ = c.command(replace(o, t=1.1))
     assert v >= 0.0
+
+
+def test_an_enemy_facing_it_is_held_just_out_of_range_while_a_teammate_can_come() -> None:
+    mate = Teammate("blue_0", -6.0, 3.0, 100.0)
+    ahead = EnemyReport("red_0", 4.6, 0.0, 1.0, "blue_1")  # its own sighting, inside 5 m
+    c = tactics()
+    v, _ = c.command(obs(view(ahead, teammates=(mate,))))
+    assert c.mode == "hold" and v < 0.0  # backs out of the gun's range, facing it
+    rim = EnemyReport("red_0", 5.2, 0.0, 1.1, "blue_1")
+    v, _ = c.command(obs(view(rim, teammates=(mate,)), t=1.1))
+    assert c.mode == "hold" and v == 0.0  # in the band: neither can hit
+    alone = tactics()
+    v, _ = alone.command(obs(view(ahead)))
+    assert alone.mode == "engage" and v > 0.0  # no teammate known: it closes and fights
+    brief = tactics(hold_s=0.5)
+    modes = [
+        brief.command(obs(view(replace(rim, t=1.0 + 0.1 * k), teammates=(mate,)), t=1.0 + 0.1 * k))
+        and brief.mode
+        for k in range(10)
+    ]
+    assert modes[0] == "hold" and modes[-1] != "hold"  # the standoff is bounded
+
+
+def test_an_enemy_moving_away_is_attacked_not_held() -> None:
+    mate = Teammate("blue_0", -6.0, 3.0, 100.0)
+    c = tactics()
+    for k in range(12):  # the enemy drives away from this robot (+x): its back is turned
+        t = 1.0 + 0.1 * k
+        rep = EnemyReport("red_0", 4.0 + 0.03 * k, 0.0, t, "blue_1")
+        v, _ = c.command(obs(view(rep, teammates=(mate,)), t=t))
+    assert c.mode == "engage" and v > 0.0
+
+
+def test_an_enemy_coming_at_it_is_fought_not_backed_away_from() -> None:
+    mate = Teammate("blue_0", -6.0, 3.0, 100.0)
+    c = tactics()
+    for k in range(12):  # the enemy drives at this robot (-x): it faces it, but it comes
+        t = 1.0 + 0.1 * k
+        rep = EnemyReport("red_0", 4.9 - 0.03 * k, 0.0, t, "blue_1")
+        c.command(obs(view(rep, teammates=(mate,)), t=t))
+    assert c.mode == "engage"
+
+
+def test_a_teammates_sighting_is_flanked_from_outside_the_enemys_view() -> None:
+    # blue_0 at (8, 0) holds red_0 at (3, 0): red_0 faces it (+x); this robot comes round
+    # to the enemy's back, not straight at the report
+    holder = Teammate("blue_0", 8.0, 0.0, 100.0)
+    rep = EnemyReport("red_0", 3.0, 0.0, 1.0, "blue_0")
+    c = tactics(regroup_m=0.0)
+    c.command(obs(view(rep, teammates=(holder,)), pose=Pose2D(0.0, -3.0, 0.0)))
+    assert c.mode == "flank" and c.target == "red_0"
+    gx, gy = c.follower.path[-1]
+    assert math.hypot(gx - 3.0, gy) == pytest.approx(2.5, abs=0.6)
+    off = abs(math.atan2(gy, gx - 3.0))  # from the enemy's facing (+x)
+    assert off >= math.radians(110.0) - 0.05
+    moving = tactics(regroup_m=0.0)
+    for k in range(12):  # the same sighting, but the enemy drives off: met, not gone round
+        t = 1.0 + 0.1 * k
+        r = EnemyReport("red_0", 3.0, 0.05 * k, t, "blue_0")
+        moving.command(obs(view(r, teammates=(holder,)), t=t, pose=Pose2D(0.0, -3.0, 0.0)))
+    assert moving.mode == "approach"
+    straight = tactics(regroup_m=0.0, flank_m=0.0)
+    straight.command(obs(view(rep, teammates=(holder,)), pose=Pose2D(0.0, -3.0, 0.0)))
+    assert straight.mode == "approach"
+    assert straight.follower.path[-1] == pytest.approx((3.0, 0.0), abs=0.1)
+
+
+def test_two_tactics_robots_pick_the_same_target() -> None:
+    # each sees nothing itself; both have the team's two reports (different reporters)
+    a = EnemyReport("red_0", 6.0, 2.0, 3.0, "blue_0")
+    b = EnemyReport("red_1", -6.0, 0.0, 4.0, "blue_1")
+    targets = set()
+    for robot in ("blue_0", "blue_1"):
+        c = tactics(flank_m=0.0)
+        c.command(obs(view(a, b, team_hits={"red_0": 1}), t=4.1, robot=robot))
+        targets.add(c.target)
+    assert targets == {"red_0"}  # focus fire: the one the team has hit
+
+
+def test_with_the_map_explored_and_nothing_reported_for_long_it_patrols() -> None:
+    c = tactics(patrol_s=30.0)
+    c.command(obs(view(), t=40.0))
+    assert c.mode == "explore"  # frontiers left: it explores
+    c.explorer.phase = Phase.DONE  # Algorithm 3 found nothing left to explore
+    c.command(obs(view(), t=41.0))
+    assert c.mode == "patrol"
+    gx, gy = c.follower.path[-1]
+    assert math.hypot(gx, gy) >= 4.0  # a place of the map away from it
+    fresh = tactics(patrol_s=30.0)
+    fresh.explorer.phase = Phase.DONE
+    fresh.command(obs(view(EnemyReport("red_0", 9.0, 3.0, 20.0, "blue_0")), t=21.0))
+    fresh.command(obs(view(), t=40.0))
+    assert fresh.mode != "patrol"  # an enemy was reported 20 s ago: not yet
