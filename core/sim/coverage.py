@@ -76,16 +76,17 @@ def reachable_free(truth: OccupancyGrid, starts: Sequence[Pose2D], radius: float
     return np.isin(free_lab, sorted(free_ids)) & (near <= SEEN_M)
 
 
-def fraction_free(
-    grid: OccupancyGrid, start: Pose2D, world_xy: FloatArray, *, own_xy: FloatArray | None = None
-) -> BoolGrid:
+def fraction_free(grid: OccupancyGrid, start: Pose2D, world_xy: FloatArray) -> BoolGrid:
     """(N,) which of the map-frame points ``world_xy`` a SLAM map (frame = ``start``)
-    shows as free. ``own_xy``: the same points already in the map's frame (saves the
-    transform when a caller looks up the same points again)."""
-    pts = apply(invert(start), world_xy) if own_xy is None else own_xy
-    cells = grid.world_to_cell(pts)
+    shows as free."""
+    return free_at(grid, grid.world_to_cell(apply(invert(start), world_xy)))
+
+
+def free_at(grid: OccupancyGrid, cells: IntArray) -> BoolGrid:
+    """(N,) which (row, col) ``cells`` are free cells of ``grid`` (outside: not free);
+    reads only those cells, not the whole grid's :attr:`~OccupancyGrid.free` mask."""
     ok = grid.in_bounds(cells)
-    free = np.zeros(len(pts), np.bool_)
+    free = np.zeros(len(cells), np.bool_)
     v = grid.data[cells[ok, 0], cells[ok, 1]]
     free[ok] = (v >= 0) & (v <= FREE_MAX)
     return free
@@ -162,23 +163,16 @@ class CoverageTracker:
         own = self._own[key]
         base = self._cells.get(key)
         if base is None or g.origin.theta != 0.0 or base[1] != g.resolution:
-            if g.origin.theta == 0.0:
-                base = (g.origin, g.resolution, g.world_to_cell(own))
-                self._cells[key] = base
-            else:
-                return fraction_free(g, Pose2D(), own, own_xy=own)
+            if g.origin.theta != 0.0:
+                return free_at(g, g.world_to_cell(own))
+            base = (g.origin, g.resolution, g.world_to_cell(own))
+            self._cells[key] = base
         ref, res, cells = base
         kx, ky = (g.origin.x - ref.x) / res, (g.origin.y - ref.y) / res
         dc, dr = round(kx), round(ky)
         if abs(kx - dc) > LATTICE_TOL or abs(ky - dr) > LATTICE_TOL:
-            return fraction_free(g, Pose2D(), own, own_xy=own)
-        r = cells[:, 0] - dr
-        c = cells[:, 1] - dc
-        ok = (r >= 0) & (r < g.height) & (c >= 0) & (c < g.width)
-        free = np.zeros(len(own), np.bool_)
-        v = g.data[r[ok], c[ok]]
-        free[ok] = (v >= 0) & (v <= FREE_MAX)
-        return free
+            return free_at(g, g.world_to_cell(own))
+        return free_at(g, cells - np.array([dr, dc], np.int64))
 
     def latest(self) -> dict[str, float]:
         """Each team's last sampled coverage fraction (0 before the first sample)."""
