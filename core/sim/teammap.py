@@ -157,8 +157,9 @@ class _Member:
     held: Pose2D | None = None  # a map-only answer waiting for a consistent second one
     team_xy: tuple[Any, tuple[float, float]] | None = None  # ((transform, pose), team x, y)
     held_t: float = 0.0
-    recheck_growth: float = 0.15  # growth its next re-check waits for (RECHECK_GROWTH, doubled
-    # after every re-check that found its transform where it was)
+    #: growth its next re-check waits for (doubled after every re-check that found its
+    #: transform where it was, up to RECHECK_GROWTH_MAX)
+    recheck_growth: float = RECHECK_GROWTH
 
 
 @dataclass(slots=True)
