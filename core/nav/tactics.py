@@ -233,6 +233,11 @@ def in_scan_view(obs: Observation, bearing: float) -> bool:
     return float(a[0]) - 1e-9 <= wrap_angle(bearing) <= float(a[-1]) + 1e-9
 
 
+def _bearing(pose: Pose2D, x: float, y: float) -> float:
+    """Direction of (x, y) seen from ``pose``, relative to its heading, radians."""
+    return wrap_angle(math.atan2(y - pose.y, x - pose.x) - pose.theta)
+
+
 def _place(frame: Pose2D, point: tuple[float, float]) -> tuple[float, float]:
     c, s = math.cos(frame.theta), math.sin(frame.theta)
     x, y = point
@@ -444,7 +449,7 @@ class TacticsController:
             if e.reporter != obs.robot or obs.t - e.t > self.config.sight_s:
                 continue
             d = math.hypot(e.x - pose.x, e.y - pose.y)
-            bearing = wrap_angle(math.atan2(e.y - pose.y, e.x - pose.x) - pose.theta)
+            bearing = _bearing(pose, e.x, e.y)
             if d <= reach and beam_clear(obs, bearing, d):
                 out.append(e)
         return out
@@ -553,7 +558,7 @@ class TacticsController:
         pose = obs.pose
         best: tuple[float, str] | None = None
         for name, (_, x, y) in self._memory.items():
-            bearing = wrap_angle(math.atan2(y - pose.y, x - pose.x) - pose.theta)
+            bearing = _bearing(pose, x, y)
             if in_scan_view(obs, bearing):
                 continue
             d = math.hypot(x - pose.x, y - pose.y)
@@ -568,7 +573,7 @@ class TacticsController:
         where = self._memory.get(self._turn_to) if self._turn_to is not None else None
         if where is not None:
             pose = obs.pose
-            bearing = wrap_angle(math.atan2(where[2] - pose.y, where[1] - pose.x) - pose.theta)
+            bearing = _bearing(pose, where[1], where[2])
             if abs(bearing) > 0.3:
                 self.mode = "turn"
                 return 0.0, math.copysign(cfg.max_omega, bearing)
@@ -631,9 +636,8 @@ class TacticsController:
         robot, a teammate in play is known (it can come round), and the robot is not yet
         committed inside the gun's range; at most ``hold_s`` in all per target."""
         cfg = self.config
-        pose = obs.pose
-        mates = [math.hypot(m.x - pose.x, m.y - pose.y) for m in game.teammates if m.health > 0]
-        if cfg.hold_s <= 0.0 or not mates or min(mates) < cfg.pair_m:
+        in_play = any(m.health > 0 for m in game.teammates)
+        if cfg.hold_s <= 0.0 or not in_play or self._paired(obs, game):
             return False  # nobody to come round, or the teammate is here: fight together
         tr = self._tracks.get(rep.target)
         if tr is None or tr.moving:  # one coming at it is fought, not backed away from
@@ -681,16 +685,12 @@ class TacticsController:
             and math.dist(self._flank[1], (rep.x, rep.y)) < cfg.moved_m
         ):
             return self._flank[2]
-        frame = Pose2D() if obs.team is None else obs.team.transform
-        source = obs.team.map if obs.team is not None else obs.slam
-        if source is None:
+        planned = self._plan_map(obs)
+        if planned is None:
             return None
+        frame, grid = planned
         pose = compose(frame, obs.pose)
         enemy = _place(frame, (rep.x, rep.y))
-        try:
-            grid = source.grid()
-        except CollabslamError:
-            return None
         point = flank_point(
             grid,
             enemy,
@@ -792,12 +792,24 @@ class TacticsController:
             self._patrol = None
         return None
 
-    def _patrol_goal(self, obs: Observation) -> tuple[float, float] | None:
-        frame = Pose2D() if obs.team is None else obs.team.transform
-        source = obs.team.map if obs.team is not None else obs.slam
+    def _plan_map(self, obs: Observation) -> tuple[Pose2D, OccupancyGrid] | None:
+        """The map this robot plans on and its frame (T_plan_own): the team map once the
+        robot is merged into it, else its own SLAM map; None without one."""
+        team = obs.team
+        source = team.map if team is not None else obs.slam
         if source is None:
             return None
-        grid = source.grid()
+        try:
+            grid = source.grid()
+        except CollabslamError:
+            return None
+        return (Pose2D() if team is None else team.transform), grid
+
+    def _patrol_goal(self, obs: Observation) -> tuple[float, float] | None:
+        planned = self._plan_map(obs)
+        if planned is None:
+            return None
+        frame, grid = planned
         cells = np.argwhere(grid.free)
         if len(cells) == 0:
             return None
@@ -834,7 +846,7 @@ class TacticsController:
             self._plan(obs, pose, goal)
         if self._goal is None:  # no map or no path: head for it, avoiding what is ahead
             self._goal = None
-            bearing = wrap_angle(math.atan2(goal[1] - pose.y, goal[0] - pose.x) - pose.theta)
+            bearing = _bearing(pose, goal[0], goal[1])
             ahead = free_ahead(obs.ranges, obs.angles, obs.max_range, 0.3)
             if abs(bearing) > 0.4 or ahead < 0.6:
                 return self._face(bearing if ahead >= 0.6 else bearing + math.pi / 2)
