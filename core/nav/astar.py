@@ -161,8 +161,7 @@ def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatAr
     Returns (H, W) float64 path cost in cell units from ``start`` (inf where unreachable).
     """
     h, w = cost.shape
-    ws = workspace((h, w))
-    ws.run(cost, (start[0] + 1) * (w + 2) + start[1] + 1, -1, False)
+    ws = _dijkstra(cost, start)
     reached = (ws.stamp == ws.gen + 1).reshape(h + 2, w + 2)[1:-1, 1:-1]
     return np.where(reached, ws.g.reshape(h + 2, w + 2)[1:-1, 1:-1], np.inf)
 
@@ -172,11 +171,18 @@ def distance_at(
 ) -> FloatArray:
     """:func:`distance_field` looked up at the cells ``(rows[k], cols[k])`` only (the same
     values, without building the whole (H, W) result)."""
+    w = cost.shape[1]
+    ws = _dijkstra(cost, start)
+    idx = (np.asarray(rows, np.int64) + 1) * (w + 2) + np.asarray(cols, np.int64) + 1
+    return np.where(ws.stamp[idx] == ws.gen + 1, ws.g[idx], np.inf)
+
+
+def _dijkstra(cost: NDArray[np.float32], start: tuple[int, int]) -> SearchWorkspace:
+    """The workspace after a full Dijkstra from ``start`` (padded, row-major indices)."""
     h, w = cost.shape
     ws = workspace((h, w))
     ws.run(cost, (start[0] + 1) * (w + 2) + start[1] + 1, -1, False)
-    idx = (np.asarray(rows, np.int64) + 1) * (w + 2) + np.asarray(cols, np.int64) + 1
-    return np.where(ws.stamp[idx] == ws.gen + 1, ws.g[idx], np.inf)
+    return ws
 
 
 def _backtrack(parent: NDArray[np.int32], goal: int, width: int) -> IntArray:
