@@ -157,15 +157,19 @@ def merge_pair(
                 out[k] = again
         return rank(out, margin_pts, thresholds, search)
 
+    def conclude(scored: list[Scored]) -> tuple[Ranking, tuple[str, ...], Distorted | None]:
+        ranking = rank(scored, margin_pts, thresholds, search)
+        reasons, wide = decide(ranking)
+        if not reasons:
+            ranking = recheck(ranking)
+            reasons, wide = decide(ranking)
+        return ranking, reasons, wide
+
     cands = distinct_candidates(refined, pb, limit, search)
     cands = refine_finer(cands, fine, search.fine_refine, dtheta / 2.0)
     # 4. evidence
     scored = polished(cands, [_scored(pa, pb, c, sample, search, area) for c in cands])
-    ranking = rank(scored, margin_pts, thresholds, search)
-    reasons, wide = decide(ranking)
-    if not reasons:
-        ranking = recheck(ranking)
-        reasons, wide = decide(ranking)
+    ranking, reasons, wide = conclude(scored)
     if reasons and ranking.best.hypothesis.score < thresholds.min_score and search.retry_peaks:
         # nothing credible and not confident: the right translation is often a weaker
         # coarse peak (a cluttered or self-similar map whose strongest peaks lay all of B
@@ -190,11 +194,7 @@ def merge_pair(
         more_scored = [_scored(pa, pb, c, sample, search, area) for c in new]
         cands = [*cands, *new]
         scored = polished(cands, [*scored, *more_scored])
-        ranking = rank(scored, margin_pts, thresholds, search)
-        reasons, wide = decide(ranking)
-        if not reasons:
-            ranking = recheck(ranking)
-            reasons, wide = decide(ranking)
+        ranking, reasons, wide = conclude(scored)
     best = ranking.best.hypothesis
     # 6. the winner's transform fitted (sub-cell, sub-degree); the evidence stays
     fitted = fit_answer(pa, pb, ranking.best.cell)
