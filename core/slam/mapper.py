@@ -990,14 +990,6 @@ def _mahalanobis_sum(
     return float(d @ (0.5 * (w + w.T)) @ d)
 
 
-def _rotate(vectors: FloatArray, theta: float) -> FloatArray:
-    """(N, 2) vectors rotated by ``theta``."""
-    c, s = math.cos(theta), math.sin(theta)
-    return np.column_stack(
-        (c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1])
-    )
-
-
 def _rotate_information(info: FloatArray, theta: float) -> FloatArray:
     """Information of a map-frame error re-expressed in a frame rotated by ``theta``."""
     c, s = math.cos(theta), math.sin(theta)
@@ -1565,11 +1557,10 @@ class Slam:
             # (a room next to the old corridor) is the same line a wall's thickness away,
             # and matches sharply, wrongly.
             normals = np.vstack(
-                [_rotate(self._nodes[i].normals.astype(np.float64), poses[i, 2]) for i in old]
+                [apply(Pose2D(0.0, 0.0, poses[i, 2]), self._nodes[i].normals) for i in old]
             )
-            lp = cfg.laser_pose
-            sx = here[0] + math.cos(here[2]) * lp.x - math.sin(here[2]) * lp.y
-            sy = here[1] + math.sin(here[2]) * lp.x + math.cos(here[2]) * lp.y
+            laser = compose(Pose2D(*here), cfg.laser_pose)
+            sx, sy = laser.x, laser.y
             facing = normals[:, 0] * (sx - world[:, 0]) + normals[:, 1] * (sy - world[:, 1]) > 0
         else:
             facing = np.ones(world.shape[0], np.bool_)
