@@ -118,6 +118,11 @@ class SlamConfig:
         directions only), exceeds this is not believed: the pose keeps the prediction and
         the edge carries the odometry only (with loop closure on, the match is first
         tried as a snap onto older map parts, see ``snap_chi2``). None: no gate.
+    joint_points : matches of fewer returns than this get the joint
+        (x, y, theta) covariance of their whole response volume instead of the two slices
+        through the best pose (Olson 2009's response surface in all three dimensions): with
+        a few far walls a small rotation can be traded for a shift, the slices call both
+        sharp, the volume does not, so the pose and the graph lean on odometry there.
     degenerate_sigma_xy, degenerate_sigma_theta : a direction of the match (an eigenvector
         of its x-y covariance, or the rotation) whose standard deviation exceeds this is
         *degenerate* (a corridor along its axis, a round hall in rotation): the pose keeps
@@ -204,6 +209,7 @@ class SlamConfig:
     fuse_odometry: bool = True
     fuse_points: int | None = None
     match_gate_chi2: float | None = None
+    joint_points: int = 0
     degenerate_sigma_xy: float = 0.08
     degenerate_sigma_theta: float = 0.05
     odom_sigma_xy: float = 0.1
@@ -290,6 +296,8 @@ class SlamConfig:
             raise ValueError("SlamConfig.loop_search_xy_max must be >= loop_search_xy")
         if self.loop_search_theta_max < self.loop_search_theta:
             raise ValueError("SlamConfig.loop_search_theta_max must be >= loop_search_theta")
+        if self.joint_points < 0:
+            raise ValueError(f"SlamConfig.joint_points must be >= 0, got {self.joint_points}")
         if self.fuse_points is not None and self.fuse_points < 0:
             raise ValueError(f"SlamConfig.fuse_points must be >= 0, got {self.fuse_points}")
         if self.match_gate_chi2 is not None and not (
@@ -678,6 +686,42 @@ def _response_kernel(
     return xy / n, rot / n
 
 
+@numba.njit(cache=True, nogil=True)
+def _response3_kernel(
+    fine: Float32Grid,
+    points: FloatArray,
+    pose: FloatArray,
+    n_xy: int,
+    n_theta: int,
+    theta_step: float,
+) -> FloatArray:
+    """The whole (x, y, theta) response volume around a match: mean table values (nearest
+    cell) for every rotation ``j theta_step``, ``|j| <= n_theta``, and whole-cell shift
+    ``(i, l)``, ``|i|, |l| <= n_xy``; indexed ``[j + n_theta, l + n_xy, i + n_xy]``. Units
+    as :func:`_match_kernel`. Unlike :func:`_response_kernel`'s two slices it shows how a
+    rotation can be traded for a shift (a few far walls), so its covariance is joint."""
+    h, w = fine.shape
+    n = points.shape[0]
+    side = 2 * n_xy + 1
+    out = np.zeros((2 * n_theta + 1, side, side))
+    for j in range(-n_theta, n_theta + 1):
+        th = pose[2] + j * theta_step
+        ct = math.cos(th)
+        st = math.sin(th)
+        for p in range(n):
+            c0 = int(math.floor(pose[0] + ct * points[p, 0] - st * points[p, 1]))
+            r0 = int(math.floor(pose[1] + st * points[p, 0] + ct * points[p, 1]))
+            for l in range(-n_xy, n_xy + 1):  # noqa: E741
+                r = r0 + l
+                if not 0 <= r < h:
+                    continue
+                for i in range(-n_xy, n_xy + 1):
+                    c = c0 + i
+                    if 0 <= c < w:
+                        out[j + n_theta, l + n_xy, i + n_xy] += fine[r, c]
+    return out / n
+
+
 def _segment_cells_reference(start: FloatArray, end: FloatArray) -> set[tuple[int, int]]:
     """Every (row, col) cell whose square the segment start-end meets (slab test per cell)."""
     cells: set[tuple[int, int]] = set()
@@ -950,6 +994,36 @@ def response_covariance(
     )
 
 
+def joint_response_covariance(
+    scores: FloatArray, resolution: float, theta_step: float, temperature: float
+) -> FloatArray:
+    """(3, 3) joint covariance (x, y, theta) of a match from its whole response volume
+    (:func:`_response3_kernel`, indexed [theta, row shift, column shift]): every pose of
+    the window weighted by ``exp((s - s_best) / temperature)``, the weighted second moment
+    about the weighted mean, plus the same discretisation floors as
+    :func:`response_covariance`. Its x-y and theta blocks are *marginal* variances (the
+    two slices of :func:`response_covariance` give conditional ones, smaller whenever a
+    rotation can be traded for a shift), and the cross terms say which combination the
+    scan leaves loose."""
+    m = (scores.shape[0] - 1) // 2
+    n = (scores.shape[1] - 1) // 2
+    wgt = np.exp((scores - scores.max()) / temperature)
+    dt, dy, dx = np.mgrid[-m : m + 1, -n : n + 1, -n : n + 1].astype(np.float64)
+    dt *= theta_step
+    dx *= resolution
+    dy *= resolution
+    total = wgt.sum()
+    d = np.stack([dx.ravel(), dy.ravel(), dt.ravel()])
+    w = wgt.ravel() / total
+    mean = d @ w
+    c = d - mean[:, None]
+    cov = (c * w) @ c.T
+    cov[0, 0] += (0.5 * resolution) ** 2
+    cov[1, 1] += (0.5 * resolution) ** 2
+    cov[2, 2] += (0.5 * theta_step) ** 2
+    return np.asarray(0.5 * (cov + cov.T))
+
+
 def split_information(
     covariance: FloatArray, sigma_xy: float, sigma_theta: float
 ) -> tuple[FloatArray, FloatArray, bool]:
@@ -969,11 +1043,22 @@ def split_information(
             flat.append(v3)
         else:
             info += np.outer(v3, v3) / val
-    if math.sqrt(covariance[2, 2]) > sigma_theta:
+    theta_flat = math.sqrt(covariance[2, 2]) > sigma_theta
+    if theta_flat:
         flat.append(np.array([0.0, 0.0, 1.0]))
     else:
         info[2, 2] = 1.0 / covariance[2, 2]
     directions = np.array(flat).T.reshape(3, len(flat))
+    if np.any(covariance[:2, 2] != 0.0):
+        # A joint covariance (x-y and theta correlated): the information is the inverse of
+        # the covariance restricted to the directions that are not degenerate.
+        proj = np.eye(3) - directions @ directions.T
+        vals3, vecs3 = np.linalg.eigh(proj @ covariance @ proj)
+        # the D degenerate directions are the D smallest eigenvalues (zeros) of the
+        # projected covariance (eigh sorts ascending): keep the other 3 - D
+        v = vecs3[:, len(flat) :]
+        info = np.asarray(v @ np.diag(1.0 / vals3[len(flat) :]) @ v.T)
+        info = 0.5 * (info + info.T)
     return info, directions, bool(flat)
 
 
@@ -1729,10 +1814,17 @@ class Slam:
             self._fine, pts_cells, start, prior_cells, 0.5, 0.5 * theta_step, cfg.refine_levels,
             inv_2sxy2, inv_2st2,
         )  # fmt: skip
-        xy_s, t_s = _response_kernel(
-            self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
-        )
-        cov = response_covariance(xy_s, t_s, res, theta_step, self._temperature(points.shape[0]))
+        temperature = self._temperature(points.shape[0])
+        if points.shape[0] < cfg.joint_points:
+            vol = _response3_kernel(
+                self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
+            )
+            cov = joint_response_covariance(vol, res, theta_step, temperature)
+        else:
+            xy_s, t_s = _response_kernel(
+                self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
+            )
+            cov = response_covariance(xy_s, t_s, res, theta_step, temperature)
         return _Match(Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), mean, cov)
 
     def _integrate(

@@ -19,9 +19,11 @@ from collabslam.slam.mapper import (
     SlamConfig,
     _integrate_kernel,
     _match_kernel,
+    _response3_kernel,
     _response_kernel,
     coarse_table,
     integrate_scan_reference,
+    joint_response_covariance,
     lookup_tables,
     response_covariance,
     split_information,
@@ -540,3 +542,81 @@ def test_fuse_points_zero_keeps_the_match_and_a_large_limit_fuses_it() -> None:
         SlamConfig(fuse_points=-1)
     with pytest.raises(ValueError, match="match_gate_chi2"):
         SlamConfig(match_gate_chi2=0.0)
+
+
+# -- joint (x, y, theta) response covariance -----------------------------------------------
+def test_response_volume_holds_the_two_slices() -> None:
+    occ = room()
+    fine, _ = lookup_tables(occ, RES, 0.05, 4)
+    pose = Pose2D(2.0, 2.5, 0.3)
+    r = cast_rays(occ, RES, Pose2D(), pose, ANGLES, MAX_RANGE, outside_blocked=False)
+    hit = np.isfinite(r)
+    pts = np.column_stack((r[hit] * np.cos(ANGLES[hit]), r[hit] * np.sin(ANGLES[hit]))) / RES
+    pts = np.ascontiguousarray(pts)
+    at = np.array([pose.x / RES, pose.y / RES, pose.theta])
+    step = RES / MAX_RANGE
+    xy, th = _response_kernel(fine, pts, at, 5, 16, step)
+    vol = _response3_kernel(fine, pts, at, 5, 16, step)
+    assert vol.shape == (33, 11, 11)
+    np.testing.assert_allclose(vol[16], xy, atol=1e-12)  # the x-y slice at the best angle
+    np.testing.assert_allclose(vol[:, 5, 5], th, atol=1e-12)  # the angle profile
+
+
+def test_joint_covariance_sees_a_rotation_traded_for_a_shift() -> None:
+    # a response ridge along x = 2 m * theta: sharp across the ridge, loose along it
+    m, n, res, step, temperature = 20, 10, 0.02, 0.005, 0.05
+    dt, dy, dx = np.mgrid[-m : m + 1, -n : n + 1, -n : n + 1].astype(np.float64)
+    across = (dx * res - 2.0 * dt * step) / 0.1
+    vol = 0.5 * np.exp(-(across**2) - (dt * step / 0.15) ** 2 - (dy * res / 0.1) ** 2)
+    cov = joint_response_covariance(vol, res, step, temperature)
+    corr = cov[0, 2] / math.sqrt(cov[0, 0] * cov[2, 2])
+    assert corr > 0.8  # x and theta move together
+    assert abs(cov[1, 2]) < 1e-9 and abs(cov[0, 1]) < 1e-9  # y is independent
+    # the slices through the best pose call x and theta sharp (conditional variances)
+    sliced = response_covariance(vol[m], vol[:, n, n], res, step, temperature)
+    assert cov[2, 2] > 4 * sliced[2, 2]
+    assert cov[0, 0] > 4 * sliced[0, 0]
+    # the information is small along the ridge, large across it
+    cfg = SlamConfig()
+    info, _, degenerate = split_information(
+        cov, cfg.degenerate_sigma_xy, cfg.degenerate_sigma_theta
+    )
+    assert not degenerate
+    np.testing.assert_allclose(info @ cov, np.eye(3), atol=1e-6)
+    loose = np.array([2.0, 0.0, 1.0]) / math.sqrt(5.0)  # along the ridge
+    sharp = np.array([1.0, 0.0, -2.0]) / math.sqrt(5.0)
+    assert float(loose @ info @ loose) < 0.05 * float(sharp @ info @ sharp)
+
+
+def _short_wall(dy: float) -> np.ndarray:
+    """A 40 m hall with one 2.5 m wall 3 m to the left and ahead of (20, 20): the scan sees
+    a short segment off to the side, whose offset can be traded for a rotation."""
+    n = int(40.0 / RES)
+    blocked = np.zeros((n, n), bool)
+    r = int(round((23.0 + dy) / RES))
+    blocked[r : r + 3, int(21.0 / RES) : int(23.5 / RES)] = True
+    return blocked
+
+
+@pytest.mark.parametrize("joint", [False, True])
+def test_a_short_wall_to_the_side_does_not_move_the_pose_with_the_joint_covariance(
+    joint: bool,
+) -> None:
+    # exact odometry; for the second scan the wall sits 0.15 m further left (a look-alike)
+    cfg = replace(
+        SIM_ODOMETRY, loop_closure=False, fuse_odometry=False, joint_points=150 if joint else 0
+    )
+    slam = Slam(cfg)
+    poses = [Pose2D(20.0, 20.0, 0.0), Pose2D(20.35, 20.0, 0.0)]
+    for pose, dy in zip(poses, (0.0, 0.15), strict=True):
+        r = cast_rays(_short_wall(dy), RES, Pose2D(), pose, ANGLES, MAX_RANGE)
+        out = slam.update(pose, r, ANGLES, max_range=MAX_RANGE)
+    assert np.count_nonzero(np.isfinite(r)) < 150
+    assert slam.stats.matched == 1
+    if joint:
+        # the volume sees the offset traded for a rotation: sideways is degenerate, the
+        # pose keeps the odometry's
+        assert abs(out.y) < 0.01
+    else:
+        # the two slices claim the offset to 3.5 cm: the look-alike drags the pose
+        assert out.y < -0.08
