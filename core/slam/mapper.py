@@ -118,7 +118,7 @@ class SlamConfig:
         directions only), exceeds this is not believed: the pose keeps the prediction and
         the edge carries the odometry only (with loop closure on, the match is first
         tried as a snap onto older map parts, see ``snap_chi2``). None: no gate.
-    joint_points : matches of fewer returns than this get the joint
+    joint_points : matches of fewer returns than this (default 100; 0: never) get the joint
         (x, y, theta) covariance of their whole response volume instead of the two slices
         through the best pose (Olson 2009's response surface in all three dimensions): with
         a few far walls a small rotation can be traded for a shift, the slices call both
@@ -209,7 +209,7 @@ class SlamConfig:
     fuse_odometry: bool = True
     fuse_points: int | None = None
     match_gate_chi2: float | None = None
-    joint_points: int = 0
+    joint_points: int = 100
     degenerate_sigma_xy: float = 0.08
     degenerate_sigma_theta: float = 0.05
     odom_sigma_xy: float = 0.1
