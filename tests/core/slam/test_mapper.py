@@ -542,6 +542,8 @@ def test_fuse_points_zero_keeps_the_match_and_a_large_limit_fuses_it() -> None:
         SlamConfig(fuse_points=-1)
     with pytest.raises(ValueError, match="match_gate_chi2"):
         SlamConfig(match_gate_chi2=0.0)
+    with pytest.raises(ValueError, match="joint_points"):
+        SlamConfig(joint_points=-1)
 
 
 # -- joint (x, y, theta) response covariance -----------------------------------------------
