@@ -12,6 +12,7 @@ use (``--help``, an unknown command, tests' ``CliRunner``).
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import sys
 from typing import Annotated
@@ -75,8 +76,32 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def main() -> None:
-    """Console-script entry point."""
+#: Commands that end their process with ``os._exit`` once they have returned (their outputs
+#: committed, stdout and stderr flushed) and start numpy with a single OpenBLAS thread
+#: (unless OPENBLAS_NUM_THREADS is set): none of them runs a BLAS product large enough to
+#: be threaded, nor registers work for the interpreter's shutdown (atexit, child
+#: processes). Both are start-up and shutdown costs of a fresh process, measured by
+#: bench/startup.py (docs/merge.md, start-up, round 8): OpenBLAS starts its thread pool
+#: when numpy is imported and joins it at exit, and the interpreter's teardown frees every
+#: module of numpy, OpenCV and typer one by one.
+QUICK_EXIT = ("merge", "info", "plan")
+
+
+def exit_status(code: object) -> int:
+    """The process status ``sys.exit(code)`` gives: None is 0, an int itself, anything else
+    is printed on stderr and gives 1."""
+    if code is None:
+        return 0
+    if isinstance(code, int):
+        return code
+    print(code, file=sys.stderr)
+    return 1
+
+
+def main(*, quick_exit: bool = True) -> None:
+    """Console-script entry point. With ``quick_exit`` (the console script), a command of
+    :data:`QUICK_EXIT` ends the process at once when it returns (see there); a bug's
+    exception still propagates with its traceback."""
     import signal
 
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
@@ -84,4 +109,27 @@ def main() -> None:
     # `collabslam CMD ...`: only CMD's module; anything else (--help, --version, a typo)
     # gets the whole app, so its help and "No such command" list every subcommand
     first = sys.argv[1] if len(sys.argv) > 1 else ""
-    build((first,) if first in COMMANDS else COMMANDS)()
+    quick = quick_exit and first in QUICK_EXIT
+    if quick:
+        import os
+
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    try:
+        build((first,) if first in COMMANDS else COMMANDS)()
+    except SystemExit as exc:
+        if not quick:
+            raise
+        status = exit_status(exc.code)
+    else:  # pragma: no cover - a standalone click command always raises SystemExit
+        if not quick:
+            return
+        status = 0
+    import os
+
+    try:
+        sys.stdout.flush()
+    except OSError:  # a closed pipe (`| head`): what Python's own exit reports
+        status = status or 120
+    with contextlib.suppress(OSError):
+        sys.stderr.flush()
+    os._exit(status)

@@ -93,7 +93,7 @@ import json, sys
 from collabslam.cli.app import main
 sys.argv = ["collabslam", *json.loads(sys.argv[1])]
 try:
-    main()
+    main(quick_exit=False)
 except SystemExit as e:
     code = e.code or 0
 else:
@@ -126,3 +126,60 @@ def test_the_whole_app_has_every_subcommand() -> None:
 
     group = get_command(app)
     assert sorted(group.commands) == sorted(COMMANDS)  # type: ignore[attr-defined]
+
+
+def _shell(args: list[str], cwd: object) -> subprocess.CompletedProcess[str]:
+    """``collabslam ARGS`` as the console script runs it (main() with its quick exit)."""
+    code = "import sys; sys.argv[0] = 'collabslam'; from collabslam.cli.app import main; main()"
+    return subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def test_quick_exit_keeps_outputs_stdout_and_status(tmp_path: object) -> None:
+    # merge, info and plan end with os._exit once they returned: what they wrote and
+    # printed must be complete and the exit status the command's own
+    from pathlib import Path
+
+    out = Path(str(tmp_path)) / "merged.yaml"
+    office = str(REPO / "maps/office.yaml")
+    done = _shell(["merge", office, office, "--json", "-o", str(out)], REPO)
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(done.stdout)  # the whole object reached the pipe
+    assert doc["confident"] is True
+    assert out.exists() and out.with_suffix(".pgm").exists()
+    info = _shell(["info", str(out), "--json"], REPO)
+    assert info.returncode == 0 and json.loads(info.stdout)["width"] > 0
+    missing = _shell(["merge", office, str(out.with_name("nope.yaml"))], REPO)
+    assert missing.returncode == 1
+    assert missing.stderr.strip().splitlines() == [
+        f"collabslam: error: {out.with_name('nope.yaml')}: map YAML not found"
+    ]
+    usage = _shell(["plan", office, "--start", "x"], REPO)
+    assert usage.returncode == 2 and "Usage" in usage.stderr
+
+
+def test_exit_status_follows_sys_exit() -> None:
+    from collabslam.cli.app import QUICK_EXIT, exit_status
+
+    assert exit_status(None) == 0 and exit_status(3) == 3
+    assert exit_status("a message") == 1
+    assert set(QUICK_EXIT) == {"merge", "info", "plan"}
+
+
+def test_other_commands_exit_through_the_interpreter() -> None:
+    # --version is not a quick command: main() raises SystemExit as before (atexit
+    # handlers and the interpreter's shutdown run)
+    import signal
+
+    from collabslam.cli.app import main
+
+    argv, handler = sys.argv, signal.getsignal(signal.SIGTERM)
+    sys.argv = ["collabslam", "--version"]
+    try:
+        with pytest.raises(SystemExit) as exc:
+            main()
+    finally:
+        sys.argv = argv
+        signal.signal(signal.SIGTERM, handler)
+    assert exc.value.code in (0, None)
