@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -128,7 +129,7 @@ def test_the_whole_app_has_every_subcommand() -> None:
     assert sorted(group.commands) == sorted(COMMANDS)  # type: ignore[attr-defined]
 
 
-def _shell(args: list[str], cwd: object) -> subprocess.CompletedProcess[str]:
+def _shell(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
     """``collabslam ARGS`` as the console script runs it (main() with its quick exit)."""
     code = "import sys; sys.argv[0] = 'collabslam'; from collabslam.cli.app import main; main()"
     return subprocess.run(
@@ -136,12 +137,10 @@ def _shell(args: list[str], cwd: object) -> subprocess.CompletedProcess[str]:
     )
 
 
-def test_quick_exit_keeps_outputs_stdout_and_status(tmp_path: object) -> None:
+def test_quick_exit_keeps_outputs_stdout_and_status(tmp_path: Path) -> None:
     # merge, info and plan end with os._exit once they returned: what they wrote and
     # printed must be complete and the exit status the command's own
-    from pathlib import Path
-
-    out = Path(str(tmp_path)) / "merged.yaml"
+    out = tmp_path / "merged.yaml"
     office = str(REPO / "maps/office.yaml")
     done = _shell(["merge", office, office, "--json", "-o", str(out)], REPO)
     assert done.returncode == 0, done.stderr
