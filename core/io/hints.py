@@ -37,7 +37,6 @@ from typing import Any
 
 from collabslam.errors import MergeError, shown
 from collabslam.geometry import Pose2D, compose, invert, wrap_angle
-from collabslam.io.config import read_config
 from collabslam.io.textio import json_loads, read_text
 
 HINTS_FORMAT = "collabslam-hints"
@@ -121,6 +120,10 @@ def parse_hints(doc: Any, *, path: Path | None = None) -> tuple[Detection, ...]:
             f"unsupported hints version {shown(doc.get('version'))} (this reads {HINTS_VERSION})",
             path=path,
         )
+    # the configuration reader only here: merging grids with hints already read (the merge
+    # command without --hints) does not import it (docs/merge.md, start-up, round 8)
+    from collabslam.io.config import read_config
+
     dets = doc.get("detections")
     if not isinstance(dets, list):
         raise MergeError('"detections" must be a list', path=path)
