@@ -25,6 +25,9 @@ degrees, W = ``--size``):
 - ``ORB pipeline``: only what m-explore's map_merge does for a pair, as a bare fresh
   process (no CLI): read the two maps, ORB features, ratio-test matches, RANSAC
   (:func:`collabslam.merge.features.estimate_features`), print the transform.
+- ``ORB quick``: the same script with the process settings ``merge``, ``info`` and
+  ``plan`` use from the shell (one OpenBLAS thread, ``os._exit`` after the answer is
+  printed: cli/app.py), so the two settings' share of the ratio is visible.
 
 Bytecode: the children import collabslam's modules from cached bytecode, as from an
 installed package (pip compiles it at install). An editable install run with
@@ -67,6 +70,16 @@ a, b = mapio.read(sys.argv[1]), mapio.read(sys.argv[2])
 t = estimate_features(a, b).transform
 print(json.dumps({"x": t.x, "y": t.y, "theta": t.theta}))
 """
+#: The same script with the two process settings the merge command uses
+#: (cli/app.py, QUICK_EXIT): one OpenBLAS thread (set by the caller's environment here)
+#: and os._exit once the answer is printed.
+ORB_QUICK_SCRIPT = (
+    ORB_SCRIPT
+    + """sys.stdout.flush()
+import os
+os._exit(0)
+"""
+)
 
 
 @dataclass
@@ -159,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hypotheses", type=int, default=15)
     ap.add_argument("--pairs", type=int, default=3, help=f"merge pairs (worlds {WORLDS})")
     ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--only", default="help,info,plan,merge,features,orb")
+    ap.add_argument("--only", default="help,info,plan,merge,features,orb,orbquick")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache runs")
     ap.add_argument("--smoke", action="store_true", help="1 pair, 2 repeats, no cold runs")
     ap.add_argument(
@@ -249,17 +262,27 @@ def measure(
                 lambda: [features.estimate_features(a, b) for a, b in grids],
             )
         )
+    if "orbquick" in only:
+        commands.append(
+            (
+                "ORB quick",
+                [[sys.executable, "-c", ORB_QUICK_SCRIPT, str(a), str(b)] for a, b in pairs],
+                None,
+            )
+        )
     rows = []
     env = warm_env(tmp, not args.no_bytecode_cache)
+    quick_env = {**env, "OPENBLAS_NUM_THREADS": env.get("OPENBLAS_NUM_THREADS", "1")}
     for name, argvs, fn in commands:
+        child_env = quick_env if name == "ORB quick" else env
         cold = None
         if not args.no_cold:
-            cold = statistics.median(run_once(v, cold_env(tmp, env))[0] for v in argvs)
+            cold = statistics.median(run_once(v, cold_env(tmp, child_env))[0] for v in argvs)
         wall: list[float] = []
         cpu: list[float] = []
         for _ in range(args.repeats):
             for v in argvs:  # interleave the pairs
-                w, c, _ = run_once(v, env)
+                w, c, _ = run_once(v, child_env)
                 wall.append(w)
                 cpu.append(c)
         # per pair in-process: a list over pairs is one call; divide by the pairs
@@ -299,13 +322,14 @@ def report(args: argparse.Namespace, rows: list[Row]) -> None:
             f"{cold}{ratios}"
         )
     merge = next((r for r in rows if r.name == "merge"), None)
-    bare = next((r for r in rows if r.name == "ORB pipeline"), None)
-    if merge is not None and bare is not None:
-        print(
-            f"merge / bare ORB pipeline: wall "
-            f"{statistics.median(merge.wall) / statistics.median(bare.wall):.2f}, cpu "
-            f"{statistics.median(merge.cpu) / statistics.median(bare.cpu):.2f}"
-        )
+    for bare_name in ("ORB pipeline", "ORB quick"):
+        bare = next((r for r in rows if r.name == bare_name), None)
+        if merge is not None and bare is not None:
+            print(
+                f"merge / {'bare ORB pipeline' if bare_name == 'ORB pipeline' else bare_name}: "
+                f"wall {statistics.median(merge.wall) / statistics.median(bare.wall):.2f}, cpu "
+                f"{statistics.median(merge.cpu) / statistics.median(bare.cpu):.2f}"
+            )
     print(
         "ratios to `merge --method features` (the ORB pipeline run the same way); targets: "
         "help < 0.3 s, info and plan < 0.5 s wall, merge wall <= 1.25 x ORB"
