@@ -36,6 +36,8 @@ from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from collabslam.io.hints import Anchor
 from collabslam.merge import hough
 from collabslam.merge.candidates import (
+    CoarseTargets,
+    Rotation,
     coarse_peaks,
     coarse_targets,
     rotation_hypotheses,
@@ -190,6 +192,9 @@ def merge_pair(
         # replace them: a rival found first stays a rival), chosen by their evidence
         pool = [*refined, *refine_starts(extra, coarse_scorer)]
         new = _preselect(pool, cands, pa, pb, search)
+        turned = _turned(coarse, rotations, [*cands, *new], coarse_scorer, pa, pb, search)
+        # both kinds in the order of their evidence (the first few get the finer search)
+        new = sorted([*new, *turned], key=lambda c: -c.fine)
         new = refine_finer(new, fine, search.fine_refine, dtheta / 2.0)
         more_scored = [_scored(pa, pb, c, sample, search, area) for c in new]
         cands = [*cands, *new]
@@ -216,6 +221,34 @@ def merge_pair(
         reasons=reasons,
         distorted=wide,
     )
+
+
+def _turned(
+    coarse: CoarseTargets,
+    rotations: Sequence[Rotation],
+    kept: Sequence[Candidate],
+    scorer: Scorer,
+    pa: Prepared,
+    pb: Prepared,
+    search: SearchConfig,
+) -> list[Candidate]:
+    """The second search's candidates at the strongest rotations turned by
+    +- ``search.retry_epsilon_deg``: their coarse peaks (as many and as little pruned as
+    the second search's), the one-cell pattern search, and the ``search.retry_turned``
+    best by evidence of those not the same as a ``kept`` one (:func:`_preselect`)."""
+    eps = math.radians(search.retry_epsilon_deg)
+    turned = [
+        Rotation(r.theta + sign * eps, r.rank)
+        for r in rotations
+        if r.rank < search.top_rotations
+        for sign in (-1.0, 1.0)
+    ]
+    if eps <= 0 or search.retry_turned <= 0 or not turned:
+        return []
+    wide = replace(search, peaks_top_rotation=search.retry_peaks, prune_fraction=search.retry_prune)
+    peaks = coarse_peaks(coarse, turned, wide)
+    refined = refine_starts(starts(peaks, turned, (), (), pa, pb, coarse.f, search), scorer)
+    return _preselect(refined, kept, pa, pb, replace(search, retry_candidates=search.retry_turned))
 
 
 def _preselect(

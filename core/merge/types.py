@@ -106,6 +106,13 @@ class SearchConfig:
     retry_candidates: int = 30
     #: Distinct candidates of the second search whose evidence is sampled to choose them.
     retry_pool: int = 100
+    #: The second search also tries the rotations of the top_rotations spectrum peaks
+    #: turned by +- retry_epsilon_deg (0: not): a peak can be a degree or two off the
+    #: truth, which moves B's far walls by several cells and the truth's coarse peak with
+    #: them. Their candidates are chosen apart (the retry_turned best by evidence) and
+    #: join the others, so they never take the place of a rival (docs/merge.md, round 8).
+    retry_epsilon_deg: float = 1.0
+    retry_turned: int = 10
 
     # -- 3. refinement ---------------------------------------------------------------------
     #: Distance (cells) over which the refinement score falls from 1 to 0.

@@ -190,6 +190,24 @@ def test_second_search_finds_a_weak_coarse_peak(tmp_path: Path) -> None:
     assert len(twice.hypotheses) > cfg.hypotheses + cfg.extra_candidates
 
 
+def test_second_search_tries_turned_rotations(tmp_path: Path) -> None:
+    # A corridor-loop plan's LIDAR path pair at 30 % overlap (the tuning part of the
+    # widened evaluation, round 8): the truth's rotation is 1.45 degrees from its spectrum
+    # peak, so its coarse peak is 27 cells off at the peak's rotation and the pattern
+    # search never reaches it; at the peak turned by 1 degree the second search finds it.
+    world = _plan_world("loop", 0, tmp_path)
+    rng = ev.case_rng(0, "plans/loop_0/path", 0.3, 0)
+    case = ev.make_pair(world, overlap=0.3, rng=rng, name="loop_0")
+    plain = merge_pair(case.a, case.b, search=SearchConfig(retry_epsilon_deg=0.0))
+    assert ev.rms_error(case.b, plain.transform, case.transform) > 50
+    turned = merge_pair(case.a, case.b)
+    assert_close(case.b, turned.transform, case.transform)
+    assert not plain.confident and not turned.confident  # a rival agrees as well (lead 0)
+    cfg = SearchConfig()
+    assert len(turned.hypotheses) > len(plain.hypotheses)
+    assert len(turned.hypotheses) <= len(plain.hypotheses) + cfg.retry_turned
+
+
 def test_second_search_only_when_not_confident(world: OccupancyGrid) -> None:
     # a confident first answer is kept as it is: the result equals the search without
     # the second pass (same transform, same hypotheses)
