@@ -41,6 +41,14 @@ Usage (repo root; on a shared machine expect noise, compare CPU columns too)::
     nice python bench/startup.py                       # W = 1000, N = 15, 3 pairs, 7 repeats
     python bench/startup.py --smoke                    # 1 pair, 2 repeats, no cold runs
     python bench/startup.py --only help,info,plan --repeats 11
+    python bench/startup.py --repeats 9 --pairs 1 --no-cold --baseline main   # before/after
+
+Every command is run once per round and the rounds repeated (``--repeats``), so a load
+spike of a shared machine falls on all of them alike. ``--baseline REF`` adds the rows
+``help @REF``, ``info @REF``, ``plan @REF`` and ``merge @REF``: the same commands with
+the package as of git REF (exported to a temporary folder that goes first on
+PYTHONPATH, with this install's compiled kernels: REF's C sources must be the working
+tree's), interleaved with this package's.
 """
 
 from __future__ import annotations
@@ -174,6 +182,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--only", default="help,info,plan,merge,features,orb,orbquick")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache runs")
+    ap.add_argument(
+        "--baseline",
+        metavar="REF",
+        help="also run help/info/plan/merge of git REF (e.g. main), interleaved with these",
+    )
     ap.add_argument("--smoke", action="store_true", help="1 pair, 2 repeats, no cold runs")
     ap.add_argument(
         "--no-bytecode-cache",
@@ -270,27 +283,70 @@ def measure(
                 None,
             )
         )
-    rows = []
     env = warm_env(tmp, not args.no_bytecode_cache)
     quick_env = {**env, "OPENBLAS_NUM_THREADS": env.get("OPENBLAS_NUM_THREADS", "1")}
-    for name, argvs, fn in commands:
-        child_env = quick_env if name == "ORB quick" else env
-        cold = None
+    envs = {name: quick_env if name == "ORB quick" else env for name, _, _ in commands}
+    if args.baseline:
+        base = baseline_package(args.baseline, tmp, env)
+        path = os.pathsep.join(filter(None, (str(base), env.get("PYTHONPATH"))))
+        base_env = {**env, "PYTHONPATH": path}
+        for name, argvs, _ in list(commands):
+            if name in ("help", "info", "plan", "merge"):
+                commands.append((f"{name} @{args.baseline}", argvs, None))
+                envs[f"{name} @{args.baseline}"] = base_env
+    cold: dict[str, float | None] = {}
+    for name, argvs, _ in commands:
+        cold[name] = None
         if not args.no_cold:
-            cold = statistics.median(run_once(v, cold_env(tmp, child_env))[0] for v in argvs)
-        wall: list[float] = []
-        cpu: list[float] = []
-        for _ in range(args.repeats):
+            cold[name] = statistics.median(run_once(v, cold_env(tmp, envs[name]))[0] for v in argvs)
+    wall: dict[str, list[float]] = {name: [] for name, _, _ in commands}
+    cpu: dict[str, list[float]] = {name: [] for name, _, _ in commands}
+    # every command once per round, rounds repeated: a load spike of the shared machine
+    # falls on every command alike instead of on one command's block of runs
+    for _ in range(args.repeats):
+        for name, argvs, _ in commands:
             for v in argvs:  # interleave the pairs
-                w, c, _ = run_once(v, child_env)
-                wall.append(w)
-                cpu.append(c)
+                w, c, _ = run_once(v, envs[name])
+                wall[name].append(w)
+                cpu[name].append(c)
+    print("  measured the fresh processes", file=sys.stderr, flush=True)
+    rows = []
+    for name, argvs, fn in commands:
         # per pair in-process: a list over pairs is one call; divide by the pairs
         per = len(argvs)
         iw, ic = ([], []) if fn is None else in_process(fn, args.repeats)
-        rows.append(Row(name, wall, cpu, [t / per for t in iw], [t / per for t in ic], cold))
-        print(f"  measured {name}", file=sys.stderr, flush=True)
+        inproc, inproc_cpu = [t / per for t in iw], [t / per for t in ic]
+        rows.append(Row(name, wall[name], cpu[name], inproc, inproc_cpu, cold[name]))
     return rows
+
+
+def baseline_package(ref: str, tmp: Path, env: dict[str, str]) -> Path:
+    """The package as of git ``ref`` in a folder of its own (``git archive`` of core/ and
+    cli/ laid out as collabslam/ and collabslam/cli/), with the compiled kernels of this
+    install copied in: refused when ref's C sources differ from the working tree's, whose
+    kernels would then not be ref's. Its bytecode is compiled like this package's."""
+    import collabslam
+
+    repo = Path(__file__).resolve().parent.parent
+    diff = subprocess.run(
+        ["git", "diff", "--quiet", ref, "--", "core/**.c", "core/**/*.c"], cwd=repo
+    )
+    if diff.returncode != 0:
+        raise SystemExit(f"--baseline {ref}: its C kernels differ from this install's")
+    out = tmp / "baseline"
+    out.mkdir()
+    archive = subprocess.run(
+        ["git", "archive", ref, "core", "cli"], cwd=repo, check=True, capture_output=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
+    (out / "core").rename(out / "collabslam")
+    (out / "cli").rename(out / "collabslam" / "cli")
+    installed = Path(collabslam.__file__).resolve().parent
+    for so in installed.rglob("*.so"):
+        shutil.copy2(so, out / "collabslam" / so.relative_to(installed))
+    compile_cmd = [sys.executable, "-m", "compileall", "-q", str(out / "collabslam")]
+    subprocess.run(compile_cmd, env=env, check=True, stdout=subprocess.DEVNULL)
+    return out
 
 
 def report(args: argparse.Namespace, rows: list[Row]) -> None:
@@ -321,15 +377,17 @@ def report(args: argparse.Namespace, rows: list[Row]) -> None:
             f"{r.name:<15} {wall:7.3f} {min(r.wall):6.3f} {cpu:6.3f} {inproc} {in_cpu} "
             f"{cold}{ratios}"
         )
-    merge = next((r for r in rows if r.name == "merge"), None)
-    for bare_name in ("ORB pipeline", "ORB quick"):
-        bare = next((r for r in rows if r.name == bare_name), None)
-        if merge is not None and bare is not None:
-            print(
-                f"merge / {'bare ORB pipeline' if bare_name == 'ORB pipeline' else bare_name}: "
-                f"wall {statistics.median(merge.wall) / statistics.median(bare.wall):.2f}, cpu "
-                f"{statistics.median(merge.cpu) / statistics.median(bare.cpu):.2f}"
-            )
+    merges = [r for r in rows if r.name == "merge" or r.name.startswith("merge @")]
+    for merge in merges:
+        for bare_name in ("ORB pipeline", "ORB quick"):
+            bare = next((r for r in rows if r.name == bare_name), None)
+            if bare is not None:
+                print(
+                    f"{merge.name} / "
+                    f"{'bare ORB pipeline' if bare_name == 'ORB pipeline' else bare_name}: "
+                    f"wall {statistics.median(merge.wall) / statistics.median(bare.wall):.2f}, "
+                    f"cpu {statistics.median(merge.cpu) / statistics.median(bare.cpu):.2f}"
+                )
     print(
         "ratios to `merge --method features` (the ORB pipeline run the same way); targets: "
         "help < 0.3 s, info and plan < 0.5 s wall, merge wall <= 1.25 x ORB"
