@@ -106,17 +106,17 @@ static PyObject *py_wall_lut(PyObject *self, PyObject *args) {
 static double score_one(const int8_t *lut, Py_ssize_t h, Py_ssize_t w, const double *xs,
                         const double *ys, Py_ssize_t n, double c, double s, double ux,
                         double uy, double vx, double vy) {
-    double acc = 0.0;
+    int64_t acc = 0; /* a sum of int8 values: exact, and the same as summing doubles */
     for (Py_ssize_t i = 0; i < n; i++) {
         double dx = xs[i] - ux;
         double dy = ys[i] - uy;
         int64_t col = ifloor(c * dx - s * dy + vx);
         int64_t row = ifloor(s * dx + c * dy + vy);
         if (0 <= row && row < h && 0 <= col && col < w) {
-            acc += (double)lut[row * w + col];
+            acc += lut[row * w + col];
         }
     }
-    return acc;
+    return (double)acc;
 }
 
 static double score_pose(const int8_t *lut, Py_ssize_t h, Py_ssize_t w, const double *xs,
@@ -181,15 +181,15 @@ static void rotate(const double *xs, const double *ys, Py_ssize_t n, double cx, 
 
 static double score_shifted(const int8_t *lut, Py_ssize_t h, Py_ssize_t w, const double *rx,
                             const double *ry, Py_ssize_t n, double tx, double ty) {
-    double acc = 0.0;
+    int64_t acc = 0; /* as in score_one */
     for (Py_ssize_t i = 0; i < n; i++) {
         int64_t col = ifloor(rx[i] + tx);
         int64_t row = ifloor(ry[i] + ty);
         if (0 <= row && row < h && 0 <= col && col < w) {
-            acc += (double)lut[row * w + col];
+            acc += lut[row * w + col];
         }
     }
-    return acc;
+    return (double)acc;
 }
 
 #define MAX_MOVES 64

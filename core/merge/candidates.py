@@ -96,18 +96,27 @@ def rotation_hypotheses(pa: Prepared, pb: Prepared, search: SearchConfig) -> lis
     return out
 
 
-def _blocks(cls: U8, f: int) -> tuple[F32, F32]:
-    """(wall, free fraction) per f x f block: wall 1 where any cell is occupied."""
+def _block_mean(cls: U8, f: int, value: int) -> F32:
+    """The fraction of cells of class ``value`` per f x f block (blocks past the image's
+    edge padded with unknown cells)."""
     h, w = cls.shape
     hc, wc = math.ceil(h / f), math.ceil(w / f)
-    padded = np.zeros((hc * f, wc * f), np.uint8)
-    padded[:h, :w] = cls
+    if (hc * f, wc * f) == (h, w):
+        padded = cls
+    else:
+        padded = np.zeros((hc * f, wc * f), np.uint8)
+        padded[:h, :w] = cls
     # INTER_AREA with an integer factor is the block mean (and much faster than numpy's)
-    size = (wc, hc)
-    occ = cv2.resize((padded == C_OCC).astype(np.float32), size, interpolation=cv2.INTER_AREA)
-    free = cv2.resize((padded == C_FREE).astype(np.float32), size, interpolation=cv2.INTER_AREA)
-    wall = (occ > 0).astype(np.float32)
-    return wall, np.asarray(free, dtype=np.float32)
+    return np.asarray(
+        cv2.resize((padded == value).astype(np.float32), (wc, hc), interpolation=cv2.INTER_AREA),
+        dtype=np.float32,
+    )
+
+
+def _blocks(cls: U8, f: int) -> tuple[F32, F32]:
+    """(wall, free fraction) per f x f block: wall 1 where any cell is occupied."""
+    wall = (_block_mean(cls, f, C_OCC) > 0).astype(np.float32)
+    return wall, _block_mean(cls, f, C_FREE)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -148,7 +157,7 @@ def coarse_targets(pa: Prepared, pb: Prepared, search: SearchConfig) -> CoarseTa
     for_free = (search.free_weight * (free_frac - wall)).astype(np.float32)
     hc_a, wc_a = for_walls.shape
     centre = pb.centre
-    _, free_b = _blocks(pb.cls, f)
+    free_b = _block_mean(pb.cls, f, C_FREE)  # B's walls are rotated as points
     rows, cols = np.nonzero(free_b > 0)
     free_pts = np.stack([(cols + 0.5) * f, (rows + 0.5) * f], axis=1).astype(np.float64)
     free_w = np.ascontiguousarray(free_b[rows, cols])

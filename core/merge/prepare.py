@@ -145,7 +145,8 @@ def prepare(
     r0, c0 = max(0, r0 - CROP_PAD), max(0, c0 - CROP_PAD)
     r1, c1 = min(grid.height - 1, r1 + CROP_PAD), min(grid.width - 1, c1 + CROP_PAD)
     cls = classes(grid.with_data(grid.data[r0 : r1 + 1, c0 : c1 + 1]))
-    if not (cls == C_OCC).any():
+    occ = cls == C_OCC
+    if not occ.any():
         raise MergeError(f"{label}: the map has no occupied cells (walls) to align on")
     origin = compose(grid.origin, Pose2D(c0 * grid.resolution, r0 * grid.resolution, 0.0))
     scale = grid.resolution / res
@@ -162,14 +163,16 @@ def prepare(
             f"{MAX_CELLS:.3g} are supported"
         )
     if abs(scale - 1.0) > 1e-9:
-        cls = resample_classes(cls, scale)
-    cls = np.ascontiguousarray(cls)
+        cls = np.ascontiguousarray(resample_classes(cls, scale))
+        occ = cls == C_OCC
     # cv2.findNonZero: the same row-major (x, y) list as np.nonzero, 10x faster on 1000^2
-    found = cv2.findNonZero((cls == C_OCC).view(np.uint8))
+    found = cv2.findNonZero(occ.view(np.uint8))
     walls = found.reshape(-1, 2).astype(np.float64) + 0.5
+    # the distance of every cell that is not a wall (nonzero) to the nearest wall (zero);
+    # the wall mask is inverted in place (one 1-byte image per map, not three)
+    free_of_walls = np.logical_not(occ, out=occ).view(np.uint8)
     dt = np.asarray(
-        cv2.distanceTransform((cls != C_OCC).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_3),
-        dtype=np.float32,
+        cv2.distanceTransform(free_of_walls, cv2.DIST_L2, cv2.DIST_MASK_3), dtype=np.float32
     )
     sample = subsample(walls, evidence_walls)
     return Prepared(
