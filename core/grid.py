@@ -182,11 +182,12 @@ class OccupancyGrid:
 
     def known_bbox(self) -> tuple[int, int, int, int] | None:
         """(row_min, col_min, row_max, col_max), inclusive, of known cells; None if none."""
-        known = ~self.unknown
-        rows = np.flatnonzero(known.any(axis=1))
+        # a row (column) has a known cell iff its largest value is >= 0: two reductions of
+        # the int8 data, no (H, W) mask
+        rows = np.flatnonzero(self.data.max(axis=1) >= 0)
         if rows.size == 0:
             return None
-        cols = np.flatnonzero(known.any(axis=0))
+        cols = np.flatnonzero(self.data.max(axis=0) >= 0)
         return (int(rows[0]), int(cols[0]), int(rows[-1]), int(cols[-1]))
 
 

@@ -96,21 +96,42 @@ def rotation_hypotheses(pa: Prepared, pb: Prepared, search: SearchConfig) -> lis
     return out
 
 
+#: Cells per strip of :func:`_block_mean` (a 256 kB float image, reused strip by strip).
+_STRIP_CELLS = 1 << 16
+
+
 def _block_mean(cls: U8, f: int, value: int) -> F32:
-    """The fraction of cells of class ``value`` per f x f block (blocks past the image's
-    edge padded with unknown cells)."""
+    """The fraction of cells of class ``value`` (not unknown) per f x f block, blocks past
+    the image's edge padded with unknown cells.
+
+    ``cv2.resize`` with INTER_AREA and an integer factor is the block mean (and much faster
+    than numpy's); it is run on strips of whole block rows, each a block's value from its
+    own cells only, so the result is the same as one resize of the whole padded 0/1 image
+    without a float copy of the map (4 MB at 1000 x 1000; tests/core/merge)."""
     h, w = cls.shape
     hc, wc = math.ceil(h / f), math.ceil(w / f)
-    if (hc * f, wc * f) == (h, w):
-        padded = cls
-    else:
-        padded = np.zeros((hc * f, wc * f), np.uint8)
-        padded[:h, :w] = cls
-    # INTER_AREA with an integer factor is the block mean (and much faster than numpy's)
-    return np.asarray(
-        cv2.resize((padded == value).astype(np.float32), (wc, hc), interpolation=cv2.INTER_AREA),
-        dtype=np.float32,
-    )
+    out = np.empty((hc, wc), np.float32)
+    rows = max(1, _STRIP_CELLS // (f * f * wc))  # block rows per strip
+    buf = np.zeros((rows * f, wc * f), np.float32)
+    for r0 in range(0, hc, rows):
+        r1 = min(hc, r0 + rows)
+        src = cls[r0 * f : min(h, r1 * f)]
+        seg = buf[: (r1 - r0) * f]
+        seg[src.shape[0] :] = 0.0
+        seg[: src.shape[0], w:] = 0.0
+        np.equal(src, value, out=seg[: src.shape[0], :w], casting="unsafe")
+        out[r0:r1] = cv2.resize(seg, (wc, r1 - r0), interpolation=cv2.INTER_AREA)
+    return out
+
+
+def _block_mean_reference(cls: U8, f: int, value: int) -> F32:
+    """:func:`_block_mean` as one resize of the padded image (for tests)."""
+    h, w = cls.shape
+    hc, wc = math.ceil(h / f), math.ceil(w / f)
+    padded = np.zeros((hc * f, wc * f), np.uint8)
+    padded[:h, :w] = cls
+    mask = (padded == value).astype(np.float32)
+    return np.asarray(cv2.resize(mask, (wc, hc), interpolation=cv2.INTER_AREA), np.float32)
 
 
 def _blocks(cls: U8, f: int) -> tuple[F32, F32]:

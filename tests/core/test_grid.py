@@ -63,3 +63,19 @@ def test_stats_counts_and_bbox() -> None:
     np.testing.assert_allclose(s.known_world, (1.3, 2.2, 1.9, 2.5))
     empty = grid_stats(g.with_data(np.full((10, 12), -1, np.int8)))
     assert empty.known_cells is None and empty.known_world is None
+
+
+@given(
+    st.integers(1, 12),
+    st.integers(1, 12),
+    st.lists(st.tuples(st.integers(0, 11), st.integers(0, 11), st.integers(-128, 127)), max_size=6),
+)
+def test_known_bbox_is_the_box_of_the_nonnegative_cells(
+    h: int, w: int, cells: list[tuple[int, int, int]]
+) -> None:
+    data = np.full((h, w), -1, np.int8)
+    for r, c, v in cells:
+        data[r % h, c % w] = v
+    rows, cols = np.nonzero(data >= 0)
+    want = None if rows.size == 0 else (rows.min(), cols.min(), rows.max(), cols.max())
+    assert OccupancyGrid(data, 1.0).known_bbox() == want
