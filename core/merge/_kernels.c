@@ -94,7 +94,8 @@ static PyObject *py_wall_lut(PyObject *self, PyObject *args) {
         if (cls[i] == 1 && d > clear) {
             v = (int8_t)penalty;
         } else if (d < reach) {
-            v = (int8_t)(int64_t)floor((1.0 - d / reach) * scale + 0.5);
+            /* the argument is > 0 (0 <= d < reach): truncation is floor, inline */
+            v = (int8_t)(int64_t)((1.0 - d / reach) * scale + 0.5);
         }
         out[i] = v;
     }

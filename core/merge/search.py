@@ -16,6 +16,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 
 from collabslam.merge import _kernels
@@ -80,6 +81,15 @@ def wall_lut_reference(prep: Prepared, search: SearchConfig) -> Lut:
 def free_lut(pa: Prepared, search: SearchConfig) -> Lut:
     """A's table for B's free cells (1/lut_scale units): +free_lut on A's free cells,
     -2 free_lut on A's walls (B sees through A's wall), 0 on unknown."""
+    table = np.zeros(256, np.int8)  # by class: one lookup per cell, no (H, W) masks
+    table[C_FREE] = round(search.free_lut * search.lut_scale)
+    table[C_OCC] = -round(2.0 * search.free_lut * search.lut_scale)
+    cls = np.ascontiguousarray(pa.cls, np.uint8)
+    return np.asarray(cv2.LUT(cls, table.view(np.uint8))).view(np.int8)
+
+
+def free_lut_reference(pa: Prepared, search: SearchConfig) -> Lut:
+    """:func:`free_lut` with masks (for tests)."""
     out = np.zeros(pa.shape, np.int8)
     out[pa.cls == C_FREE] = round(search.free_lut * search.lut_scale)
     out[pa.cls == C_OCC] = -round(2.0 * search.free_lut * search.lut_scale)

@@ -33,6 +33,20 @@ def test_wall_table_matches_reference(world: OccupancyGrid) -> None:
     assert table.max() == CFG.lut_scale and table.min() < 0
 
 
+def test_free_table_matches_reference(world: OccupancyGrid) -> None:
+    """The class lookup table gives the masks' table: +free_lut on free, -2 free_lut on
+    walls, 0 on unknown cells (the office map has all three)."""
+    prep = prepare(world, world.resolution)
+    table = ms.free_lut(prep, CFG)
+    assert table.dtype == np.int8 and table.shape == prep.shape
+    np.testing.assert_array_equal(table, ms.free_lut_reference(prep, CFG))
+    assert set(np.unique(table).tolist()) == {
+        0,
+        round(CFG.free_lut * CFG.lut_scale),
+        -round(2 * CFG.free_lut * CFG.lut_scale),
+    }
+
+
 @pytest.mark.parametrize("inverse", [False, True])
 def test_score_kernel_matches_reference(world: OccupancyGrid, inverse: bool) -> None:
     a, b, _ = pair(world, 25.0)
