@@ -47,8 +47,8 @@ Every command is run once per round and the rounds repeated (``--repeats``), so 
 spike of a shared machine falls on all of them alike. ``--baseline REF`` adds the rows
 ``help @REF``, ``info @REF``, ``plan @REF`` and ``merge @REF``: the same commands with
 the package as of git REF (exported to a temporary folder that goes first on
-PYTHONPATH, with this install's compiled kernels: REF's C sources must be the working
-tree's), interleaved with this package's.
+PYTHONPATH, with this install's compiled kernels when REF's C sources are the working
+tree's, else REF's own compiled with REF's flags), interleaved with this package's.
 """
 
 from __future__ import annotations
@@ -323,30 +323,59 @@ def measure(
 def baseline_package(ref: str, tmp: Path, env: dict[str, str]) -> Path:
     """The package as of git ``ref`` in a folder of its own (``git archive`` of core/ and
     cli/ laid out as collabslam/ and collabslam/cli/), with the compiled kernels of this
-    install copied in: refused when ref's C sources differ from the working tree's, whose
-    kernels would then not be ref's. Its bytecode is compiled like this package's."""
+    install copied in when ref's C sources are the working tree's, and otherwise ref's own
+    C sources compiled with the flags of ref's pyproject.toml (setuptools' build_ext, as an
+    install builds them). Its bytecode is compiled like this package's."""
     import collabslam
 
     repo = Path(__file__).resolve().parent.parent
-    diff = subprocess.run(
-        ["git", "diff", "--quiet", ref, "--", "core/**.c", "core/**/*.c"], cwd=repo
-    )
-    if diff.returncode != 0:
-        raise SystemExit(f"--baseline {ref}: its C kernels differ from this install's")
     out = tmp / "baseline"
     out.mkdir()
     archive = subprocess.run(
-        ["git", "archive", ref, "core", "cli"], cwd=repo, check=True, capture_output=True
+        ["git", "archive", ref, "core", "cli", "pyproject.toml"],
+        cwd=repo,
+        check=True,
+        capture_output=True,
     ).stdout
     subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
     (out / "core").rename(out / "collabslam")
     (out / "cli").rename(out / "collabslam" / "cli")
-    installed = Path(collabslam.__file__).resolve().parent
-    for so in installed.rglob("*.so"):
-        shutil.copy2(so, out / "collabslam" / so.relative_to(installed))
+    diff = subprocess.run(
+        ["git", "diff", "--quiet", ref, "--", "core/**.c", "core/**/*.c"], cwd=repo
+    )
+    if diff.returncode == 0:
+        installed = Path(collabslam.__file__).resolve().parent
+        for so in installed.rglob("*.so"):
+            shutil.copy2(so, out / "collabslam" / so.relative_to(installed))
+    else:
+        build_kernels(out)
     compile_cmd = [sys.executable, "-m", "compileall", "-q", str(out / "collabslam")]
     subprocess.run(compile_cmd, env=env, check=True, stdout=subprocess.DEVNULL)
     return out
+
+
+def build_kernels(root: Path) -> None:
+    """Compile the C extensions listed in ``root/pyproject.toml`` (sources under
+    ``root/collabslam``, core/ renamed) in place, with their own compile arguments."""
+    import tomllib
+
+    from setuptools import Distribution, Extension
+    from setuptools.command.build_ext import build_ext
+
+    spec = tomllib.loads((root / "pyproject.toml").read_text())
+    exts = [
+        Extension(
+            e["name"],
+            [str(root / "collabslam" / Path(src).relative_to("core")) for src in e["sources"]],
+            extra_compile_args=e.get("extra-compile-args", []),
+        )
+        for e in spec["tool"]["setuptools"]["ext-modules"]
+    ]
+    cmd = build_ext(Distribution({"ext_modules": exts}))
+    cmd.build_lib = str(root)
+    cmd.build_temp = str(root / "build")
+    cmd.ensure_finalized()
+    cmd.run()
 
 
 def report(args: argparse.Namespace, rows: list[Row]) -> None:
