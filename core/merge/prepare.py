@@ -47,6 +47,8 @@ class Prepared:
     wweight: float
     #: number of known cells
     n_known: int
+    #: number of free cells
+    n_free: int
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -187,6 +189,7 @@ def prepare(
         wcls=np.full(sample.shape[0], C_OCC, np.uint8),
         wweight=walls.shape[0] / sample.shape[0],
         n_known=int(np.count_nonzero(cls)),
+        n_free=int(np.count_nonzero(cls == C_FREE)),
     )
 
 
