@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -228,11 +229,22 @@ def warped_classes(g: OccupancyGrid, t: Pose2D, frame: FusedFrame) -> U8:
     return warp_classes(cls, _to_frame_matrix(frame.origin, frame.res, g, t), frame.shape)
 
 
-def fuse(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) -> OccupancyGrid:
+def fuse(
+    grids: Sequence[OccupancyGrid],
+    transforms: Sequence[Pose2D | None],
+    *,
+    ties: Literal["occupied", "free"] = "occupied",
+) -> OccupancyGrid:
     """One grid in the first map's frame and resolution from every map with a transform.
 
-    Known beats unknown. Where maps disagree, the majority wins and a tie goes to occupied.
+    Known beats unknown. Where maps disagree, the majority wins and a tie goes to
+    ``ties``: occupied by default (a map to plan on: a wall wrongly kept costs a detour,
+    one wrongly erased sends a robot into it); ``"free"`` for the best estimate of the
+    world (a beam crossed the cell in one map; the other's hit cell straddles a wall face
+    that a small misalignment moved by a cell, which thickens every wall seen twice).
     """
+    if ties not in ("occupied", "free"):
+        raise ValueError(f"ties must be 'occupied' or 'free', got {ties!r}")
     frame = fused_frame(grids, transforms)
     occ = np.zeros(frame.shape, np.uint8)
     free = np.zeros(frame.shape, np.uint8)
@@ -243,6 +255,10 @@ def fuse(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D | None]) ->
         occ += w == C_OCC
         free += w == C_FREE
     data = np.full(frame.shape, UNKNOWN, np.int8)
-    data[free > occ] = FREE
-    data[(occ > 0) & (occ >= free)] = OCCUPIED
+    if ties == "occupied":
+        data[free > occ] = FREE
+        data[(occ > 0) & (occ >= free)] = OCCUPIED
+    else:
+        data[occ > free] = OCCUPIED
+        data[(free > 0) & (free >= occ)] = FREE
     return OccupancyGrid(data, frame.res, frame.origin)

@@ -227,6 +227,20 @@ class Algorithm3:
         grid = obs.slam.grid()
         return grid, costmap.build(grid, cfg.costmap)
 
+    def _shared_regions(
+        self, obs: Observation, grid: OccupancyGrid, cm: costmap.Costmap
+    ) -> frontier.Regions | None:
+        """On a team map, the frontier regions of this map version, found once for the
+        whole team (they do not depend on the robot; the travel costs do); None on the
+        robot's own map (:func:`frontier.find_unexplored` finds them itself)."""
+        if obs.team is None:
+            return None
+        cfg = self.config
+        return obs.team.cache.get(
+            ("frontier_regions", cfg.frontier, cm.config),
+            lambda: frontier.regions(grid, cm, config=cfg.frontier),
+        )
+
     def _blacklist_here(self) -> frontier.Blacklist:
         """The blacklist (kept in the own frame) in the planning frame."""
         if self._frame == Pose2D() or not len(self.blacklist):
@@ -279,9 +293,10 @@ class Algorithm3:
             else:
                 self._follow(result, obs.t)
                 return True
+        shared = self._shared_regions(obs, grid, cm)
         try:
             found = frontier.find_unexplored(
-                grid, pose, config=cfg.frontier, costmap=cm, blacklist=blacklist
+                grid, pose, config=cfg.frontier, costmap=cm, blacklist=blacklist, shared=shared
             )
         except CollabslamError as exc:  # the robot's own cell is not in the map yet
             self._log(obs.t, "no_path", str(exc))
@@ -289,7 +304,7 @@ class Algorithm3:
         if not found:
             self._empty_reason = "no_frontiers"
             if len(blacklist) and frontier.find_unexplored(
-                grid, pose, config=cfg.frontier, costmap=cm
+                grid, pose, config=cfg.frontier, costmap=cm, shared=shared
             ):
                 self._empty_reason = "all_blacklisted"
             # in a team, goals fail when teammates block a passage: a frontier that is only

@@ -220,6 +220,65 @@ def near_regions(
     return rr + r0, cc + c0, lut[pixel_labels[rr, cc]]
 
 
+@dataclass(frozen=True, slots=True)
+class Regions:
+    """The part of :func:`find_unexplored` that does not depend on the robot: the kept
+    frontier regions of one map and costmap, and their approach cells (steps 1-3). A team
+    computes it once per version of its map (:class:`collabslam.robot.SharedCache`) for
+    every teammate that plans on that version.
+
+    Attributes
+    ----------
+    n_comp : number of frontier components (label 0 is the background).
+    sizes : (n_comp,) frontier cells per component.
+    centroids : (n_comp, 2) map-frame mean of each component's kept cells.
+    rr, cc, reg : the approach cells (row-major) and the region of their nearest frontier
+        cell; empty when no region is kept.
+    """
+
+    n_comp: int
+    sizes: IntArray
+    centroids: NDArray[np.float64]
+    rr: IntArray
+    cc: IntArray
+    reg: IntArray
+
+
+def regions(
+    grid: OccupancyGrid, costmap: Costmap, *, config: FrontierConfig | None = None
+) -> Regions:
+    """:class:`Regions` of ``grid`` (steps 1-3 of the module docstring)."""
+    cfg = config or FrontierConfig()
+    empty = np.zeros(0, np.int64)
+    front = frontier_cells(grid)
+    n_comp, comp_labels = cv2.connectedComponents(front.astype(np.uint8), connectivity=8)
+    if n_comp <= 1:
+        return Regions(n_comp, empty, np.zeros((0, 2)), empty, empty, empty)
+    # Work on the frontier cells and the approach cells only, never on whole-grid copies
+    # (the same figures as whole-grid label arrays, a fraction of the cost).
+    fr, fc = np.nonzero(front)
+    fcomp = comp_labels[fr, fc].astype(np.int64)
+    res = grid.resolution
+    sizes = np.bincount(fcomp, minlength=n_comp)
+    keep = sizes * res >= cfg.min_size_m
+    keep[0] = False
+    if not keep.any():
+        return Regions(n_comp, sizes, np.zeros((0, 2)), empty, empty, empty)
+    on = keep[fcomp]
+    fr, fc, fcomp = fr[on], fc[on], fcomp[on]
+    reach = (costmap.config.robot_radius_m + cfg.approach_m) / res
+    rr, cc, reg = near_regions(grid.shape, fr, fc, fcomp, reach)
+    count = np.maximum(sizes, 1)
+    mean_rc = np.stack(
+        [
+            np.bincount(fcomp, weights=fr, minlength=n_comp) / count,
+            np.bincount(fcomp, weights=fc, minlength=n_comp) / count,
+        ],
+        axis=1,
+    )
+    return Regions(n_comp, sizes, grid.cell_to_world(mean_rc), rr, cc, reg)
+
+
 def find_unexplored(
     grid: OccupancyGrid,
     pose: Pose2D,
@@ -227,6 +286,7 @@ def find_unexplored(
     config: FrontierConfig | None = None,
     costmap: Costmap | None = None,
     blacklist: Blacklist | None = None,
+    shared: Regions | None = None,
 ) -> tuple[Frontier, ...]:
     """Reachable frontier regions of ``grid`` seen from ``pose``, best first.
 
@@ -237,6 +297,8 @@ def find_unexplored(
     config : :class:`FrontierConfig`.
     costmap : the costmap of ``grid``; built with :class:`CostmapConfig` defaults if None.
     blacklist : goals to avoid.
+    shared : :func:`regions` of ``grid`` and ``costmap`` if already computed (a team's
+        version cache); computed here otherwise. The result is the same either way.
 
     Returns
     -------
@@ -253,24 +315,11 @@ def find_unexplored(
     if cm.shape != grid.shape:
         raise CollabslamError(f"costmap shape {cm.shape} differs from the map's {grid.shape}")
     start = astar.snap(cm, (pose.x, pose.y), what="robot pose", max_snap_m=cfg.max_snap_m)
-    front = frontier_cells(grid)
-    n_comp, comp_labels = cv2.connectedComponents(front.astype(np.uint8), connectivity=8)
-    if n_comp <= 1:
+    found = regions(grid, cm, config=cfg) if shared is None else shared
+    if not found.rr.size:  # no region kept (a kept region's own cells are approach cells)
         return ()
-    # Work on the frontier cells and the approach cells only, never on whole-grid copies
-    # (the same figures as whole-grid label arrays, a fraction of the cost).
-    fr, fc = np.nonzero(front)
-    fcomp = comp_labels[fr, fc].astype(np.int64)
+    rr, cc, reg, sizes, centroids = found.rr, found.cc, found.reg, found.sizes, found.centroids
     res = grid.resolution
-    sizes = np.bincount(fcomp, minlength=n_comp)
-    keep = sizes * res >= cfg.min_size_m
-    keep[0] = False
-    if not keep.any():
-        return ()
-    on = keep[fcomp]
-    fr, fc, fcomp = fr[on], fc[on], fcomp[on]
-    reach = (cm.config.robot_radius_m + cfg.approach_m) / res
-    rr, cc, reg = near_regions(grid.shape, fr, fc, fcomp, reach)
     if blacklist is not None and len(blacklist) and rr.size:
         off = ~blacklist.mask(grid, cfg.blacklist_radius_m)[rr, cc]
         rr, cc, reg = rr[off], cc[off], reg[off]
@@ -282,15 +331,6 @@ def find_unexplored(
     order = np.lexsort((cost, reg))
     reg_sorted = reg[order]
     first = order[np.flatnonzero(np.r_[True, reg_sorted[1:] != reg_sorted[:-1]])]
-    count = np.maximum(sizes, 1)
-    mean_rc = np.stack(
-        [
-            np.bincount(fcomp, weights=fr, minlength=n_comp) / count,
-            np.bincount(fcomp, weights=fc, minlength=n_comp) / count,
-        ],
-        axis=1,
-    )
-    centroids = grid.cell_to_world(mean_rc)
     frontiers = []
     for i in first.tolist():
         rid = int(reg[i])

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -92,6 +93,30 @@ def free_at(grid: OccupancyGrid, cells: IntArray) -> BoolGrid:
     return free
 
 
+@numba.njit(cache=True, nogil=True)
+def _mark_free_shifted(
+    data: NDArray[np.int8],
+    rows: IntArray,
+    cols: IntArray,
+    dr: int,
+    dc: int,
+    free_max: int,
+    seen: BoolGrid,
+) -> None:
+    """``seen[k] |= data[rows[k] - dr, cols[k] - dc]`` is free (outside: not), for the
+    points not seen yet: :func:`free_at` of the shifted cells, into a union."""
+    h, w = data.shape
+    for k in range(rows.shape[0]):
+        if seen[k]:
+            continue
+        r = rows[k] - dr
+        c = cols[k] - dc
+        if 0 <= r < h and 0 <= c < w:
+            v = data[r, c]
+            if v >= 0 and v <= free_max:
+                seen[k] = True
+
+
 @dataclass(slots=True)
 class TeamCoverage:
     members: tuple[int, ...]
@@ -133,7 +158,7 @@ class CoverageTracker:
             self.teams[team] = TeamCoverage(idx, xy, float(mask.sum()) * truth.resolution**2)
         self._next = 0.0
         self._own: dict[tuple[str, int], FloatArray] = {}
-        self._cells: dict[tuple[str, int], tuple[Pose2D, float, IntArray]] = {}
+        self._cells: dict[tuple[str, int], tuple[Pose2D, float, IntArray, IntArray]] = {}
 
     def due(self, t: float) -> bool:
         return t + 1e-9 >= self._next
@@ -151,28 +176,38 @@ class CoverageTracker:
                     key = (team, i)
                     if key not in self._own:  # the points in robot i's frame, once
                         self._own[key] = apply(invert(self.starts[i]), cov.world_xy)
-                    seen |= self._free(key, g)
+                    self._mark_free(key, g, seen)
             cov.curve.append((t, float(seen.mean())))
 
-    def _free(self, key: tuple[str, int], g: OccupancyGrid) -> BoolGrid:
-        """:func:`fraction_free` of the key's points on ``g``. A SLAM map is an unrotated
-        window of one fixed grid whose origin moves by whole cells as it grows, so each
-        point's cell is found once (against the first map's origin) and later maps shift
-        it by their origin's whole-cell offset; an origin off that lattice (another map
-        type, a rotated frame) is looked up afresh."""
+    def _mark_free(self, key: tuple[str, int], g: OccupancyGrid, seen: BoolGrid) -> None:
+        """Set ``seen`` where ``g`` shows the key's points free (:func:`fraction_free`, or
+        into the union). A SLAM map is an unrotated window of one fixed grid whose origin
+        moves by whole cells as it grows, so each point's cell is found once (against the
+        first map's origin) and later maps shift it by their origin's whole-cell offset,
+        in one compiled pass that skips the points already seen (a union: a point one
+        teammate's map shows free needs no second look); an origin off that lattice
+        (another map type, a rotated frame) is looked up afresh."""
         own = self._own[key]
         base = self._cells.get(key)
         if base is None or g.origin.theta != 0.0 or base[1] != g.resolution:
             if g.origin.theta != 0.0:
-                return free_at(g, g.world_to_cell(own))
-            base = (g.origin, g.resolution, g.world_to_cell(own))
+                seen |= free_at(g, g.world_to_cell(own))
+                return
+            cells = g.world_to_cell(own)
+            base = (
+                g.origin,
+                g.resolution,
+                np.ascontiguousarray(cells[:, 0]),
+                np.ascontiguousarray(cells[:, 1]),
+            )
             self._cells[key] = base
-        ref, res, cells = base
+        ref, res, rows, cols = base
         kx, ky = (g.origin.x - ref.x) / res, (g.origin.y - ref.y) / res
         dc, dr = round(kx), round(ky)
         if abs(kx - dc) > LATTICE_TOL or abs(ky - dr) > LATTICE_TOL:
-            return free_at(g, g.world_to_cell(own))
-        return free_at(g, cells - np.array([dr, dc], np.int64))
+            seen |= free_at(g, g.world_to_cell(own))
+            return
+        _mark_free_shifted(g.data, rows, cols, dr, dc, FREE_MAX, seen)
 
     def latest(self) -> dict[str, float]:
         """Each team's last sampled coverage fraction (0 before the first sample)."""

@@ -250,14 +250,17 @@ class TeamRun:
         )
         team_maps: dict[str, Any] = {}
         grids = self.service.team_grids()
+        planning = self.service.team_grids(planning=True)
         for team in self.sharing:
-            omega = wall = None
+            omega = wall = omega_plan = None
             if team in grids:
                 anchor = self.names.index(self.anchors[team])
                 omega, wall = cov.team_map_truth(self.truth, grids[team], self.starts[anchor])
+                omega_plan, _ = cov.team_map_truth(self.truth, planning[team], self.starts[anchor])
             team_maps[team] = {
                 "omega_truth": None if omega is None else round(omega, 4),
                 "wall_agreement_truth": None if wall is None else round(wall, 4),
+                "planning_omega_truth": None if omega_plan is None else round(omega_plan, 4),
                 "merged": [
                     self.names[i]
                     for i in range(len(self.names))

@@ -261,6 +261,26 @@ class TeamMap:
             self.cache.clear()
         return grid
 
+    def estimate(self) -> OccupancyGrid:
+        """The team's best estimate of the world (what the run saves as the team map and
+        scores against the truth): the fusion of the merged members' current maps like
+        :meth:`grid`, but a 1:1 disagreement goes to free, not to occupied (each robot's
+        walls sit a cell apart where the maps are misaligned by a few centimetres, and a
+        tie to occupied keeps both bands: every wall seen by two robots got thicker).
+        Robots plan on :meth:`grid` (ties to occupied: a wall wrongly erased would send a
+        robot into it)."""
+        grids, transforms = [], []
+        for m in self.merged():
+            g = self.member_grid(m)
+            if g is not None and m.transform is not None:
+                grids.append(g)
+                transforms.append(m.transform)
+        if not grids:
+            raise ValueError("a team map with no maps")
+        if len(grids) == 1:
+            return grids[0]
+        return self._clear_bodies(teammerge.fuse(grids, transforms, ties="free"))
+
     def _clear_bodies(self, grid: OccupancyGrid) -> OccupancyGrid:
         """The merged robots' bodies marked free where they stand: each robot's LIDAR sees
         its teammates as obstacles, and the fusion (a tie goes to occupied) would keep
@@ -428,13 +448,14 @@ class TeamMapService:
         """Teammates' current goals in their team frame (robot index -> goal)."""
         self._goals = dict(goals)
 
-    def team_grids(self) -> dict[str, OccupancyGrid]:
-        """Every sharing team's current map (team frame)."""
+    def team_grids(self, *, planning: bool = False) -> dict[str, OccupancyGrid]:
+        """Every sharing team's current map (team frame): its best estimate
+        (:meth:`TeamMap.estimate`), or with ``planning`` the map its robots plan on."""
         out = {}
         for tm in self.teams.values():
             if any(self.team_of.get(m.index) is tm for m in tm.members):
                 try:
-                    out[tm.name] = tm.grid()
+                    out[tm.name] = tm.grid() if planning else tm.estimate()
                 except ValueError:
                     continue
         return out

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 from collabslam.errors import MergeError
 from collabslam.geometry import Pose2D
@@ -102,6 +103,12 @@ def evidence(a: OccupancyGrid, b: OccupancyGrid, t_ab: Pose2D) -> Evidence | Non
     return Evidence(h.acceptance, h.wall_agreement, h.score, h.overlap)
 
 
-def fuse(grids: Sequence[OccupancyGrid], transforms: Sequence[Pose2D]) -> OccupancyGrid:
-    """One grid in the first grid's frame (transforms: each grid into that frame)."""
-    return fusion.fuse(grids, list(transforms))
+def fuse(
+    grids: Sequence[OccupancyGrid],
+    transforms: Sequence[Pose2D],
+    *,
+    ties: Literal["occupied", "free"] = "occupied",
+) -> OccupancyGrid:
+    """One grid in the first grid's frame (transforms: each grid into that frame); a 1:1
+    disagreement goes to ``ties`` (:func:`collabslam.merge.fusion.fuse`)."""
+    return fusion.fuse(grids, list(transforms), ties=ties)

@@ -151,7 +151,16 @@ def test_algorithm3_plans_on_the_team_map_in_the_team_frame_with_the_shared_cost
     assert goal is not None and goal[0] > 5.0  # the frontier at x = 6 m of the team map
     path = ctrl.path
     assert path is not None and np.allclose(path[-1], goal)
-    assert cache.builds == 1  # the costmap came from (and went into) the team's cache
+    # the costmap and the frontier regions came from (and went into) the team's cache
+    assert cache.builds == 2
+    assert sorted(cast(tuple[str, ...], k)[0] for k in cache.items) == [
+        "costmap",
+        "frontier_regions",
+    ]
+    builds = cache.builds
+    ctrl._planned_t = -math.inf  # a teammate's (or its own) replan on the same version
+    ctrl.command(obs)
+    assert cache.builds == builds and ctrl.goal == goal
     # dropped from the team: goal and path are carried back into the own frame
     alone = Observation(
         0.2, "r", ranges, ANGLES, 0.1, MAX_RANGE, Pose2D(), Pose2D(), _Map(own_grid)

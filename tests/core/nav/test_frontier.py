@@ -17,6 +17,7 @@ from collabslam.nav.frontier import (
     find_unexplored,
     frontier_cells,
     near_regions,
+    regions,
     still_useful,
 )
 
@@ -187,6 +188,38 @@ def test_find_unexplored_matches_the_whole_grid_reference(seed: int) -> None:
                 assert f.goal_cell == goal and f.cells == cells
                 assert f.travel_m == pytest.approx(travel, abs=1e-12)
                 assert f.centroid == pytest.approx(centroid, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_shared_regions_give_every_robot_the_same_frontiers(seed: int) -> None:
+    """A team finds the frontier regions of a map version once (:func:`regions`) and each
+    teammate adds its own travel costs: the same frontiers, goals and utilities as each
+    robot's own full search, with and without a blacklist."""
+    rng = np.random.default_rng(10 + seed)
+    data = np.full((80, 110), -1, np.int8)
+    for _ in range(10):
+        r, c = rng.integers(5, 60), rng.integers(5, 90)
+        data[r : r + rng.integers(8, 20), c : c + rng.integers(8, 25)] = 0
+    data[rng.random(data.shape) < 0.01] = 100
+    grid = OccupancyGrid(data, 0.05, Pose2D(0.3, -0.2, 0.0))
+    cm = build(grid, CostmapConfig(robot_radius_m=0.15))
+    shared = regions(grid, cm)
+    free = np.argwhere(cm.traversable)
+    found_any = False
+    for k in rng.choice(len(free), 5):
+        x, y = grid.cell_to_world(free[k : k + 1])[0]
+        pose = Pose2D(float(x), float(y), 0.0)
+        bl = Blacklist(
+            [tuple(grid.cell_to_world(free[j : j + 1])[0]) for j in rng.choice(len(free), 3)]
+        )
+        for blacklist in (None, bl):
+            own = find_unexplored(grid, pose, costmap=cm, blacklist=blacklist)
+            team = find_unexplored(grid, pose, costmap=cm, blacklist=blacklist, shared=shared)
+            assert team == own
+            found_any = found_any or bool(own)
+    assert found_any
+    explored = grid.with_data(np.where(data < 0, 100, data).astype(np.int8))
+    assert regions(explored, build(explored, CostmapConfig(robot_radius_m=0.15))).rr.size == 0
 
 
 @pytest.mark.parametrize("seed", range(30))

@@ -63,6 +63,7 @@ def test_team_run_logs_merges_team_poses_plans_and_writes_the_team_map(tmp_path:
     assert [p[0] for p in c["curve"][:3]] == [0.0, 5.0, 10.0]
     tm = metrics["team_maps"]["blue"]
     assert tm["omega_truth"] > 0.9 and 0.0 < tm["wall_agreement_truth"] <= 1.0
+    assert 0.9 < tm["planning_omega_truth"] <= 1.0  # the map the robots planned on
     assert tm["adopted"] and all(
         a["error_m"] < 0.1 and a["error_deg"] < 1.0 and not a["wrong"] for a in tm["adopted"]
     )

@@ -270,6 +270,70 @@ def test_coverage_counts_the_reachable_free_area_seen_by_the_team() -> None:
     assert j["t90_s"] == 5.0 and j["t95_s"] == 5.0 and j["final"] == curve[1][1].__round__(4)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_team_coverage_is_the_union_of_each_members_free_cells(seed: int) -> None:
+    """The sample looks a point up in a member's map only while no earlier member shows
+    it free; the fraction is the plain union of every member's :func:`fraction_free`,
+    over maps that grow (whole-cell origin shifts), other origins and missing maps."""
+    rng = np.random.default_rng(seed)
+    data = np.zeros((50, 70), np.int8)
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+    world = OccupancyGrid(data, 0.1)
+    starts = [
+        Pose2D(float(rng.uniform(1, 6)), float(rng.uniform(1, 4)), float(rng.uniform(-3, 3)))
+        for _ in range(3)
+    ]
+    tracker = cov.CoverageTracker(world, starts, [0.2] * 3, {"t": (0, 1, 2)})
+    xy = tracker.teams["t"].world_xy
+    for k in range(5):
+        grids: list[OccupancyGrid | None] = []
+        for _ in range(3):
+            if rng.random() < 0.2:
+                grids.append(None)
+                continue
+            h, w = int(rng.integers(20, 60)), int(rng.integers(20, 60))
+            cells = np.where(rng.random((h, w)) < 0.6, 0, -1).astype(np.int8)
+            cells[rng.random((h, w)) < 0.05] = 100
+            shift = (int(rng.integers(-5, 5)), int(rng.integers(-5, 5)))  # whole cells
+            off = 0.0 if rng.random() < 0.7 else 0.037  # off the first map's lattice
+            grids.append(
+                OccupancyGrid(
+                    cells, 0.1, Pose2D(-2.0 + shift[0] * 0.1 + off, -2.0 + shift[1] * 0.1)
+                )
+            )
+        tracker.sample(5.0 * k, grids)
+        seen = np.zeros(len(xy), bool)
+        for i, g in enumerate(grids):
+            if g is not None:
+                seen |= cov.fraction_free(g, starts[i], xy)
+        assert tracker.teams["t"].curve[-1][1] == float(seen.mean())
+
+
+def test_a_wall_two_robots_see_a_cell_apart_is_one_wall_in_the_estimate() -> None:
+    """Map b sees the wall one cell further than map a (a few centimetres of
+    misalignment). Planning fusion (ties to occupied) keeps both cells as wall; the best
+    estimate (ties to free) keeps only b's, where a saw nothing, and frees a's, which b's
+    beams crossed."""
+    a = np.full((5, 20), -1, np.int8)
+    a[:, :10] = 0
+    a[:, 10] = 100
+    b = np.full((5, 20), -1, np.int8)
+    b[:, :11] = 0
+    b[:, 11] = 100
+    ga, gb = OccupancyGrid(a, 0.05), OccupancyGrid(b, 0.05)
+    plan = teammerge.fuse([ga, gb], [Pose2D(), Pose2D()])
+    best = teammerge.fuse([ga, gb], [Pose2D(), Pose2D()], ties="free")
+    assert (plan.data[:, 10:12] == 100).all() and (plan.data[:, :10] == 0).all()
+    assert (best.data[:, 10] == 0).all() and (best.data[:, 11] == 100).all()
+    assert (best.data[:, 12:] == -1).all() and (best.data[:, :10] == 0).all()
+    # the majority still wins either way: two walls against one free cell stay a wall
+    c = a.copy()
+    fused = teammerge.fuse([ga, gb, OccupancyGrid(c, 0.05)], [Pose2D()] * 3, ties="free")
+    assert (fused.data[:, 10] == 100).all()
+    with pytest.raises(ValueError, match="ties"):
+        teammerge.fuse([ga, gb], [Pose2D(), Pose2D()], ties="unknown")  # type: ignore[arg-type]
+
+
 def test_adoption_errors_against_the_true_starts() -> None:
     from collabslam.sim.teammap import Adoption
 
