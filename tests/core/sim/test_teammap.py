@@ -334,6 +334,33 @@ def test_a_wall_two_robots_see_a_cell_apart_is_one_wall_in_the_estimate() -> Non
         teammerge.fuse([ga, gb], [Pose2D(), Pose2D()], ties="unknown")  # type: ignore[arg-type]
 
 
+def test_the_saved_team_map_is_the_estimate_and_robots_plan_on_ties_to_occupied() -> None:
+    """Two merged robots whose maps put one wall a cell apart: the team map the robots
+    plan on (and its version cache) keeps both cells as wall, the saved map (the best
+    estimate) only the one nobody's beams crossed."""
+    a = np.full((6, 30), -1, np.int8)
+    a[:, :15] = 0
+    a[:, 15] = 100
+    b = np.full((6, 30), -1, np.int8)
+    b[:, :16] = 0
+    b[:, 16] = 100
+    slams: list[SlamLike | None] = [
+        FakeSlam(OccupancyGrid(a, 0.05)),
+        FakeSlam(OccupancyGrid(b, 0.05)),
+    ]
+    svc = TeamMapService(TeamMapConfig(interval=5.0), ["r0", "r1"], {"t": ("r0", "r1")}, slams)
+    svc._members[1].transform = Pose2D()  # merged, in the anchor's frame
+    plan = svc.team_grids(planning=True)["t"]
+    best = svc.team_grids()["t"]
+    version = svc.teams["t"].version
+    rows = plan.data.any(axis=1) & (plan.data[:, 0] >= 0)  # the rows both maps cover
+    assert rows.sum() == 6 and plan.origin == Pose2D()
+    assert (plan.data[rows, 15:17] == 100).all()
+    assert (best.data[rows, 15] == 0).all() and (best.data[rows, 16] == 100).all()
+    assert svc.teams["t"].version == version  # the estimate is no new planning version
+    assert plan.shape == best.shape and plan.origin == best.origin
+
+
 def test_adoption_errors_against_the_true_starts() -> None:
     from collabslam.sim.teammap import Adoption
 
