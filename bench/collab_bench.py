@@ -135,6 +135,7 @@ def run_one(
         "wrong": sum(1 for a in adopted if a["wrong"]),
         "first_merge_s": min((a["t"] for a in adopted), default=None),
         "omega_truth": tm.get("omega_truth"),
+        "planning_omega_truth": tm.get("planning_omega_truth"),
         "merged": len(tm.get("merged", [])),
         "merge_calls": m["team_map_service"]["merge_calls"],
         "merge_mean_s": m["team_map_service"]["merge_mean_s"],
