@@ -53,7 +53,6 @@ from collabslam.sim.plugins import controller_factory, slam_factory
 from collabslam.sim.scenario import Scenario
 from collabslam.sim.sensors import Lidar, Odometry, sensor_poses
 from collabslam.sim.world import MapInfo, World, load_map, resolve_starts
-from collabslam.slam.mapper import Slam
 
 FloatArray = NDArray[np.float64]
 
@@ -533,26 +532,6 @@ def _one_opencv_thread() -> Iterator[None]:
         cv2.setNumThreads(previous)
 
 
-def warm_up_slam(slams: list[SlamLike | None], angles: FloatArray, max_range: float) -> None:
-    """Load the compiled kernels of the built-in SLAM (numba's cache: ~0.6 CPU s in a
-    fresh process, a tenth of a 4-robot seed_meeting run) by feeding a throwaway copy,
-    with the first robot's configuration, three scans of a synthetic 8 x 6 m room; the
-    robots' own SLAMs are not touched. Other SLAM types are left alone."""
-    first = next((s for s in slams if isinstance(s, Slam)), None)
-    if first is None:
-        return
-    dummy = Slam(first.config)
-    a = np.asarray(angles, np.float64)
-    for k in range(3):
-        x, theta = 0.25 * k, 0.05 * k
-        c, s = np.cos(a + theta), np.sin(a + theta)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tx = np.where(c > 0, (4.0 - x) / c, np.where(c < 0, (-4.0 - x) / c, np.inf))
-            ty = np.where(s > 0, 3.0 / s, np.where(s < 0, -3.0 / s, np.inf))
-        dummy.update(Pose2D(x, 0.0, theta), np.minimum(tx, ty), a, max_range=max_range)
-    dummy.grid()
-
-
 def run(
     scenario: Scenario,
     run_dir: str | Path,
@@ -601,10 +580,8 @@ def _run(
     interrupted = False
     failure: BaseException | None = None
     # load the ray caster's compiled kernels (numba's first call, ~3 s on a loaded machine)
-    # and SLAM's before the clock starts: the real-time factor is the simulation's, not
-    # the start-up's
+    # before the clock starts: the real-time factor is the simulation's, not the start-up's
     state.lidar.true_ranges(state.world.poses(), state.radii)
-    warm_up_slam(state.slams, state.lidar.angles, scenario.lidar.max_range)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     with (
         runlog.LogWriter(

@@ -232,30 +232,3 @@ def test_wander_moves_and_turns_away_from_walls(tmp_path: Path) -> None:
     xs = [r["robots"]["a"]["true"][0] for r in ticks]
     assert min(xs) > 0.15 + 0.225 + 0.05  # the end wall's face is at x = 0.15
     assert seen[0] == 0.0 and seen[-1] == pytest.approx(20.0)
-
-
-def test_the_slam_warm_up_leaves_the_robots_slams_as_they_were() -> None:
-    """The kernels are loaded by a throwaway copy: the robots' SLAMs have no update, and
-    one fed scans afterwards gives the same poses and map as one that never saw a
-    warm-up (a SLAM type other than the built-in one is not touched at all)."""
-    from collabslam.slam.mapper import Slam
-
-    angles = np.linspace(-np.pi / 2, np.pi / 2, 181)
-    warmed, fresh = Slam(), Slam()
-
-    class Other:
-        calls = 0
-
-        def update(self, *args: Any, **kwargs: Any) -> Pose2D:
-            Other.calls += 1
-            return Pose2D()
-
-    sim.warm_up_slam([None, Other(), warmed], angles, 5.6)  # type: ignore[list-item]
-    assert Other.calls == 0 and warmed.stats.updates == 0
-    ranges = np.where(np.abs(angles) < 1.0, 2.0 / np.cos(np.clip(angles, -1.0, 1.0)), 3.0)
-    for k in range(4):
-        odom = Pose2D(0.2 * k, 0.0, 0.03 * k)
-        a = warmed.update(odom, ranges - 0.2 * k, angles, max_range=5.6)
-        b = fresh.update(odom, ranges - 0.2 * k, angles, max_range=5.6)
-        assert a == b
-    assert np.array_equal(warmed.grid().data, fresh.grid().data)
