@@ -357,7 +357,9 @@ static PyObject *py_spectrum(PyObject *self, PyObject *args) {
     const double *xs = b[0].view.buf, *ys = b[1].view.buf, *ang = b[2].view.buf;
     double *out = b[3].view.buf;
     Py_ssize_t nrho = (Py_ssize_t)(2.0 * rmax) + 3;
-    double *hist = malloc((size_t)nrho * sizeof(double));
+    /* an integer histogram: the counts (and their squares and sum, in the same order) are
+       the same as a double histogram's */
+    int32_t *hist = malloc((size_t)nrho * sizeof(int32_t));
     if (hist == NULL) {
         release(b, 4);
         return PyErr_NoMemory();
@@ -367,9 +369,7 @@ static PyObject *py_spectrum(PyObject *self, PyObject *args) {
     for (Py_ssize_t k = 0; k < na && !bad; k++) {
         double c = cos(ang[k]);
         double s = sin(ang[k]);
-        for (Py_ssize_t j = 0; j < nrho; j++) {
-            hist[j] = 0.0;
-        }
+        memset(hist, 0, (size_t)nrho * sizeof(int32_t));
         for (Py_ssize_t i = 0; i < n; i++) {
             /* the argument is >= 1 for centred points (|rho| <= rmax): truncation is floor */
             Py_ssize_t j = (Py_ssize_t)(xs[i] * c + ys[i] * s + rmax + 1.0);
@@ -377,11 +377,12 @@ static PyObject *py_spectrum(PyObject *self, PyObject *args) {
                 bad = 1;
                 break;
             }
-            hist[j] += 1.0;
+            hist[j] += 1;
         }
         double acc = 0.0;
         for (Py_ssize_t j = 0; j < nrho; j++) {
-            acc += hist[j] * hist[j];
+            double v = (double)hist[j];
+            acc += v * v;
         }
         out[k] = acc;
     }

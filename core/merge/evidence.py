@@ -140,7 +140,9 @@ def omega_sample(pb: Prepared, limit: int) -> OmegaSample:
     stride = max(1, math.ceil(math.sqrt(pb.n_known / limit)))
     sub = pb.cls[::stride, ::stride]
     rows, cols = np.nonzero(sub != C_UNKNOWN)
-    pts = np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(np.float64)
+    pts = np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(
+        np.float64, copy=False
+    )
     return OmegaSample(
         pts,
         np.ascontiguousarray(pts[:, 0]),

@@ -100,7 +100,9 @@ def free_points(pb: Prepared, limit: int) -> FloatArray:
     """Centres (x, y) of B's free cells on a stride grid, at most about ``limit``."""
     stride = max(1, math.ceil(math.sqrt(pb.n_free / max(1, limit))))
     rows, cols = np.nonzero(pb.cls[::stride, ::stride] == C_FREE)  # the mask on the grid only
-    return np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(np.float64)
+    return np.stack([cols * stride + 0.5, rows * stride + 0.5], axis=1).astype(
+        np.float64, copy=False
+    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
