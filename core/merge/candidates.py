@@ -26,6 +26,7 @@ from typing import TypeVar
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D
 from collabslam.io.hints import Anchor
@@ -164,6 +165,9 @@ class CoarseTargets:
     f: int
     umin: int
     size_b: int
+    #: (padded rows, padded cols) bool: the circular shifts that make B's raster touch
+    #: A's coarse grid (the only meaningful ones)
+    valid: NDArray[np.bool_]
 
 
 def coarse_targets(pa: Prepared, pb: Prepared, search: SearchConfig) -> CoarseTargets:
@@ -192,6 +196,12 @@ def coarse_targets(pa: Prepared, pb: Prepared, search: SearchConfig) -> CoarseTa
     walls_fft = np.asarray(cv2.dft(big, flags=cv2.DFT_COMPLEX_OUTPUT), dtype=np.float32)
     big[:hc_a, :wc_a] = for_free
     free_fft = np.asarray(cv2.dft(big, flags=cv2.DFT_COMPLEX_OUTPUT), dtype=np.float32)
+    n_r, n_c = shape
+    valid = np.zeros(shape, bool)
+    valid[:hc_a, :wc_a] = True
+    valid[n_r - size_b + 1 :, :wc_a] = True
+    valid[:hc_a, n_c - size_b + 1 :] = True
+    valid[n_r - size_b + 1 :, n_c - size_b + 1 :] = True
     return CoarseTargets(
         walls_fft=walls_fft,
         free_fft=free_fft,
@@ -204,7 +214,12 @@ def coarse_targets(pa: Prepared, pb: Prepared, search: SearchConfig) -> CoarseTa
         f=f,
         umin=umin,
         size_b=size_b,
+        valid=valid,
     )
+
+
+#: the 3 x 3 neighbourhood of a coarse local maximum
+_PEAK_KERNEL = np.ones((3, 3), np.uint8)
 
 
 def translation_peaks(
@@ -233,18 +248,11 @@ def translation_peaks(
         np.add.at(free_raster, (fy[ok], fx[ok]), ct.free_w[ok])
         ff = cv2.dft(free_raster, flags=cv2.DFT_COMPLEX_OUTPUT)
         channels.append((spec + cv2.mulSpectrums(ct.free_fft, ff, 0, conjB=True), (count + 1) // 2))
-    # Only shifts that make B's raster touch A's coarse grid are meaningful.
     n_r, n_c = shape
-    size_b = ct.size_b
-    valid = np.zeros(shape, bool)
-    valid[:hc_a, :wc_a] = True
-    valid[n_r - size_b + 1 :, :wc_a] = True
-    valid[:hc_a, n_c - size_b + 1 :] = True
-    valid[n_r - size_b + 1 :, n_c - size_b + 1 :] = True
     out = []
     for channel, (sp, n) in enumerate(channels):
         corr = cv2.idft(sp, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
-        peak = (corr >= cv2.dilate(corr, np.ones((3, 3), np.uint8))) & valid & (corr > 0)
+        peak = (corr >= cv2.dilate(corr, _PEAK_KERNEL)) & ct.valid & (corr > 0)
         idx = np.flatnonzero(peak)
         vals = corr.ravel()[idx]
         for k in idx[np.argsort(-vals)[:n]]:
