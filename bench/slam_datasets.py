@@ -35,7 +35,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 import yaml
 
@@ -43,7 +42,7 @@ from collabslam.geometry import Pose2D
 from collabslam.io.config import read_config
 from collabslam.io.scans import read_scans, read_tum
 from collabslam.slam.mapper import Slam, SlamConfig
-from collabslam.slam.metrics import align_rigid, ate, rpe, transform
+from collabslam.slam.metrics import align_rigid, ate, returns_on_walls, rpe, wall_agreement
 from collabslam.slam.offline import OdometryDrift, run_log
 
 DATASETS = Path("../shared/datasets")
@@ -64,17 +63,17 @@ def reference_map(log, reference: np.ndarray, config: SlamConfig, usable: float)
     return slam.grid()
 
 
-def wall_fraction(grid, align: np.ndarray, truth) -> float:  # type: ignore[no-untyped-def]
-    near = cv2.dilate(truth.occupied.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    pts = grid.cell_to_world(np.argwhere(grid.occupied))
-    if not len(pts):
-        return 0.0
-    world = transform(np.column_stack((pts, np.zeros(len(pts)))), align)[:, :2]
-    cells = truth.world_to_cell(world)
-    inside = truth.in_bounds(cells)
-    hit = np.zeros(len(cells), bool)
-    hit[inside] = near[cells[inside, 0], cells[inside, 1]]
-    return float(hit.mean())
+def scan_returns(log, usable: float) -> list[np.ndarray]:  # type: ignore[no-untyped-def]
+    """Every scan's returns shorter than ``usable`` as (K, 2) points in the base frame."""
+    lp = log.laser_pose
+    c, s = np.cos(lp.theta), np.sin(lp.theta)
+    out = []
+    for scan in log.scans:
+        r = scan.ranges
+        ok = np.isfinite(r) & (r > 0) & (r < usable)
+        lx, ly = r[ok] * np.cos(scan.angles[ok]), r[ok] * np.sin(scan.angles[ok])
+        out.append(np.column_stack((lp.x + c * lx - s * ly, lp.y + s * lx + c * ly)))
+    return out
 
 
 def main() -> int:
@@ -117,11 +116,14 @@ def main() -> int:
         ref = relative_to_first(ref_abs[: len(log.scans)])
         usable = log.range_max if args.max_range is None else min(args.max_range, log.range_max)
         truth = reference_map(log, ref, base, usable)
+        returns = scan_returns(log, usable)
+        ref_on_walls = returns_on_walls(truth, ref, returns)
         warm = replace(log, scans=log.scans[:200])
         run_log(warm, base, max_range=usable, drift=drift, rng=np.random.default_rng(0))
         print(
             f"{name}: {len(log.scans)} scans, {len(log.scans[0].ranges)} beams, range_max "
-            f"{log.range_max:g} m, usable {usable:g} m, drift {a:g},{b:g}",
+            f"{log.range_max:g} m, usable {usable:g} m, drift {a:g},{b:g}; reference map: "
+            f"{100 * ref_on_walls:.1f} % of returns within one cell of its walls",
             flush=True,
         )
         for seed in args.seeds:
@@ -139,7 +141,8 @@ def main() -> int:
                     "ate_m": ate(est, ref).rmse,
                     "rpe1_m": rpe(est, ref, 1.0).rmse,
                     "rpe10_m": rpe(est, ref, 10.0).rmse,
-                    "walls": wall_fraction(grid, align, truth),
+                    "walls": wall_agreement(grid, truth, align),
+                    "on_walls": returns_on_walls(grid, est, returns),
                     "ms_per_scan": 1e3 * run.cpu_seconds / len(log.scans),
                     "wall_ms_per_scan": 1e3 * run.seconds / len(log.scans),
                     "end_odom_error_m": float(np.hypot(*(run.odometry[-1, :2] - ref[-1, :2]))),
@@ -149,7 +152,9 @@ def main() -> int:
                 print(
                     f"  seed {seed} {label:22s} ATE {row['ate_m']:.3f} m  RPE 1 m "
                     f"{row['rpe1_m']:.3f} m  10 m {row['rpe10_m']:.3f} m  walls "
-                    f"{100 * row['walls']:.1f} %  {row['ms_per_scan']:.2f} ms CPU/scan "
+                    f"{100 * row['walls']:.1f} % (returns on own walls "
+                    f"{100 * row['on_walls']:.1f} %)  "
+                    f"{row['ms_per_scan']:.2f} ms CPU/scan "
                     f"({row['wall_ms_per_scan']:.2f} wall)  "
                     f"(odometry ends {row['end_odom_error_m']:.2f} m off; loops "
                     f"{row['stats']['loop_closures']}/{row['stats']['loop_attempts']}, "
@@ -162,11 +167,12 @@ def main() -> int:
         for label in variants:
             sel = [r for r in rows if r["log"] == name and r["run"] == label]
             if sel:
-                m = {k: float(np.mean([r[k] for r in sel])) for k in
-                     ("ate_m", "rpe1_m", "rpe10_m", "walls", "ms_per_scan")}  # fmt: skip
+                keys = ("ate_m", "rpe1_m", "rpe10_m", "walls", "on_walls", "ms_per_scan")
+                m = {k: float(np.mean([r[k] for r in sel])) for k in keys}
                 print(
                     f"  {name:5s} {label:22s} ATE {m['ate_m']:.3f}  RPE1 {m['rpe1_m']:.3f}  "
                     f"RPE10 {m['rpe10_m']:.3f}  walls {100 * m['walls']:.1f} %  "
+                    f"on own walls {100 * m['on_walls']:.1f} %  "
                     f"{m['ms_per_scan']:.2f} ms CPU/scan"
                 )
     if args.json is not None:

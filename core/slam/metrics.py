@@ -12,6 +12,15 @@ References
   error ``(Q_i^-1 Q_j)^-1 (P_i^-1 P_j)``, translation part).
 
 Poses are (N, 3) arrays (x m, y m, theta rad), associated by index (one pose per scan).
+
+Map measures (docs/slam.md, "Round 8b: ACES walls"):
+
+- :func:`wall_agreement`: the fraction of a map's wall cells within one cell of the walls
+  of a reference map (the map drawn at the reference poses), after a rigid placement.
+- :func:`returns_on_walls`: the fraction of the scans' returns, placed at the given poses,
+  that fall within one cell of the walls of the map drawn from those poses: how
+  self-consistent a trajectory and its map are, with no reference at all. A single
+  return cannot make a wall (the mapper needs two), so the measure is not trivially 1.
 """
 
 from __future__ import annotations
@@ -21,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from collabslam.grid import OccupancyGrid
 
 FloatArray = NDArray[np.float64]
 
@@ -120,3 +131,59 @@ def rpe(estimate: FloatArray, reference: FloatArray, delta: float) -> ErrorStats
     ex = c * (p[:, 0] - q[:, 0]) + s * (p[:, 1] - q[:, 1])
     ey = -s * (p[:, 0] - q[:, 0]) + c * (p[:, 1] - q[:, 1])
     return _stats(np.hypot(ex, ey))
+
+
+def _near_walls(grid: OccupancyGrid) -> NDArray[np.bool_]:
+    """(H, W) bool: wall cells of ``grid`` and their 8 neighbours."""
+    occ = np.pad(grid.occupied, 1)
+    h, w = grid.occupied.shape
+    near = np.zeros((h, w), bool)
+    for dr in range(3):
+        for dc in range(3):
+            near |= occ[dr : dr + h, dc : dc + w]
+    return near
+
+
+def _hits(near: NDArray[np.bool_], grid: OccupancyGrid, world: FloatArray) -> NDArray[np.bool_]:
+    cells = grid.world_to_cell(world)
+    inside = grid.in_bounds(cells)
+    hit = np.zeros(len(cells), bool)
+    hit[inside] = near[cells[inside, 0], cells[inside, 1]]
+    return hit
+
+
+def wall_agreement(grid: OccupancyGrid, truth: OccupancyGrid, placement: FloatArray) -> float:
+    """Fraction of ``grid``'s wall cells within one cell (8-neighbourhood) of ``truth``'s
+    walls, ``grid``'s frame mapped into ``truth``'s by the rigid ``placement`` (x, y,
+    theta). A map without walls scores 0."""
+    pts = grid.cell_to_world(np.argwhere(grid.occupied))
+    if not len(pts):
+        return 0.0
+    world = transform(np.column_stack((pts, np.zeros(len(pts)))), np.asarray(placement))[:, :2]
+    return float(_hits(_near_walls(truth), truth, world).mean())
+
+
+def returns_on_walls(grid: OccupancyGrid, poses: FloatArray, returns: list[FloatArray]) -> float:
+    """Fraction of all returns within one cell (8-neighbourhood) of ``grid``'s walls.
+
+    ``poses`` (N, 3) place the scans in ``grid``'s frame; ``returns[i]`` is scan i's
+    (K_i, 2) return points in the base frame (the laser mounting already applied). No
+    returns at all scores 0.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    if len(returns) != len(poses):
+        raise ValueError(f"{len(poses)} poses but {len(returns)} scans of returns")
+    near = _near_walls(grid)
+    hit = 0
+    total = 0
+    for p, pts in zip(poses, returns, strict=True):
+        pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+        if not len(pts):
+            continue
+        c, s = math.cos(p[2]), math.sin(p[2])
+        world = np.column_stack(
+            (p[0] + c * pts[:, 0] - s * pts[:, 1], p[1] + s * pts[:, 0] + c * pts[:, 1])
+        )
+        hit += int(_hits(near, grid, world).sum())
+        total += len(pts)
+    return hit / total if total else 0.0

@@ -7,7 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from collabslam.slam.metrics import align_rigid, ate, path_pairs, rpe, transform
+from collabslam.geometry import Pose2D
+from collabslam.grid import OccupancyGrid
+from collabslam.slam.metrics import (
+    align_rigid,
+    ate,
+    path_pairs,
+    returns_on_walls,
+    rpe,
+    transform,
+    wall_agreement,
+)
 
 
 def square(n: int = 40) -> np.ndarray:
@@ -57,3 +67,43 @@ def test_shapes_must_match_and_short_paths_give_no_pairs() -> None:
     short = np.zeros((5, 3))
     r = rpe(short, short, 10.0)
     assert r.count == 0 and math.isnan(r.rmse)
+
+
+def wall_grid(
+    rows: list[int], shape: tuple[int, int] = (20, 20), res: float = 0.05
+) -> OccupancyGrid:
+    data = np.zeros(shape, np.int8)
+    for r in rows:
+        data[r, 2:18] = 100
+    return OccupancyGrid(data, res, Pose2D(0.0, 0.0, 0.0))
+
+
+def test_wall_agreement_counts_walls_within_one_cell_after_the_placement() -> None:
+    truth = wall_grid([10])
+    assert wall_agreement(wall_grid([10]), truth, np.zeros(3)) == 1.0
+    # one cell off still agrees, two cells off does not
+    assert wall_agreement(wall_grid([11]), truth, np.zeros(3)) == 1.0
+    assert wall_agreement(wall_grid([12]), truth, np.zeros(3)) == 0.0
+    # the placement moves the map: a map drawn two cells up, placed two cells down, agrees
+    assert wall_agreement(wall_grid([12]), truth, np.array([0.0, -0.1, 0.0])) == 1.0
+    # half of the walls on the reference's wall, half far from it
+    assert wall_agreement(wall_grid([10, 16]), truth, np.zeros(3)) == pytest.approx(0.5)
+    assert wall_agreement(wall_grid([]), truth, np.zeros(3)) == 0.0
+
+
+def test_returns_on_walls_is_high_for_consistent_poses_and_drops_with_a_rotation() -> None:
+    grid = wall_grid([10])  # a wall along x at y = 0.525 m, x from 0.1 to 0.9 m
+    # a scan seeing that wall from (0.5, 0.1): points 0.425 m ahead along +y, base frame
+    xs = np.linspace(-0.35, 0.35, 15)
+    pts = np.column_stack((xs, np.full_like(xs, 0.425)))
+    poses = np.array([[0.5, 0.1, 0.0], [0.5, 0.1, 0.0]])
+    assert returns_on_walls(grid, poses, [pts, pts]) == 1.0
+    # the second scan's pose three cells off: none of its returns is on the wall
+    shifted = np.array([[0.5, 0.1, 0.0], [0.5, 0.25, 0.0]])
+    assert returns_on_walls(grid, shifted, [pts, pts]) == pytest.approx(0.5)
+    # rotated 0.3 rad: its returns far to the side leave the wall, the middle ones stay
+    turned = np.array([[0.5, 0.1, 0.0], [0.5, 0.1, 0.3]])
+    assert 0.5 < returns_on_walls(grid, turned, [pts, pts]) < 0.9
+    assert returns_on_walls(grid, poses, [np.zeros((0, 2)), np.zeros((0, 2))]) == 0.0
+    with pytest.raises(ValueError, match="2 poses but 1 scans"):
+        returns_on_walls(grid, poses, [pts])
