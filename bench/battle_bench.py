@@ -106,8 +106,9 @@ def _timed(fn: Callable[..., Any], box: list[float]) -> Callable[..., Any]:
     return wrapper
 
 
-def play(matchup: str, seed: int, duration: float, path: str) -> Played:
-    """One game (in a worker process): who won, how long, the game layer's CPU time."""
+def play(matchup: str, seed: int, duration: float, path: str, logs: str | None = None) -> Played:
+    """One game (in a worker process): who won, how long, the game layer's CPU time; with
+    ``logs``, the run's folder (log.jsonl, metrics.json) is kept in ``logs/<matchup>_<seed>``."""
     base = scen.load(path)
     a, b = MATCHUPS[matchup]
     s = _scenario(base, a, b, seed, duration)
@@ -118,7 +119,8 @@ def play(matchup: str, seed: int, duration: float, path: str) -> Played:
             setattr(game_mod.Game, name, _timed(getattr(game_mod.Game, name), box))
         game_mod.Game._bench_timed = True  # type: ignore[attr-defined]
     with tempfile.TemporaryDirectory() as tmp:
-        result = sim.run(s, tmp, overwrite=True)
+        out = tmp if logs is None else str(Path(logs) / f"{matchup}_{seed}")
+        result = sim.run(s, out, overwrite=True)
     g = result.game
     assert g is not None
     teams = s.game_teams()
@@ -184,12 +186,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--matchups", nargs="+", default=list(MATCHUPS), choices=list(MATCHUPS))
     ap.add_argument("--scenario", default=str(SCENARIO))
     ap.add_argument("--json", help="also write every game to this JSON file")
+    ap.add_argument("--logs", help="keep every game's run folder under this folder")
     ap.add_argument(
         "--cost", type=float, default=0.0, help="also time S s without / with a game (A/B)"
     )
     args = ap.parse_args(argv)
     jobs = [  # seed by seed, so a run cut short has every match-up on the same seeds
-        (m, seed, args.duration, args.scenario)
+        (m, seed, args.duration, args.scenario, args.logs)
         for seed in range(args.seed0, args.seed0 + args.seeds)
         for m in args.matchups
     ]

@@ -134,6 +134,18 @@ class TacticsConfig:
     track_s, moving_m : an enemy whose reports moved this far within ``track_s`` is moving
         (its heading is its motion); otherwise it faces the nearest of this team it can
         see.
+    scan_search : hit by an enemy it cannot see and remembering none outside its scan's
+        view, it looks for the shooter in its scan: the nearest robot-sized return
+        (:func:`scan_bodies`) within ``range + 0.5`` m that is not on its map (no occupied
+        cell within 0.15 m) nor a known teammate; it turns to face it and then creeps
+        toward it at ``close_speed`` along a clear line for the rest of ``spin_s`` (the
+        beam toward its centre may be blocked: closing changes the line), instead of
+        turning on the spot (the shooter is then behind it).
+    aim_first : an enemy it sees itself (clear beam) beyond the gun's range is first
+        faced on the spot at full turning speed, then approached straight along a clear
+        line (at the waypoint controller's speed) with the gun on it, so it crosses into
+        range already aiming (False: it is approached along the map's path like a report).
+    aim_tol : the bearing (rad) within which it counts as faced for ``aim_first``.
     patrol_s : once the exploration is done (Algorithm 3 found nothing left) and no enemy
         was reported for this long, the robot patrols: it drives to seeded random free
         places of its map, far from it (0 = never).
@@ -176,6 +188,9 @@ class TacticsConfig:
     view_m: float = field(default=5.6, metadata={"gt": 0.0})
     track_s: float = field(default=1.5, metadata={"gt": 0.0})
     moving_m: float = field(default=0.15, metadata={"gt": 0.0})
+    scan_search: bool = True
+    aim_first: bool = True
+    aim_tol: float = field(default=0.15, metadata={"gt": 0.0})
     patrol_s: float = field(default=30.0, metadata={"ge": 0.0})
     costmap: costmap.CostmapConfig = field(
         default_factory=lambda: costmap.CostmapConfig(
@@ -268,6 +283,58 @@ def covering(
     corner = grid.cell_to_world(np.array([[-pad_r0 - 0.5, -pad_c0 - 0.5]]))[0]
     origin = Pose2D(float(corner[0]), float(corner[1]), grid.origin.theta)
     return OccupancyGrid(data, grid.resolution, origin)
+
+
+def scan_bodies(
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    *,
+    reach: float,
+    width: tuple[float, float] = (0.15, 0.7),
+    jump: float = 0.3,
+) -> list[tuple[float, float]]:
+    """Robot-sized returns of a scan: runs of neighbouring beams (ranges within 0.15 m of
+    each other, no nearer than ``reach``) standing at least ``jump`` metres in front of
+    the beams on both sides (or at the scan's edge), ``width`` metres across; each as
+    (bearing, range) of its middle, nearest first. A wall seen end-on or a door jamb gives
+    such a run too: the caller checks its map.
+
+    >>> r = np.full(90, 4.0); r[40:44] = 2.0  # 4 beams, 2 degrees apart, at 2 m: 0.28 m
+    >>> a = np.radians(np.arange(90) * 2.0 - 89.0)
+    >>> [(round(math.degrees(b), 1), d) for b, d in scan_bodies(r, a, reach=5.0)]
+    [(-6.0, 2.0)]
+    >>> r[30:40] = 2.0  # 14 beams: 0.98 m across, a wall
+    >>> scan_bodies(r, a, reach=5.0)
+    []
+    """
+    r = np.asarray(ranges, dtype=np.float64)
+    n = len(r)
+    if n < 3:
+        return []
+    inc = float(angles[1] - angles[0])
+    finite = np.isfinite(r)
+    out: list[tuple[float, float]] = []
+    i = 0
+    while i < n:
+        if not finite[i] or r[i] > reach:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and finite[j + 1] and abs(r[j + 1] - r[j]) < 0.15:
+            j += 1
+        run = r[i : j + 1]
+        d = float(run.min())
+        left = math.inf if i == 0 or not finite[i - 1] else float(r[i - 1])
+        right = math.inf if j == n - 1 or not finite[j + 1] else float(r[j + 1])
+        across = float(run.mean()) * (j - i + 1) * inc
+        if (
+            left - float(r[i]) >= jump
+            and right - float(r[j]) >= jump
+            and width[0] <= across <= width[1]
+        ):
+            out.append((float(angles[(i + j) // 2] + (inc / 2.0 if (j - i) % 2 else 0.0)), d))
+        i = j + 1
+    return sorted(out, key=lambda bd: bd[1])
 
 
 def _turn(a: float, b: float) -> float:
@@ -428,6 +495,7 @@ class TacticsController:
         self._rng = rng
         self._memory: dict[str, tuple[float, float, float]] = {}  # target: t, x, y
         self._turn_to: str | None = None  # the remembered enemy it turns to after a hit
+        self._turn_at: tuple[float, float] | None = None  # a return in the scan (own frame)
         self.mode = "explore"
 
     @property
@@ -477,6 +545,9 @@ class TacticsController:
             if hit and cfg.spin_s > 0.0:  # shot by someone it cannot see: look around
                 self._spin_until = obs.t + cfg.spin_s
                 self._turn_to = self._shooter(obs)
+                self._turn_at = None
+                if self._turn_to is None and cfg.scan_search:
+                    self._turn_at = self._scan_shooter(obs, game)
             if obs.t < self._spin_until:
                 return self._spin(obs)
         if rep is None:
@@ -516,6 +587,17 @@ class TacticsController:
             self.mode = "engage"
             self._goal = None
             return self._face(bearing, v)
+        if cfg.aim_first and seen and d > game.fire_range:
+            # in sight beyond the gun's range: aim first, then step in along the line
+            self.mode = "aim"
+            self._goal = None
+            if abs(bearing) > cfg.aim_tol:
+                return self._face(bearing)
+            half = cfg.explore.explorer.radius + 0.05
+            ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
+            if ahead >= min(d - 0.6, obs.max_range - 0.1):
+                return self._face(bearing, cfg.follow.max_speed)
+            # no straight line: along the map's path (below)
         if d <= cfg.engage_m and not in_scan_view(obs, bearing):
             self.mode = "engage"
             self._goal = None
@@ -566,10 +648,49 @@ class TacticsController:
                 best = (d, name)
         return None if best is None else best[1]
 
+    def _scan_shooter(self, obs: Observation, game: GameView) -> tuple[float, float] | None:
+        """The nearest robot-sized return of the scan within the gun's range (+0.5 m) that
+        is neither on this robot's map nor a known teammate (own frame); None if none."""
+        pose = obs.pose
+        grid = None
+        if obs.slam is not None:
+            try:
+                grid = obs.slam.grid()
+            except CollabslamError:
+                grid = None
+        mates = [(m.x, m.y) for m in game.teammates]
+        for bearing, d in scan_bodies(obs.ranges, obs.angles, reach=game.fire_range + 0.5):
+            a = pose.theta + bearing
+            x, y = pose.x + d * math.cos(a), pose.y + d * math.sin(a)
+            if any(math.dist((x, y), m) < 0.5 for m in mates):
+                continue
+            if grid is not None:
+                ring = int(math.ceil(0.15 / grid.resolution))
+                cell = grid.world_to_cell(np.array([[x, y]]))
+                row, col = int(cell[0, 0]), int(cell[0, 1])
+                r0, r1 = max(0, row - ring), min(grid.height, row + ring + 1)
+                c0, c1 = max(0, col - ring), min(grid.width, col + ring + 1)
+                if r0 < r1 and c0 < c1 and grid.occupied[r0:r1, c0:c1].any():
+                    continue  # a wall it has mapped
+            return x, y
+        return None
+
     def _spin(self, obs: Observation) -> tuple[float, float]:
         """After a hit from an unseen enemy: turn toward the remembered shooter until it
-        lies ahead, else (or then) turn on the spot."""
+        lies ahead, else (or then) turn on the spot; or toward the shooter found in the
+        scan, then creep toward it."""
         cfg = self.config
+        if self._turn_at is not None:
+            pose = obs.pose
+            bearing = _bearing(pose, *self._turn_at)
+            d = math.dist(self._turn_at, (pose.x, pose.y))
+            self.mode = "seek"
+            if abs(bearing) > 0.3:
+                return 0.0, math.copysign(cfg.max_omega, bearing)
+            half = cfg.explore.explorer.radius + 0.05
+            ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
+            v = cfg.close_speed if d > cfg.close_m and ahead >= d - 0.6 else 0.0
+            return self._face(bearing, v)
         where = self._memory.get(self._turn_to) if self._turn_to is not None else None
         if where is not None:
             pose = obs.pose

@@ -414,3 +414,54 @@ def test_with_the_map_explored_and_nothing_reported_for_long_it_patrols() -> Non
     fresh.command(obs(view(EnemyReport("red_0", 9.0, 3.0, 20.0, "blue_0")), t=21.0))
     fresh.command(obs(view(), t=40.0))
     assert fresh.mode != "patrol"  # an enemy was reported 20 s ago: not yet
+
+
+def test_an_enemy_seen_beyond_the_guns_range_is_aimed_at_before_it_steps_in() -> None:
+    side = EnemyReport("red_0", 5.0, 2.0, 1.0, "blue_1")  # 5.4 m, 22 degrees left: turn first
+    c = tactics()
+    v, omega = c.command(obs(view(side)))
+    assert c.mode == "aim" and v == 0.0 and omega > 0.0
+    ahead = EnemyReport("red_0", 5.4, 0.05, 1.0, "blue_1")  # faced: step in along the line
+    v, _ = c.command(obs(view(ahead)))
+    assert c.mode == "aim" and v == pytest.approx(c.config.follow.max_speed)
+    wall = np.full(len(ANGLES), np.inf)
+    wall[np.abs(ANGLES) < 0.2] = 2.0  # something in the way, beside the beam toward it
+    wall[np.abs(ANGLES - 0.01) < 0.005] = np.inf
+    c.command(obs(view(ahead), ranges=wall))
+    assert c.mode == "approach"  # no straight line: the map's path
+    off = tactics(aim_first=False)
+    off.command(obs(view(side)))
+    assert off.mode == "approach"  # before: straight along the path, turning as it goes
+
+
+class WallMap:
+    """FreeMap with a mapped post at (2.1, -3.2) (own frame)."""
+
+    def grid(self) -> OccupancyGrid:
+        g = FreeMap().grid()
+        data = g.data.copy()
+        cell = g.world_to_cell(np.array([[2.1, -3.2]]))[0]
+        data[cell[0] - 3 : cell[0] + 4, cell[1] - 3 : cell[1] + 4] = 100
+        return OccupancyGrid(data, g.resolution, g.origin)
+
+
+def test_hit_by_an_unseen_enemy_it_turns_to_a_robot_shaped_return_in_its_scan() -> None:
+    body = np.full(len(ANGLES), np.inf)
+    body[np.abs(ANGLES + 1.0) < 0.05] = 3.8  # 0.38 m across, 57 degrees right, 3.8 m
+    for scan_search, mode, sign in ((True, "seek", -1.0), (False, "spin", 1.0)):
+        c = tactics(scan_search=scan_search)
+        c.command(obs(view(), t=1.0, ranges=body))
+        v, omega = c.command(obs(view(health=75.0), t=1.1, ranges=body))
+        assert c.mode == mode and v == 0.0 and math.copysign(1.0, omega) == sign
+    c = tactics()
+    c.command(obs(view(), t=1.0, ranges=body))
+    faced = Pose2D(0.0, 0.0, -1.0)  # then it creeps toward it
+    v, _ = c.command(obs(view(health=75.0), t=1.1, ranges=body))
+    v, _ = c.command(obs(view(health=75.0), t=1.2, pose=faced, ranges=np.roll(body, 57)))
+    assert c.mode == "seek" and v == pytest.approx(c.config.close_speed)
+    mapped = tactics()  # the same return on its map is a wall: it turns on the spot
+    o = obs(view(), t=1.0, ranges=body)
+    o = replace(o, slam=WallMap())
+    mapped.command(o)
+    mapped.command(replace(o, t=1.1, game=view(health=75.0)))
+    assert mapped.mode == "spin"
