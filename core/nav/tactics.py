@@ -141,10 +141,11 @@ class TacticsConfig:
         toward it at ``close_speed`` along a clear line for the rest of ``spin_s`` (the
         beam toward its centre may be blocked: closing changes the line), instead of
         turning on the spot (the shooter is then behind it).
-    aim_first : an enemy it sees itself (clear beam) beyond the gun's range is first
-        faced on the spot at full turning speed, then approached straight along a clear
-        line (at the waypoint controller's speed) with the gun on it, so it crosses into
-        range already aiming (False: it is approached along the map's path like a report).
+    aim_first : an enemy it sees itself (clear beam) beyond the gun's range, with a clear
+        line to it (the corridor its body would sweep), is first faced on the spot at full
+        turning speed, then approached straight along that line (at the waypoint
+        controller's speed) with the gun on it, so it crosses into range already aiming
+        (False, or no clear line: it is approached along the map's path like a report).
     aim_tol : the bearing (rad) within which it counts as faced for ``aim_first``.
     patrol_s : once the exploration is done (Algorithm 3 found nothing left) and no enemy
         was reported for this long, the robot patrols: it drives to seeded random free
@@ -588,16 +589,16 @@ class TacticsController:
             self._goal = None
             return self._face(bearing, v)
         if cfg.aim_first and seen and d > game.fire_range:
-            # in sight beyond the gun's range: aim first, then step in along the line
-            self.mode = "aim"
-            self._goal = None
-            if abs(bearing) > cfg.aim_tol:
-                return self._face(bearing)
+            # in sight beyond the gun's range, with a straight line to it: aim first, then
+            # step in along the line (without the line: the map's path, below)
             half = cfg.explore.explorer.radius + 0.05
             ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
             if ahead >= min(d - 0.6, obs.max_range - 0.1):
+                self.mode = "aim"
+                self._goal = None
+                if abs(bearing) > cfg.aim_tol:
+                    return self._face(bearing)
                 return self._face(bearing, cfg.follow.max_speed)
-            # no straight line: along the map's path (below)
         if d <= cfg.engage_m and not in_scan_view(obs, bearing):
             self.mode = "engage"
             self._goal = None
