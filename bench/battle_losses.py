@@ -59,7 +59,7 @@ class Elimination:
     victim_speed: float | None  # V's commanded speed when K first saw it, m/s
     victim_cooling: bool
     merged: bool
-    won: bool  # the victim's side won the game
+    lost: bool  # the victim's side lost the game (not a draw)
 
 
 def _runs(times: list[float], before: float, gap: float = 2.0) -> float | None:
@@ -175,7 +175,7 @@ def analyse(
                 victim_speed=speed,
                 victim_cooling=cooling,
                 merged=v in merged_at and merged_at[v] <= t0,
-                won=winner == teams[v],
+                lost=winner is not None and winner != teams[v],
             )
         )
     return out
@@ -285,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
         a_lost = [r for r in rows if r.victim_side == "A"]
         b_lost = [r for r in rows if r.victim_side == "B"]
         report(a_lost, f"{m}: tactics+maps robots eliminated")
-        report([r for r in a_lost if not r.won], f"{m}: ... in games tactics+maps lost")
+        report([r for r in a_lost if r.lost], f"{m}: ... in games tactics+maps lost")
         report(b_lost, f"{m}: opponent robots eliminated (tactics+maps kills)")
     return 0
 
