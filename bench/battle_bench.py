@@ -22,6 +22,10 @@ Cost: every call the loop makes into the game layer (``Game.step``, ``Game.view`
 ``Game.result``) is timed (process CPU time) inside the runs, and given as a percentage of
 the runs' whole CPU time: what the game adds to a simulation.
 
+``--logs DIR`` keeps every game's run folder (``DIR/<matchup>_<seed>``: log.jsonl,
+metrics.json), which ``bench/battle_losses.py DIR`` reads back (how each robot was
+eliminated).
+
 Run from the repository root (20 seeds take a while on a shared machine)::
 
     nice python bench/battle_bench.py --seeds 20 --jobs 1

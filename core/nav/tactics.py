@@ -26,6 +26,10 @@ protocol), and
   progress for ``stuck_s`` (the report is ignored until a newer one of that enemy comes);
 - **shoots back first**: an enemy it sees itself, in the gun's range with a clear beam,
   is faced at once (the team's focus rule among those in sight), before any other plan;
+- **aims before it steps in**: an enemy it sees beyond the gun's range, with a clear line
+  to it, is faced on the spot and then approached along that line, gun on it;
+- **looks for the shooter in its scan when hit** by an enemy it cannot see and remembers
+  none behind it: a robot-sized return that is not on its map (:func:`scan_bodies`);
 - **turns toward the shooter when hit** by an enemy it cannot see (the game tells only
   that it was hit, not from where): toward the nearest enemy it remembers (reports kept
   ``memory_s`` after they age out) outside its scan's view, the short way round, then on
