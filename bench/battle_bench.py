@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import tempfile
@@ -45,6 +46,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from collabslam.geometry import Pose2D
 from collabslam.sim import game as game_mod
 from collabslam.sim import loop as sim
 from collabslam.sim import scenario as scen
@@ -78,19 +80,34 @@ class Played:
     cpu_s: float
 
 
-def _scenario(base: scen.Scenario, a: str, b: str, seed: int, duration: float) -> scen.Scenario:
+def _scenario(
+    base: scen.Scenario, a: str, b: str, seed: int, duration: float, together: float = 0.0
+) -> scen.Scenario:
     assert base.game is not None
     teams = base.game_teams()
     first, second = (a, b) if seed % 2 == 0 else (b, a)
     settings = {}
     sharing = []
+    robots = list(base.robots)
     for team, side in zip(teams, (first, second), strict=True):
         kind, reports, maps = SIDES[side]
         settings[team] = scen.TeamConfig(controller=PluginConfig(kind), share_reports=reports)
         if maps:
             sharing.append(team)
+        if together > 0.0 and side == a:  # an experiment: side A's robots start together
+            mine = [k for k, r in enumerate(robots) if r.team == team]
+            lead = robots[mine[0]].start
+            assert lead is not None, "the first robot of a team needs a fixed start"
+            for n, k in enumerate(mine[1:], start=1):
+                back = Pose2D(
+                    lead.x - n * together * math.cos(lead.theta),
+                    lead.y - n * together * math.sin(lead.theta),
+                    lead.theta,
+                )
+                robots[k] = replace(robots[k], start=back)
     return replace(
         base.with_overrides(seed=seed, duration=duration),
+        robots=tuple(robots),
         game=replace(base.game, teams=settings),
         team_map=scen.TeamMapConfig(teams=tuple(sharing)) if sharing else None,
     )
@@ -110,12 +127,19 @@ def _timed(fn: Callable[..., Any], box: list[float]) -> Callable[..., Any]:
     return wrapper
 
 
-def play(matchup: str, seed: int, duration: float, path: str, logs: str | None = None) -> Played:
+def play(
+    matchup: str,
+    seed: int,
+    duration: float,
+    path: str,
+    logs: str | None = None,
+    together: float = 0.0,
+) -> Played:
     """One game (in a worker process): who won, how long, the game layer's CPU time; with
     ``logs``, the run's folder (log.jsonl, metrics.json) is kept in ``logs/<matchup>_<seed>``."""
     base = scen.load(path)
     a, b = MATCHUPS[matchup]
-    s = _scenario(base, a, b, seed, duration)
+    s = _scenario(base, a, b, seed, duration, together)
     box = _CLOCK
     box[0] = 0.0
     if not getattr(game_mod.Game, "_bench_timed", False):  # once per worker process
@@ -192,11 +216,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", help="also write every game to this JSON file")
     ap.add_argument("--logs", help="keep every game's run folder under this folder")
     ap.add_argument(
+        "--together",
+        type=float,
+        default=0.0,
+        help="experiment: side A's other robots start this many metres behind its first",
+    )
+    ap.add_argument(
         "--cost", type=float, default=0.0, help="also time S s without / with a game (A/B)"
     )
     args = ap.parse_args(argv)
     jobs = [  # seed by seed, so a run cut short has every match-up on the same seeds
-        (m, seed, args.duration, args.scenario, args.logs)
+        (m, seed, args.duration, args.scenario, args.logs, args.together)
         for seed in range(args.seed0, args.seed0 + args.seeds)
         for m in args.matchups
     ]
