@@ -16,7 +16,12 @@ For every elimination (the victim V, eliminated by the killer K) it reads the lo
   when K first saw V, and V's heading error then;
 - whether V's gun was **cooling** (V fired less than the cooldown before K's first shot);
 - whether V's team was **merged** (V had an adopted team transform: a ``merge`` record
-  with a ``new`` pose) at K's first shot.
+  with a ``new`` pose) at K's first shot;
+
+and, per match-up, how many shots at the tactics+maps side's robots came while a teammate
+of the target stood within 3 m, and in how many of those the teammate's line to the
+shooter passed through the target (single file: the game's line of sight stops at any
+robot, so the teammate could not shoot back).
 
 Rows are grouped by the side of the victim; the summary counts the tactics+maps side's
 losses (eliminations of its robots) against its kills. Run from the repository root::
@@ -181,6 +186,48 @@ def analyse(
     return out
 
 
+def single_file(run: Path, seed: int) -> tuple[int, int]:
+    """Shots at the tactics+maps side's robots fired while a teammate of the target was in
+    play within 3 m, and how many of them had the teammate's line to the shooter pass
+    within 0.35 m of the target (the teammate's own shot blocked by the target: the pair
+    stood in single file)."""
+    poses: dict[float, dict[str, list[float]]] = {}
+    shots: list[dict[str, Any]] = []
+    teams: dict[str, str] = {}
+    for r in read_records(run / "log.jsonl"):
+        if r["type"] == "tick":
+            poses[round(float(r["t"]), 3)] = {n: v["true"] for n, v in r["robots"].items()}
+        elif r["type"] == "shot":
+            shots.append(r)
+        elif r["type"] == "health":
+            teams[r["robot"]] = r["team"]
+    game = json.loads((run / "metrics.json").read_text())["game"]
+    out_at = {e["robot"]: float(e["t"]) for e in game["eliminated"]}
+    order = sorted(set(teams.values()))
+    side_a = order[0] if seed % 2 == 0 else order[1]
+    near = lined = 0
+    for shot in shots:
+        target = shot["target"]
+        p = poses.get(round(float(shot["t"]), 3))
+        if teams[target] != side_a or p is None:
+            continue
+        mates = [
+            n
+            for n in p
+            if teams.get(n) == side_a and n != target and out_at.get(n, math.inf) > shot["t"]
+        ]
+        if not mates or math.dist(p[mates[0]][:2], p[target][:2]) > 3.0:
+            continue
+        near += 1
+        (mx, my), (tx, ty), (sx, sy) = p[mates[0]][:2], p[target][:2], p[shot["shooter"]][:2]
+        vx, vy = sx - mx, sy - my
+        length = math.hypot(vx, vy)
+        along = ((tx - mx) * vx + (ty - my) * vy) / length
+        if 0.0 < along < length and abs((tx - mx) * vy - (ty - my) * vx) / length < 0.35:
+            lined += 1
+    return near, lined
+
+
 def _fmt(x: float | None, spec: str = ".1f") -> str:
     return "-" if x is None else format(x, spec)
 
@@ -282,6 +329,15 @@ def main(argv: list[str] | None = None) -> int:
             if (run / "metrics.json").exists():
                 seed = int(run.name.split("_")[-1])
                 rows += analyse(run, seed, args.window, args.gap, args.cooldown)
+        near = lined = 0
+        for run in runs:
+            if (run / "metrics.json").exists():
+                n, k = single_file(run, int(run.name.split("_")[-1]))
+                near, lined = near + n, lined + k
+        print(
+            f"\n{m}: shots at tactics+maps robots with a teammate in play within 3 m: {near}; "
+            f"the teammate's line to the shooter through the target (single file): {lined}"
+        )
         a_lost = [r for r in rows if r.victim_side == "A"]
         b_lost = [r for r in rows if r.victim_side == "B"]
         report(a_lost, f"{m}: tactics+maps robots eliminated")
