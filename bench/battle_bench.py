@@ -81,7 +81,13 @@ class Played:
 
 
 def _scenario(
-    base: scen.Scenario, a: str, b: str, seed: int, duration: float, together: float = 0.0
+    base: scen.Scenario,
+    a: str,
+    b: str,
+    seed: int,
+    duration: float,
+    together: float = 0.0,
+    params: dict[str, Any] | None = None,
 ) -> scen.Scenario:
     assert base.game is not None
     teams = base.game_teams()
@@ -91,7 +97,10 @@ def _scenario(
     robots = list(base.robots)
     for team, side in zip(teams, (first, second), strict=True):
         kind, reports, maps = SIDES[side]
-        settings[team] = scen.TeamConfig(controller=PluginConfig(kind), share_reports=reports)
+        extra = (params or {}) if side == a else {}
+        settings[team] = scen.TeamConfig(
+            controller=PluginConfig(kind, params=extra), share_reports=reports
+        )
         if maps:
             sharing.append(team)
         if together > 0.0 and side == a:  # an experiment: side A's robots start together
@@ -134,12 +143,13 @@ def play(
     path: str,
     logs: str | None = None,
     together: float = 0.0,
+    params: str = "{}",
 ) -> Played:
     """One game (in a worker process): who won, how long, the game layer's CPU time; with
     ``logs``, the run's folder (log.jsonl, metrics.json) is kept in ``logs/<matchup>_<seed>``."""
     base = scen.load(path)
     a, b = MATCHUPS[matchup]
-    s = _scenario(base, a, b, seed, duration, together)
+    s = _scenario(base, a, b, seed, duration, together, json.loads(params))
     box = _CLOCK
     box[0] = 0.0
     if not getattr(game_mod.Game, "_bench_timed", False):  # once per worker process
@@ -222,11 +232,14 @@ def main(argv: list[str] | None = None) -> int:
         help="experiment: side A's other robots start this many metres behind its first",
     )
     ap.add_argument(
+        "--params", default="{}", help="side A's controller params, JSON (an experiment)"
+    )
+    ap.add_argument(
         "--cost", type=float, default=0.0, help="also time S s without / with a game (A/B)"
     )
     args = ap.parse_args(argv)
     jobs = [  # seed by seed, so a run cut short has every match-up on the same seeds
-        (m, seed, args.duration, args.scenario, args.logs, args.together)
+        (m, seed, args.duration, args.scenario, args.logs, args.together, args.params)
         for seed in range(args.seed0, args.seed0 + args.seeds)
         for m in args.matchups
     ]

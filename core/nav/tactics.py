@@ -145,6 +145,10 @@ class TacticsConfig:
         toward it at ``close_speed`` along a clear line for the rest of ``spin_s`` (the
         beam toward its centre may be blocked: closing changes the line), instead of
         turning on the spot (the shooter is then behind it).
+    clear_line : with an enemy in sight and a teammate standing on the line to it (within
+        0.4 m, nearer than the enemy: the game's line of sight stops at any robot), it
+        steps aside, driving 1 rad off the target on the side away from the teammate
+        (option, off: measured in docs/battle.md, round 8).
     aim_first : an enemy it sees itself (clear beam) beyond the gun's range, with a clear
         line to it (the corridor its body would sweep), is first faced on the spot at full
         turning speed, then approached straight along that line (at the waypoint
@@ -194,6 +198,7 @@ class TacticsConfig:
     track_s: float = field(default=1.5, metadata={"gt": 0.0})
     moving_m: float = field(default=0.15, metadata={"gt": 0.0})
     scan_search: bool = True
+    clear_line: bool = False
     aim_first: bool = True
     aim_tol: float = field(default=0.15, metadata={"gt": 0.0})
     patrol_s: float = field(default=30.0, metadata={"ge": 0.0})
@@ -580,6 +585,12 @@ class TacticsController:
             self.mode = "hold"
             self._goal = None
             return self._face(bearing, self._hold_speed(obs, game, d, bearing))
+        if cfg.clear_line and seen:
+            step = self._clear_line(obs, game, rep, d, bearing)
+            if step is not None:
+                self.mode = "sidestep"
+                self._goal = None
+                return step
         if sight and d <= game.fire_range:
             v = self._closing(obs, d, bearing)
             if v == 0.0 and d > cfg.close_m > 0.0 and game.cooldown_left > cfg.reface_s:
@@ -706,6 +717,33 @@ class TacticsController:
             self._turn_to = None  # it lies ahead, and nothing is seen there: look around
         self.mode = "spin"
         return 0.0, cfg.max_omega
+
+    def _clear_line(
+        self, obs: Observation, game: GameView, rep: EnemyReport, d: float, bearing: float
+    ) -> tuple[float, float] | None:
+        """A step aside when a teammate in play stands on the line to ``rep`` (within 0.4 m
+        of it, nearer than the enemy): the game's line of sight stops at any robot, so from
+        behind a teammate this robot cannot shoot. It drives forward at ``close_speed``
+        heading 1 rad off the target, on the side away from the teammate; None when the
+        line is clear."""
+        pose = obs.pose
+        ex, ey = rep.x - pose.x, rep.y - pose.y
+        for m in game.teammates:
+            if m.health <= 0:
+                continue
+            mx, my = m.x - pose.x, m.y - pose.y
+            along = (mx * ex + my * ey) / max(d, 1e-9)
+            if not 0.0 < along < d - 0.3:
+                continue
+            side = (ex * my - ey * mx) / max(d, 1e-9)  # > 0: the teammate is left of the line
+            if abs(side) >= 0.4:
+                continue
+            heading = bearing - math.copysign(1.0, side if side != 0.0 else 1.0)
+            half = self.config.explore.explorer.radius + 0.05
+            ahead = free_ahead(obs.ranges, obs.angles - heading, obs.max_range, half)
+            v = self.config.close_speed if ahead > 0.6 and abs(wrap_angle(heading)) < 0.3 else 0.0
+            return self._face(heading, v)
+        return None
 
     def _paired(self, obs: Observation, game: GameView) -> bool:
         """Whether a teammate in play is known within ``pair_m``."""

@@ -465,3 +465,20 @@ def test_hit_by_an_unseen_enemy_it_turns_to_a_robot_shaped_return_in_its_scan() 
     mapped.command(o)
     mapped.command(replace(o, t=1.1, game=view(health=75.0)))
     assert mapped.mode == "spin"
+
+
+def test_with_clear_line_a_robot_behind_its_teammate_steps_aside_to_shoot() -> None:
+    enemy = EnemyReport("red_0", 4.0, 0.0, 1.0, "blue_1")  # in sight, straight ahead
+    front = Teammate("blue_0", 1.5, 0.2, 100.0)  # on the line, a little to its left
+    c = tactics(clear_line=True)
+    v, omega = c.command(obs(view(enemy, teammates=(front,))))
+    assert c.mode == "sidestep" and omega < 0.0  # turns right, away from the teammate
+    turned = Pose2D(0.0, 0.0, -1.0)
+    v, _ = c.command(obs(view(enemy, teammates=(front,)), pose=turned))
+    assert c.mode == "sidestep" and v == pytest.approx(c.config.close_speed)
+    aside = Teammate("blue_0", 1.5, 1.0, 100.0)  # off the line: it fights
+    c.command(obs(view(enemy, teammates=(aside,))))
+    assert c.mode == "engage"
+    off = tactics()  # the option is off by default: it faces the enemy behind its teammate
+    off.command(obs(view(enemy, teammates=(front,))))
+    assert off.mode == "engage"
