@@ -26,6 +26,10 @@ the runs' whole CPU time: what the game adds to a simulation.
 metrics.json), which ``bench/battle_losses.py DIR`` reads back (how each robot was
 eliminated).
 
+Experiments: ``--together M`` starts side A's other robots M metres behind its first (the
+team together from the start); ``--params JSON`` gives side A's controller parameters
+(e.g. ``'{"clear_line": true}'``).
+
 Run from the repository root (20 seeds take a while on a shared machine)::
 
     nice python bench/battle_bench.py --seeds 20 --jobs 1
