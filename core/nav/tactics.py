@@ -145,8 +145,10 @@ class TacticsConfig:
         toward it at ``close_speed`` along a clear line for the rest of ``spin_s`` (the
         beam toward its centre may be blocked: closing changes the line), instead of
         turning on the spot (the shooter is then behind it).
-    clear_line : with an enemy in sight and a teammate standing on the line to it (within
-        0.4 m, nearer than the enemy: the game's line of sight stops at any robot), it
+    clear_line : with the target within ``range + 0.5`` m (in sight or reported: a
+        teammate in front blocks the detection too) and a teammate standing on the line to
+        it (within 0.4 m, nearer than the enemy: the game's line of sight stops at any
+        robot), it
         steps aside, driving 1 rad off the target on the side away from the teammate
         (option, off: measured in docs/battle.md, round 8).
     aim_first : an enemy it sees itself (clear beam) beyond the gun's range, with a clear
@@ -585,7 +587,8 @@ class TacticsController:
             self.mode = "hold"
             self._goal = None
             return self._face(bearing, self._hold_speed(obs, game, d, bearing))
-        if cfg.clear_line and seen:
+        if cfg.clear_line and d <= game.fire_range + 0.5:
+            # (in sight or not: a teammate in front also blocks this robot's detection)
             step = self._clear_line(obs, game, rep, d, bearing)
             if step is not None:
                 self.mode = "sidestep"

@@ -482,3 +482,11 @@ def test_with_clear_line_a_robot_behind_its_teammate_steps_aside_to_shoot() -> N
     off = tactics()  # the option is off by default: it faces the enemy behind its teammate
     off.command(obs(view(enemy, teammates=(front,))))
     assert off.mode == "engage"
+
+
+def test_with_clear_line_a_teammates_report_behind_it_is_also_stepped_aside_from() -> None:
+    reported = EnemyReport("red_0", 4.0, 0.0, 1.0, "blue_0")  # the teammate in front sees it
+    front = Teammate("blue_0", 1.5, -0.2, 100.0)  # on the line, a little to its right
+    c = tactics(clear_line=True)
+    _, omega = c.command(obs(view(reported, teammates=(front,))))
+    assert c.mode == "sidestep" and omega > 0.0  # turns left, away from the teammate
