@@ -22,6 +22,14 @@ Cost: every call the loop makes into the game layer (``Game.step``, ``Game.view`
 ``Game.result``) is timed (process CPU time) inside the runs, and given as a percentage of
 the runs' whole CPU time: what the game adds to a simulation.
 
+``--logs DIR`` keeps every game's run folder (``DIR/<matchup>_<seed>``: log.jsonl,
+metrics.json), which ``bench/battle_losses.py DIR`` reads back (how each robot was
+eliminated).
+
+Experiments: ``--together M`` starts side A's other robots M metres behind its first (the
+team together from the start); ``--params JSON`` gives side A's controller parameters
+(e.g. ``'{"clear_line": true}'``).
+
 Run from the repository root (20 seeds take a while on a shared machine)::
 
     nice python bench/battle_bench.py --seeds 20 --jobs 1
@@ -31,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import tempfile
@@ -41,6 +50,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from collabslam.geometry import Pose2D
 from collabslam.sim import game as game_mod
 from collabslam.sim import loop as sim
 from collabslam.sim import scenario as scen
@@ -74,19 +84,43 @@ class Played:
     cpu_s: float
 
 
-def _scenario(base: scen.Scenario, a: str, b: str, seed: int, duration: float) -> scen.Scenario:
+def _scenario(
+    base: scen.Scenario,
+    a: str,
+    b: str,
+    seed: int,
+    duration: float,
+    together: float = 0.0,
+    params: dict[str, Any] | None = None,
+) -> scen.Scenario:
     assert base.game is not None
     teams = base.game_teams()
     first, second = (a, b) if seed % 2 == 0 else (b, a)
     settings = {}
     sharing = []
+    robots = list(base.robots)
     for team, side in zip(teams, (first, second), strict=True):
         kind, reports, maps = SIDES[side]
-        settings[team] = scen.TeamConfig(controller=PluginConfig(kind), share_reports=reports)
+        extra = (params or {}) if side == a else {}
+        settings[team] = scen.TeamConfig(
+            controller=PluginConfig(kind, params=extra), share_reports=reports
+        )
         if maps:
             sharing.append(team)
+        if together > 0.0 and side == a:  # an experiment: side A's robots start together
+            mine = [k for k, r in enumerate(robots) if r.team == team]
+            lead = robots[mine[0]].start
+            assert lead is not None, "the first robot of a team needs a fixed start"
+            for n, k in enumerate(mine[1:], start=1):
+                back = Pose2D(
+                    lead.x - n * together * math.cos(lead.theta),
+                    lead.y - n * together * math.sin(lead.theta),
+                    lead.theta,
+                )
+                robots[k] = replace(robots[k], start=back)
     return replace(
         base.with_overrides(seed=seed, duration=duration),
+        robots=tuple(robots),
         game=replace(base.game, teams=settings),
         team_map=scen.TeamMapConfig(teams=tuple(sharing)) if sharing else None,
     )
@@ -106,11 +140,20 @@ def _timed(fn: Callable[..., Any], box: list[float]) -> Callable[..., Any]:
     return wrapper
 
 
-def play(matchup: str, seed: int, duration: float, path: str) -> Played:
-    """One game (in a worker process): who won, how long, the game layer's CPU time."""
+def play(
+    matchup: str,
+    seed: int,
+    duration: float,
+    path: str,
+    logs: str | None = None,
+    together: float = 0.0,
+    params: str = "{}",
+) -> Played:
+    """One game (in a worker process): who won, how long, the game layer's CPU time; with
+    ``logs``, the run's folder (log.jsonl, metrics.json) is kept in ``logs/<matchup>_<seed>``."""
     base = scen.load(path)
     a, b = MATCHUPS[matchup]
-    s = _scenario(base, a, b, seed, duration)
+    s = _scenario(base, a, b, seed, duration, together, json.loads(params))
     box = _CLOCK
     box[0] = 0.0
     if not getattr(game_mod.Game, "_bench_timed", False):  # once per worker process
@@ -118,7 +161,8 @@ def play(matchup: str, seed: int, duration: float, path: str) -> Played:
             setattr(game_mod.Game, name, _timed(getattr(game_mod.Game, name), box))
         game_mod.Game._bench_timed = True  # type: ignore[attr-defined]
     with tempfile.TemporaryDirectory() as tmp:
-        result = sim.run(s, tmp, overwrite=True)
+        out = tmp if logs is None else str(Path(logs) / f"{matchup}_{seed}")
+        result = sim.run(s, out, overwrite=True)
     g = result.game
     assert g is not None
     teams = s.game_teams()
@@ -184,12 +228,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--matchups", nargs="+", default=list(MATCHUPS), choices=list(MATCHUPS))
     ap.add_argument("--scenario", default=str(SCENARIO))
     ap.add_argument("--json", help="also write every game to this JSON file")
+    ap.add_argument("--logs", help="keep every game's run folder under this folder")
+    ap.add_argument(
+        "--together",
+        type=float,
+        default=0.0,
+        help="experiment: side A's other robots start this many metres behind its first",
+    )
+    ap.add_argument(
+        "--params", default="{}", help="side A's controller params, JSON (an experiment)"
+    )
     ap.add_argument(
         "--cost", type=float, default=0.0, help="also time S s without / with a game (A/B)"
     )
     args = ap.parse_args(argv)
     jobs = [  # seed by seed, so a run cut short has every match-up on the same seeds
-        (m, seed, args.duration, args.scenario)
+        (m, seed, args.duration, args.scenario, args.logs, args.together, args.params)
         for seed in range(args.seed0, args.seed0 + args.seeds)
         for m in args.matchups
     ]
