@@ -232,6 +232,17 @@ def _fmt(x: float | None, spec: str = ".1f") -> str:
     return "-" if x is None else format(x, spec)
 
 
+def _facing(label: str, median_label: str, degrees: list[float | None]) -> None:
+    """One line: the share of heading errors within 30 degrees and their median."""
+    known = [f for f in degrees if f is not None]
+    if known:
+        within = sum(f <= 30.0 for f in known)
+        print(
+            f"  {label}: {_share(within, len(known))}, {median_label} "
+            f"{statistics.median(known):.0f} deg"
+        )
+
+
 def _share(n: int, of: int) -> str:
     return f"{n}/{of}"
 
@@ -260,21 +271,16 @@ def report(rows: list[Elimination], title: str) -> None:
         f"  killer saw the victim first: {_share(saw_first, n)} "
         f"(victim had not seen it at the killer's first shot: {never})"
     )
-    facing = [r.victim_facing_deg for r in rows if r.victim_facing_deg is not None]
-    if facing:
-        within = sum(f <= 30.0 for f in facing)
-        print(
-            f"  victim facing the killer (<= 30 deg) when first seen: "
-            f"{_share(within, len(facing))}, median heading error "
-            f"{statistics.median(facing):.0f} deg"
-        )
-    kf = [r.killer_facing_deg for r in rows if r.killer_facing_deg is not None]
-    if kf:
-        within = sum(f <= 30.0 for f in kf)
-        print(
-            f"  killer facing the victim (<= 30 deg) when it first saw it: "
-            f"{_share(within, len(kf))}, median {statistics.median(kf):.0f} deg"
-        )
+    _facing(
+        "victim facing the killer (<= 30 deg) when first seen",
+        "median heading error",
+        [r.victim_facing_deg for r in rows],
+    )
+    _facing(
+        "killer facing the victim (<= 30 deg) when it first saw it",
+        "median",
+        [r.killer_facing_deg for r in rows],
+    )
     sp = [r.victim_speed for r in rows if r.victim_speed is not None]
     if sp:
         moving = sum(v > 0.05 for v in sp)

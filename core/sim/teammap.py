@@ -237,16 +237,7 @@ class TeamMap:
         if without is None and self._grid is not None and self.now - self._built_t < REFRESH_S:
             return self._grid
         start = time.perf_counter()
-        grids, transforms = [], []
-        for m in self.merged():
-            if m is without:
-                continue
-            g = self.member_grid(m)
-            if g is not None and m.transform is not None:
-                grids.append(g)
-                transforms.append(m.transform)
-        if not grids:
-            raise ValueError("a team map with no maps")
+        grids, transforms = self._placed(without)
         if len(grids) == 1:
             grid = grids[0]
         else:
@@ -269,17 +260,25 @@ class TeamMap:
         tie to occupied keeps both bands: every wall seen by two robots got thicker).
         Robots plan on :meth:`grid` (ties to occupied: a wall wrongly erased would send a
         robot into it)."""
+        grids, transforms = self._placed()
+        if len(grids) == 1:
+            return grids[0]
+        return self._clear_bodies(teammerge.fuse(grids, transforms, ties="free"))
+
+    def _placed(self, without: _Member | None = None) -> tuple[list[OccupancyGrid], list[Pose2D]]:
+        """The merged members' current maps (but ``without``) and their transforms into the
+        team frame; ValueError when there is none."""
         grids, transforms = [], []
         for m in self.merged():
+            if m is without:
+                continue
             g = self.member_grid(m)
             if g is not None and m.transform is not None:
                 grids.append(g)
                 transforms.append(m.transform)
         if not grids:
             raise ValueError("a team map with no maps")
-        if len(grids) == 1:
-            return grids[0]
-        return self._clear_bodies(teammerge.fuse(grids, transforms, ties="free"))
+        return grids, transforms
 
     def _clear_bodies(self, grid: OccupancyGrid) -> OccupancyGrid:
         """The merged robots' bodies marked free where they stand: each robot's LIDAR sees
