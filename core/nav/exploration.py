@@ -88,6 +88,10 @@ class ExplorationConfig:
         (:func:`frontier.still_useful`); otherwise a new goal this close to the old one is
         preferred (even if another now scores higher), so the robot does not dither.
     blacklist_s : seconds a failed or reached goal stays blacklisted.
+    last_min_size_m : the end game: when no frontier region of ``frontier.min_size_m`` is
+        left to go to, regions down to this length are tried before a cycle counts as
+        empty (the slivers a first pass leaves along walls and in corners); 0 tries every
+        region, a value at or above ``frontier.min_size_m`` turns the end game off.
     done_after : empty cycles in a row before the robot stops for good.
     smooth : shortcut the A* path before following it.
     costmap, frontier, controller, explorer : component settings.
@@ -106,6 +110,7 @@ class ExplorationConfig:
     max_goal_tries: int = field(default=3, metadata={"ge": 0})
     keep_goal_m: float = field(default=1.0, metadata={"ge": 0.0})
     blacklist_s: float = field(default=180.0, metadata={"ge": 0.0})
+    last_min_size_m: float = field(default=0.3, metadata={"ge": 0.0})
     done_after: int = field(default=3, metadata={"ge": 0})
     smooth: bool = True
     costmap: costmap.CostmapConfig = field(
@@ -228,17 +233,20 @@ class Algorithm3:
         return grid, costmap.build(grid, cfg.costmap)
 
     def _shared_regions(
-        self, obs: Observation, grid: OccupancyGrid, cm: costmap.Costmap
+        self,
+        obs: Observation,
+        grid: OccupancyGrid,
+        cm: costmap.Costmap,
+        fcfg: frontier.FrontierConfig,
     ) -> frontier.Regions | None:
         """On a team map, the frontier regions of this map version, found once for the
         whole team (they do not depend on the robot; the travel costs do); None on the
         robot's own map (:func:`frontier.find_unexplored` finds them itself)."""
         if obs.team is None:
             return None
-        cfg = self.config
         return obs.team.cache.get(
-            ("frontier_regions", cfg.frontier, cm.config),
-            lambda: frontier.regions(grid, cm, config=cfg.frontier),
+            ("frontier_regions", fcfg, cm.config),
+            lambda: frontier.regions(grid, cm, config=fcfg),
         )
 
     def _blacklist_here(self) -> frontier.Blacklist:
@@ -293,19 +301,14 @@ class Algorithm3:
             else:
                 self._follow(result, obs.t)
                 return True
-        shared = self._shared_regions(obs, grid, cm)
         try:
-            found = frontier.find_unexplored(
-                grid, pose, config=cfg.frontier, costmap=cm, blacklist=blacklist, shared=shared
-            )
+            found = self._frontiers(obs, grid, cm, pose, blacklist)
         except CollabslamError as exc:  # the robot's own cell is not in the map yet
             self._log(obs.t, "no_path", str(exc))
             return False
         if not found:
             self._empty_reason = "no_frontiers"
-            if len(blacklist) and frontier.find_unexplored(
-                grid, pose, config=cfg.frontier, costmap=cm, shared=shared
-            ):
+            if len(blacklist) and self._frontiers(obs, grid, cm, pose, None):
                 self._empty_reason = "all_blacklisted"
             # in a team, goals fail when teammates block a passage: a frontier that is only
             # blacklisted is tried again once its entry expires, so it does not end the run
@@ -354,6 +357,30 @@ class Algorithm3:
                 )
             return True
         return False
+
+    def _frontiers(
+        self,
+        obs: Observation,
+        grid: OccupancyGrid,
+        cm: costmap.Costmap,
+        pose: Pose2D,
+        blacklist: frontier.Blacklist | None,
+    ) -> tuple[frontier.Frontier, ...]:
+        """The reachable frontiers, best first; when none of ``frontier.min_size_m`` is
+        left, those down to ``last_min_size_m`` (the end game)."""
+        cfg = self.config
+        found: tuple[frontier.Frontier, ...] = ()
+        sizes = [cfg.frontier]
+        if cfg.last_min_size_m < cfg.frontier.min_size_m:
+            sizes.append(replace(cfg.frontier, min_size_m=cfg.last_min_size_m))
+        for fcfg in sizes:
+            shared = self._shared_regions(obs, grid, cm, fcfg)
+            found = frontier.find_unexplored(
+                grid, pose, config=fcfg, costmap=cm, blacklist=blacklist, shared=shared
+            )
+            if found:
+                break
+        return found
 
     def _follow(self, result: astar.PlanResult, t: float) -> None:
         self.follower.set_path(result.path[1:] if len(result.path) > 1 else result.path)

@@ -125,3 +125,33 @@ def test_factory_takes_scenario_params_and_the_robot_radius() -> None:
     assert from_context(context({"explorer": {"radius": 0.2}})).config.explorer.radius == 0.2
     with pytest.raises(ScenarioError, match="did you mean 'local_s'"):
         from_context(context({"locals": 2.0}))
+
+
+def _room_with_a_sliver() -> OccupancyGrid:
+    """A known 3 x 3 m room whose only unknown is a 0.5 m pocket along one wall: its
+    frontier (about 0.7 m) is shorter than the first pass's ``min_size_m`` (0.8 m)."""
+    data = np.zeros((60, 60), np.int8)
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+    data[1:3, 25:35] = -1
+    return OccupancyGrid(data, 0.05, Pose2D(0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize(("last_min_size_m", "goes"), [(0.3, True), (0.8, False)])
+def test_end_game_goes_to_slivers_before_stopping(last_min_size_m: float, goes: bool) -> None:
+    cfg = config_from_params({"first_local_s": 0.0, "last_min_size_m": last_min_size_m})
+    ctrl = Algorithm3(cfg, rng=np.random.default_rng(0))
+    room = _room_with_a_sliver()
+
+    class Map:
+        def grid(self) -> OccupancyGrid:
+            return room
+
+    pose = Pose2D(1.5, 2.5, 0.0)  # across the room from the pocket (rows 1-2 lie at y < 0.15)
+    r = np.full(ANGLES.shape, np.inf)
+    ctrl.command(Obs(0.0, r, ANGLES, 0.0, MAX_RANGE, pose, pose, Map()))
+    kinds = [e.what for e in ctrl.events]
+    if goes:  # the pocket is the goal: the robot drives there instead of counting it done
+        assert kinds == ["goal"] and ctrl.phase is Phase.NAVIGATE
+        assert ctrl.goal is not None and ctrl.goal[1] < 1.0 and 1.0 < ctrl.goal[0] < 2.0
+    else:  # the first pass alone sees nothing to explore
+        assert kinds == ["no_frontier"] and ctrl.goal is None
