@@ -170,6 +170,7 @@ class Algorithm3:
         self._phase_t = 0.0
         self._local_for = self.config.first_local_s
         self._goal: tuple[float, float] | None = None
+        self._goal_end_game = False  # the goal is an end-game sliver
         self._planned_t = 0.0
         self._best_remaining = math.inf
         self._progress_t = 0.0
@@ -274,7 +275,10 @@ class Algorithm3:
 
     def _fail_goal(self, t: float, what: str) -> None:
         if self._goal is not None:
-            self._ban(self._goal, t)
+            # an end-game sliver the robot has looked at from close by stays banned (a
+            # sliver that survives that cannot be cleared from there), so the end game ends
+            forever = what == "arrived" and self._goal_end_game
+            self._ban(self._goal, math.inf if forever else t)
         self._log(t, what)
         self._to_local(t, self.config.local_s)
 
@@ -302,13 +306,13 @@ class Algorithm3:
                 self._follow(result, obs.t)
                 return True
         try:
-            found = self._frontiers(obs, grid, cm, pose, blacklist)
+            found, end_game = self._frontiers(obs, grid, cm, pose, blacklist)
         except CollabslamError as exc:  # the robot's own cell is not in the map yet
             self._log(obs.t, "no_path", str(exc))
             return False
         if not found:
             self._empty_reason = "no_frontiers"
-            if len(blacklist) and self._frontiers(obs, grid, cm, pose, None):
+            if len(blacklist) and self._frontiers(obs, grid, cm, pose, None)[0]:
                 self._empty_reason = "all_blacklisted"
             # in a team, goals fail when teammates block a passage: a frontier that is only
             # blacklisted is tried again once its entry expires, so it does not end the run
@@ -345,6 +349,7 @@ class Algorithm3:
             self._empty_cycles = 0
             new_goal = self._goal is None or math.dist(self._goal, candidate.goal) > cfg.keep_goal_m
             self._goal = candidate.goal
+            self._goal_end_game = end_game
             self._follow(result, obs.t)
             if new_goal:
                 self._best_remaining = math.inf
@@ -365,22 +370,22 @@ class Algorithm3:
         cm: costmap.Costmap,
         pose: Pose2D,
         blacklist: frontier.Blacklist | None,
-    ) -> tuple[frontier.Frontier, ...]:
-        """The reachable frontiers, best first; when none of ``frontier.min_size_m`` is
-        left, those down to ``last_min_size_m`` (the end game)."""
+    ) -> tuple[tuple[frontier.Frontier, ...], bool]:
+        """The reachable frontiers, best first, and whether they come from the end game:
+        when none of ``frontier.min_size_m`` is left, those down to ``last_min_size_m``."""
         cfg = self.config
         found: tuple[frontier.Frontier, ...] = ()
         sizes = [cfg.frontier]
         if cfg.last_min_size_m < cfg.frontier.min_size_m:
             sizes.append(replace(cfg.frontier, min_size_m=cfg.last_min_size_m))
-        for fcfg in sizes:
+        for k, fcfg in enumerate(sizes):
             shared = self._shared_regions(obs, grid, cm, fcfg)
             found = frontier.find_unexplored(
                 grid, pose, config=fcfg, costmap=cm, blacklist=blacklist, shared=shared
             )
             if found:
-                break
-        return found
+                return found, k > 0
+        return found, False
 
     def _follow(self, result: astar.PlanResult, t: float) -> None:
         self.follower.set_path(result.path[1:] if len(result.path) > 1 else result.path)

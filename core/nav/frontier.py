@@ -81,7 +81,7 @@ class Blacklist:
 
     Entries may carry the time they were added; :meth:`expire` drops old ones, so a goal
     that failed once (a door blocked by a passing robot, a bad SLAM moment) is retried
-    later rather than never.
+    later rather than never; an entry added at ``t = math.inf`` never expires.
     """
 
     points: list[tuple[float, float]] = field(default_factory=list)

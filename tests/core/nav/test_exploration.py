@@ -153,5 +153,11 @@ def test_end_game_goes_to_slivers_before_stopping(last_min_size_m: float, goes: 
     if goes:  # the pocket is the goal: the robot drives there instead of counting it done
         assert kinds == ["goal"] and ctrl.phase is Phase.NAVIGATE
         assert ctrl.goal is not None and ctrl.goal[1] < 1.0 and 1.0 < ctrl.goal[0] < 2.0
+        there = Pose2D(ctrl.goal[0], ctrl.goal[1], -math.pi / 2)
+        ctrl.command(Obs(0.1, r, ANGLES, 0.1, MAX_RANGE, there, there, Map()))
+        assert [e.what for e in ctrl.events][-1] == "arrived"
+        # looked at from close by: banned for good, so the end game ends (no retry loop)
+        ctrl.blacklist.expire(1e6, cfg.blacklist_s)
+        assert len(ctrl.blacklist) == 1
     else:  # the first pass alone sees nothing to explore
         assert kinds == ["no_frontier"] and ctrl.goal is None
