@@ -21,6 +21,10 @@ The cycle, as a small state machine (:class:`Phase`):
   path by as much (stuck; a frontier that recedes as the map grows is not "stuck"), or an
   obstacle closer than ``obstacle_stop_m`` blocks the way ``max_blocked`` times. A goal that
   fails is blacklisted and the robot goes back to ``LOCAL`` (whose recovery backs it out).
+- The end game: when no reachable frontier region of ``frontier.min_size_m`` is left, the
+  regions down to ``last_min_size_m`` are goals too (the slivers a first pass leaves in
+  corners and along walls); one the robot arrived at stays blacklisted for good, so the
+  end game ends.
 - ``DONE`` after ``done_after`` navigation cycles in a row found no reachable frontier: the
   robot stops; the map is explored as far as this robot can tell. :attr:`end_reason` says
   why: ``no_frontiers`` (none left) or ``all_blacklisted`` (every reachable frontier is
