@@ -96,8 +96,6 @@ class ExplorationConfig:
         left to go to, regions down to this length are tried before a cycle counts as
         empty (the slivers a first pass leaves along walls and in corners); 0 tries every
         region, a value at or above ``frontier.min_size_m`` turns the end game off.
-    last_min_unknown_m2 : in the end game, a region must also open onto this much unknown
-        area (``frontier.min_unknown_m2``): slivers along walls are skipped, pockets kept.
     done_after : empty cycles in a row before the robot stops for good.
     smooth : shortcut the A* path before following it.
     costmap, frontier, controller, explorer : component settings.
@@ -117,7 +115,6 @@ class ExplorationConfig:
     keep_goal_m: float = field(default=1.0, metadata={"ge": 0.0})
     blacklist_s: float = field(default=180.0, metadata={"ge": 0.0})
     last_min_size_m: float = field(default=0.3, metadata={"ge": 0.0})
-    last_min_unknown_m2: float = field(default=0.0, metadata={"ge": 0.0})
     done_after: int = field(default=3, metadata={"ge": 0})
     smooth: bool = True
     costmap: costmap.CostmapConfig = field(
@@ -384,13 +381,7 @@ class Algorithm3:
         found: tuple[frontier.Frontier, ...] = ()
         sizes = [cfg.frontier]
         if cfg.last_min_size_m < cfg.frontier.min_size_m:
-            sizes.append(
-                replace(
-                    cfg.frontier,
-                    min_size_m=cfg.last_min_size_m,
-                    min_unknown_m2=max(cfg.frontier.min_unknown_m2, cfg.last_min_unknown_m2),
-                )
-            )
+            sizes.append(replace(cfg.frontier, min_size_m=cfg.last_min_size_m))
         for k, fcfg in enumerate(sizes):
             shared = self._shared_regions(obs, grid, cm, fcfg)
             found = frontier.find_unexplored(

@@ -55,10 +55,6 @@ class FrontierConfig:
     Attributes
     ----------
     min_size_m : smallest frontier region kept (cells times resolution).
-    min_unknown_m2 : smallest unknown area a kept region must open onto: the unknown cells
-        within ``UNKNOWN_REACH_M`` of its frontier through unknown cells only (4-connected,
-        so not through a drawn wall); 0 skips the test. A sliver between free space and a
-        wall opens onto a few cells, a doorway onto a room.
     approach_m : how far from its frontier a goal may lie (beyond the robot's radius).
     size_weight, distance_weight : utility weights (module docstring).
     min_travel_m : approach cells nearer the robot than this are skipped (the robot already
@@ -68,7 +64,6 @@ class FrontierConfig:
     """
 
     min_size_m: float = field(default=0.8, metadata={"ge": 0.0})
-    min_unknown_m2: float = field(default=0.0, metadata={"ge": 0.0})
     approach_m: float = field(default=0.35, metadata={"ge": 0.0})
     size_weight: float = field(default=1.0, metadata={"ge": 0.0})
     distance_weight: float = field(default=1.0, metadata={"ge": 0.0})
@@ -78,24 +73,6 @@ class FrontierConfig:
 
     def __post_init__(self) -> None:
         check_bounds(self, what="frontier")
-
-
-#: How far behind a frontier the unknown area of ``min_unknown_m2`` is measured.
-UNKNOWN_REACH_M = 0.5
-
-
-def unknown_behind(grid: OccupancyGrid, labels: NDArray[np.int32], n: int) -> IntArray:
-    """(n,) unknown cells each frontier component (``labels``, 0 = none) opens onto: a
-    flood from its cells through unknown cells only, 4-connected, ``UNKNOWN_REACH_M`` deep
-    (where two floods meet, the higher label takes the cell)."""
-    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-    unknown = grid.unknown
-    lab = labels.astype(np.float32)  # exact for any label count a grid can hold
-    flood = np.zeros_like(lab)
-    for _ in range(max(1, int(round(UNKNOWN_REACH_M / grid.resolution)))):
-        grown = cv2.dilate(np.maximum(lab, flood), cross)
-        flood = np.where(unknown, np.maximum(flood, grown), 0.0).astype(np.float32)
-    return np.bincount(flood[flood > 0].astype(np.int64), minlength=n)[:n]
 
 
 @dataclass(slots=True)
@@ -284,9 +261,6 @@ def regions(
     res = grid.resolution
     sizes = np.bincount(fcomp, minlength=n_comp)
     keep = sizes * res >= cfg.min_size_m
-    if cfg.min_unknown_m2 > 0 and keep.any():
-        behind = unknown_behind(grid, np.asarray(comp_labels, np.int32), n_comp)
-        keep &= behind * res * res >= cfg.min_unknown_m2
     keep[0] = False
     if not keep.any():
         return Regions(n_comp, sizes, np.zeros((0, 2)), empty, empty, empty)

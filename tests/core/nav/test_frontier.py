@@ -12,7 +12,6 @@ from collabslam.grid import OccupancyGrid
 from collabslam.nav import astar
 from collabslam.nav.costmap import Costmap, CostmapConfig, build
 from collabslam.nav.frontier import (
-    UNKNOWN_REACH_M,
     Blacklist,
     FrontierConfig,
     find_unexplored,
@@ -20,7 +19,6 @@ from collabslam.nav.frontier import (
     near_regions,
     regions,
     still_useful,
-    unknown_behind,
 )
 
 RES = 0.05
@@ -251,27 +249,3 @@ def test_near_regions_on_a_window_equal_the_whole_grid_transform(seed: int) -> N
     assert np.array_equal(rr, want_r) and np.array_equal(cc, want_c)
     assert np.array_equal(reg, lut[lab[want_r, want_c]])
     assert n > 1 and rr.size >= fr.size
-
-
-def test_min_unknown_keeps_a_doorway_and_drops_a_sliver_along_a_wall() -> None:
-    # a known 3 x 2 m room: along the top wall a 1-cell unknown strip (a sliver: 0.75 m
-    # of frontier, 15 unknown cells behind it), on the right a 0.6 m door into unknown
-    data = np.full((60, 100), -1, np.int8)
-    data[10:50, 10:70] = 0
-    data[9, 10:70] = data[50, 10:70] = 100
-    data[9:51, 9] = data[9:51, 70] = 100
-    data[10, 30:45] = -1  # the sliver, between free space and the drawn wall
-    data[24:36, 70] = 0  # the door
-    grid = OccupancyGrid(data, RES, Pose2D())
-    cm = build(grid, CostmapConfig(robot_radius_m=0.2, inflation_radius_m=0.0))
-    front = frontier_cells(grid)
-    n, lab = cv2.connectedComponents(front.astype(np.uint8), connectivity=8)
-    behind = unknown_behind(grid, np.asarray(lab, np.int32), n)
-    sliver, door = lab[11, 35], lab[30, 70]
-    assert behind[sliver] == 15  # the strip only: the drawn wall stops the flood
-    depth = int(round(UNKNOWN_REACH_M / RES))
-    assert behind[door] >= 12 * (depth - 2)  # a room's worth behind the door
-    both = regions(grid, cm, config=FrontierConfig(min_size_m=0.3))
-    assert set(np.unique(both.reg).tolist()) == {int(sliver), int(door)}
-    cfg = FrontierConfig(min_size_m=0.3, min_unknown_m2=0.1)
-    assert set(np.unique(regions(grid, cm, config=cfg).reg).tolist()) == {int(door)}
