@@ -77,8 +77,14 @@ def invert(a: Pose2D) -> Pose2D:
 
 
 def relative(a: Pose2D, b: Pose2D) -> Pose2D:
-    """Pose of ``b`` expressed in the frame of ``a``: ``compose(invert(a), b)``."""
-    return compose(invert(a), b)
+    """Pose of ``b`` expressed in the frame of ``a``: ``compose(invert(a), b)``.
+
+    Written out (the same float operations in the same order as the two calls, without
+    the intermediate :class:`Pose2D`: it is called several times per robot per tick)."""
+    c, s = math.cos(a.theta), math.sin(a.theta)
+    ix, iy, it = -(c * a.x + s * a.y), -(-s * a.x + c * a.y), wrap_angle(-a.theta)
+    c, s = math.cos(it), math.sin(it)
+    return Pose2D(ix + c * b.x - s * b.y, iy + s * b.x + c * b.y, wrap_angle(it + b.theta))
 
 
 def apply(t: Pose2D, points: FloatArray) -> FloatArray:

@@ -115,8 +115,9 @@ def summarise(
     """
     r = np.where(np.isfinite(ranges), ranges, max_range)
     r = np.minimum(r, max_range)
-    x = r * np.cos(angles)
-    y = r * np.sin(angles)
+    cos, sin = _cos_sin(angles)
+    x = r * cos
+    y = r * sin
     hit = np.isfinite(ranges) & (ranges < max_range)
     half = config.radius + config.side_margin_m
     in_corridor = hit & (x > 0.0) & (np.abs(y) <= half)
