@@ -44,6 +44,13 @@ def test_relative_recovers_b(a: Pose2D, b: Pose2D) -> None:
     assert close(compose(a, relative(a, b)), b, 1e-6)
 
 
+@given(poses, poses)
+def test_relative_is_compose_of_invert_bit_for_bit(a: Pose2D, b: Pose2D) -> None:
+    # relative() is written out for speed; it must give the very same floats as the two
+    # calls (SLAM and the odometry use it on every tick: runs must not change).
+    assert relative(a, b) == compose(invert(a), b)
+
+
 def test_known_answer_rotation_then_translation() -> None:
     t = Pose2D(1.0, 2.0, math.pi / 2)  # p_A = R(90 deg) p_B + (1, 2)
     np.testing.assert_allclose(apply(t, np.array([[1.0, 0.0]])), [[1.0, 3.0]], atol=1e-12)

@@ -35,6 +35,27 @@ def test_summary_of_a_corridor() -> None:
     assert s.ahead_m == pytest.approx(1.0, abs=1e-6)
 
 
+def test_summary_with_kept_cos_sin_equals_a_fresh_one() -> None:
+    # summarise keeps cos / sin of the last angle array: another array (here the same
+    # values shifted, then a copy of the first) must give what a fresh computation gives.
+    cfg = ExplorerConfig()
+    scan = corridor_scan(0.6, wall_ahead=2.0)
+    first = summarise(scan, ANGLES, MAX_RANGE, cfg)
+    shifted = summarise(scan, ANGLES + 0.2, MAX_RANGE, cfg)
+    assert shifted != first
+    assert summarise(scan, ANGLES.copy(), MAX_RANGE, cfg) == first
+    assert summarise(scan, ANGLES, MAX_RANGE, cfg) == first
+    r = np.minimum(np.where(np.isfinite(scan), scan, MAX_RANGE), MAX_RANGE)
+    x, y = r * np.cos(ANGLES + 0.2), r * np.sin(ANGLES + 0.2)
+    inside = (
+        np.isfinite(scan)
+        & (scan < MAX_RANGE)
+        & (x > 0)
+        & (np.abs(y) <= cfg.radius + cfg.side_margin_m)
+    )
+    assert shifted.ahead_m == float(x[inside].min())
+
+
 def test_drives_down_a_corridor_and_centres() -> None:
     ex = LocalExplorer(rng=np.random.default_rng(0))
     v, w = ex.command(obs(0.0, corridor_scan(0.6)))
