@@ -163,23 +163,41 @@ def _reference_frontiers(
     return [f[1:] for f in out]
 
 
+def _seen_rooms(
+    rng: np.random.Generator, shape: tuple[int, int], rooms: int, origin: Pose2D
+) -> OccupancyGrid:
+    """An unknown grid with ``rooms`` random free rectangles and 1 % random wall cells."""
+    h, w = shape
+    data = np.full(shape, -1, np.int8)
+    for _ in range(rooms):
+        r, c = rng.integers(5, h - 20), rng.integers(5, w - 20)
+        data[r : r + rng.integers(8, 20), c : c + rng.integers(8, 25)] = 0
+    data[rng.random(data.shape) < 0.01] = 100
+    return OccupancyGrid(data, 0.05, origin)
+
+
+def _starts_and_blacklists(
+    rng: np.random.Generator, grid: OccupancyGrid, cm: Costmap, starts: int, banned: int
+) -> list[tuple[Pose2D, Blacklist]]:
+    """Random robot poses on traversable cells, each with a blacklist of ``banned`` random
+    traversable places."""
+    free = np.argwhere(cm.traversable)
+    out = []
+    for k in rng.choice(len(free), starts):
+        x, y = grid.cell_to_world(free[k : k + 1])[0]
+        bl = Blacklist(
+            [tuple(grid.cell_to_world(free[j : j + 1])[0]) for j in rng.choice(len(free), banned)]
+        )
+        out.append((Pose2D(float(x), float(y), 0.0), bl))
+    return out
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_find_unexplored_matches_the_whole_grid_reference(seed: int) -> None:
     rng = np.random.default_rng(seed)
-    data = np.full((90, 120), -1, np.int8)
-    for _ in range(12):  # seen rooms, some walls
-        r, c = rng.integers(5, 70), rng.integers(5, 100)
-        data[r : r + rng.integers(8, 20), c : c + rng.integers(8, 25)] = 0
-    data[rng.random(data.shape) < 0.01] = 100
-    grid = OccupancyGrid(data, 0.05, Pose2D())
+    grid = _seen_rooms(rng, (90, 120), 12, Pose2D())
     cm = build(grid, CostmapConfig(robot_radius_m=0.15))
-    free = np.argwhere(cm.traversable)
-    for k in rng.choice(len(free), 4):
-        x, y = grid.cell_to_world(free[k : k + 1])[0]
-        pose = Pose2D(float(x), float(y), 0.0)
-        bl = Blacklist(
-            [tuple(grid.cell_to_world(free[j : j + 1])[0]) for j in rng.choice(len(free), 2)]
-        )
+    for pose, bl in _starts_and_blacklists(rng, grid, cm, 4, 2):
         for blacklist in (None, bl):
             ours = find_unexplored(grid, pose, costmap=cm, blacklist=blacklist)
             ref = _reference_frontiers(grid, pose, cm, blacklist)
@@ -196,29 +214,18 @@ def test_shared_regions_give_every_robot_the_same_frontiers(seed: int) -> None:
     teammate adds its own travel costs: the same frontiers, goals and utilities as each
     robot's own full search, with and without a blacklist."""
     rng = np.random.default_rng(10 + seed)
-    data = np.full((80, 110), -1, np.int8)
-    for _ in range(10):
-        r, c = rng.integers(5, 60), rng.integers(5, 90)
-        data[r : r + rng.integers(8, 20), c : c + rng.integers(8, 25)] = 0
-    data[rng.random(data.shape) < 0.01] = 100
-    grid = OccupancyGrid(data, 0.05, Pose2D(0.3, -0.2, 0.0))
+    grid = _seen_rooms(rng, (80, 110), 10, Pose2D(0.3, -0.2, 0.0))
     cm = build(grid, CostmapConfig(robot_radius_m=0.15))
     shared = regions(grid, cm)
-    free = np.argwhere(cm.traversable)
     found_any = False
-    for k in rng.choice(len(free), 5):
-        x, y = grid.cell_to_world(free[k : k + 1])[0]
-        pose = Pose2D(float(x), float(y), 0.0)
-        bl = Blacklist(
-            [tuple(grid.cell_to_world(free[j : j + 1])[0]) for j in rng.choice(len(free), 3)]
-        )
+    for pose, bl in _starts_and_blacklists(rng, grid, cm, 5, 3):
         for blacklist in (None, bl):
             own = find_unexplored(grid, pose, costmap=cm, blacklist=blacklist)
             team = find_unexplored(grid, pose, costmap=cm, blacklist=blacklist, shared=shared)
             assert team == own
             found_any = found_any or bool(own)
     assert found_any
-    explored = grid.with_data(np.where(data < 0, 100, data).astype(np.int8))
+    explored = grid.with_data(np.where(grid.data < 0, 100, grid.data).astype(np.int8))
     assert regions(explored, build(explored, CostmapConfig(robot_radius_m=0.15))).rr.size == 0
 
 
