@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -126,14 +126,16 @@ def merge_pair(
     limit = search.hypotheses + len(hints) + search.extra_candidates
     sample = omega_sample(pb, search.omega_cells)
     margin_pts = subsample(pb.walls, search.margin_points)
+    polisher = _Polisher.of(pa, pb, fine, tables, sample, dtheta / 2.0, search, area)
 
     def polished(cands: Sequence[Candidate], scored: list[Scored]) -> list[Scored]:
         if not scored:
             raise MergeError(f"{labels[0]}, {labels[1]}: no candidate alignment was found")
         # 5. the best polished and swept in rotation
-        return _polish_best(
-            pa, pb, cands, scored, fine, tables, sample, dtheta / 2.0, search, thresholds, area
-        )
+        out = list(scored)
+        i = rank_order([s.hypothesis for s in out], thresholds)[0]
+        out[i] = polisher.better(cands[i], out[i])
+        return out
 
     def decide(ranking: Ranking) -> tuple[tuple[str, ...], Distorted | None]:
         best = ranking.best.hypothesis
@@ -152,11 +154,7 @@ def merge_pair(
             return ranking
         out = list(ranking.ranked)
         for k in rivals:
-            again = _polish_one(
-                pa, pb, _candidate(out[k], pb), fine, tables, sample, dtheta / 2.0, search, area
-            )
-            if quality(again.hypothesis) > quality(out[k].hypothesis):
-                out[k] = again
+            out[k] = polisher.better(_candidate(out[k], pb), out[k])
         return rank(out, margin_pts, thresholds, search)
 
     def conclude(scored: list[Scored]) -> tuple[Ranking, tuple[str, ...], Distorted | None]:
@@ -302,53 +300,69 @@ def _scored(
     return Scored(h, m)
 
 
-def _polish_best(
-    pa: Prepared,
-    pb: Prepared,
-    cands: Sequence[Candidate],
-    scored: Sequence[Scored],
-    fine: Scorer,
-    tables: Tables,
-    sample: OmegaSample,
-    dtheta: float,
-    search: SearchConfig,
-    thresholds: Thresholds,
-    area: float,
-) -> list[Scored]:
-    """``scored`` with the first in ranking order polished to a quarter cell and swept in
-    rotation (:func:`collabslam.merge.search.polish`), kept if that raises its omega x wall
-    agreement. The sweep maximises omega x wall agreement on a lighter evidence sample
-    (``search.sweep_points``, ``sweep_omega_cells``); the result is evaluated in full."""
-    out = list(scored)
-    i = rank_order([s.hypothesis for s in out], thresholds)[0]
-    polished = _polish_one(pa, pb, cands[i], fine, tables, sample, dtheta, search, area)
-    if quality(polished.hypothesis) > quality(out[i].hypothesis):
-        out[i] = polished
-    return out
+@dataclass(frozen=True, slots=True, eq=False)
+class _Polisher:
+    """The polish of a candidate to a quarter cell and its sweep in rotation
+    (:func:`collabslam.merge.search.polish`) for one pair: the sweep maximises omega x
+    wall agreement on a lighter evidence sample (``search.sweep_points``,
+    ``sweep_omega_cells``), built once per merge for every candidate polished (the
+    best of each search, a narrow lead's close rivals); the result is evaluated in full."""
 
+    pa: Prepared
+    pb: Prepared
+    fine: Scorer
+    sweep: Scorer
+    light_a: Prepared
+    light_b: Prepared
+    sweep_sample: OmegaSample
+    sample: OmegaSample
+    dtheta: float
+    search: SearchConfig
+    area: float
 
-def _polish_one(
-    pa: Prepared,
-    pb: Prepared,
-    cand: Candidate,
-    fine: Scorer,
-    tables: Tables,
-    sample: OmegaSample,
-    dtheta: float,
-    search: SearchConfig,
-    area: float,
-) -> Scored:
-    """``cand`` polished to a quarter cell and swept in rotation, with its full evidence."""
-    light_a, light_b = light(pa, search.sweep_points), light(pb, search.sweep_points)
-    sweep_sample = omega_sample(pb, search.sweep_omega_cells)
+    @staticmethod
+    def of(
+        pa: Prepared,
+        pb: Prepared,
+        fine: Scorer,
+        tables: Tables,
+        sample: OmegaSample,
+        dtheta: float,
+        search: SearchConfig,
+        area: float,
+    ) -> _Polisher:
+        return _Polisher(
+            pa,
+            pb,
+            fine,
+            Scorer.of(tables, pa, pb, search.sweep_points, search),
+            light(pa, search.sweep_points),
+            light(pb, search.sweep_points),
+            omega_sample(pb, search.sweep_omega_cells),
+            sample,
+            dtheta,
+            search,
+            area,
+        )
 
-    def sweep_quality(theta: float, t: FloatArray) -> float:
-        m = cell_transform(theta, t, pb.centre)
-        return quality(evaluate(light_a, light_b, m, sample=sweep_sample, search=search))
+    def better(self, cand: Candidate, current: Scored) -> Scored:
+        """``cand`` polished and swept, if that raises omega x wall agreement above
+        ``current``'s (``cand``'s evaluation so far); else ``current``."""
+        search = self.search
 
-    sweep = Scorer.of(tables, pa, pb, search.sweep_points, search)
-    theta, t = polish(cand, fine, sweep, sweep_quality, dtheta, search.sweep_levels)
-    return _scored(pa, pb, replace(cand, theta=theta, t=t), sample, search, area)
+        def sweep_quality(theta: float, t: FloatArray) -> float:
+            m = cell_transform(theta, t, self.pb.centre)
+            return quality(
+                evaluate(self.light_a, self.light_b, m, sample=self.sweep_sample, search=search)
+            )
+
+        theta, t = polish(
+            cand, self.fine, self.sweep, sweep_quality, self.dtheta, search.sweep_levels
+        )
+        polished = _scored(
+            self.pa, self.pb, replace(cand, theta=theta, t=t), self.sample, search, self.area
+        )
+        return polished if quality(polished.hypothesis) > quality(current.hypothesis) else current
 
 
 def _candidate(s: Scored, pb: Prepared) -> Candidate:
