@@ -609,8 +609,7 @@ class TacticsController:
         if cfg.aim_first and seen and d > game.fire_range:
             # in sight beyond the gun's range, with a straight line to it: aim first, then
             # step in along the line (without the line: the map's path, below)
-            half = cfg.explore.explorer.radius + 0.05
-            ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
+            ahead = self._free_toward(obs, bearing)
             if ahead >= min(d - 0.6, obs.max_range - 0.1):
                 self.mode = "aim"
                 self._goal = None
@@ -706,8 +705,7 @@ class TacticsController:
             self.mode = "seek"
             if abs(bearing) > 0.3:
                 return 0.0, math.copysign(cfg.max_omega, bearing)
-            half = cfg.explore.explorer.radius + 0.05
-            ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
+            ahead = self._free_toward(obs, bearing)
             v = cfg.close_speed if d > cfg.close_m and ahead >= d - 0.6 else 0.0
             return self._face(bearing, v)
         where = self._memory.get(self._turn_to) if self._turn_to is not None else None
@@ -742,8 +740,7 @@ class TacticsController:
             if abs(side) >= 0.4:
                 continue
             heading = bearing - math.copysign(1.0, side if side != 0.0 else 1.0)
-            half = self.config.explore.explorer.radius + 0.05
-            ahead = free_ahead(obs.ranges, obs.angles - heading, obs.max_range, half)
+            ahead = self._free_toward(obs, heading)
             v = self.config.close_speed if ahead > 0.6 and abs(wrap_angle(heading)) < 0.3 else 0.0
             return self._face(heading, v)
         return None
@@ -823,8 +820,7 @@ class TacticsController:
         if d < game.fire_range + 0.05:
             return -0.2
         if d > game.fire_range + cfg.hold_band_m and abs(bearing) < 0.35:
-            half = cfg.explore.explorer.radius + 0.05
-            ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
+            ahead = self._free_toward(obs, bearing)
             return 0.1 if ahead >= d - 0.6 else 0.0
         return 0.0
 
@@ -893,6 +889,13 @@ class TacticsController:
         self._wait = (target, waited + (obs.t - last if wait else 0.0), obs.t)
         return wait
 
+    def _free_toward(self, obs: Observation, bearing: float) -> float:
+        """How far (m) the scan shows clear the corridor its body would sweep toward
+        ``bearing`` (own frame, radians): :func:`free_ahead` with the body's half width
+        and 5 cm to spare."""
+        half = self.config.explore.explorer.radius + 0.05
+        return free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
+
     def _closing(self, obs: Observation, d: float, bearing: float) -> float:
         """Speed toward a target in sight ``d`` m away: ``close_speed`` while farther than
         ``close_m``, facing it, with nothing but the target in the corridor its body would
@@ -901,8 +904,7 @@ class TacticsController:
         if cfg.close_m <= 0.0 or d <= cfg.close_m or abs(bearing) > 0.35:
             return 0.0
         # the corridor its body sweeps along the line to the target
-        half = cfg.explore.explorer.radius + 0.05
-        ahead = free_ahead(obs.ranges, obs.angles - bearing, obs.max_range, half)
+        ahead = self._free_toward(obs, bearing)
         return cfg.close_speed if ahead >= min(d - 0.6, obs.max_range - 0.1) else 0.0
 
     def _escort(self, obs: Observation, game: GameView) -> tuple[float, float]:
