@@ -1448,13 +1448,12 @@ class Slam:
         raw = prior
         info: FloatArray | None = None
         gated = False
-        match_pts = hit_base
         if not cfg.matching or not self._nodes:
             pass
-        elif match_pts.shape[0] < cfg.min_match_points:
+        elif hit_base.shape[0] < cfg.min_match_points:
             self._skipped += 1
         else:
-            match = self._match(prior, match_pts)
+            match = self._match(prior, hit_base)
             if match is None:
                 self._skipped += 1
             elif match.mean < cfg.min_match_score:
@@ -1472,18 +1471,24 @@ class Slam:
                     d -= flat @ (flat.T @ d)
                     pose = Pose2D(prior.x + d[0], prior.y + d[1], wrap_angle(prior.theta + d[2]))
                 raw = pose
-                info_odom = self._odometry_information_map(odom)
-                chi2 = _mahalanobis_sum(pose, prior, info, info_odom)
-                if cfg.match_gate_chi2 is not None and chi2 > cfg.match_gate_chi2:
+                gate = cfg.match_gate_chi2
+                fuse_points = cfg.match_points_ref if cfg.fuse_points is None else cfg.fuse_points
+                fuse = cfg.fuse_odometry and hit_base.shape[0] < fuse_points
+                # the odometry's information only where the gate or the fusion reads it
+                info_odom = (
+                    self._odometry_information_map(odom) if fuse or gate is not None else None
+                )
+                if (
+                    gate is not None
+                    and info_odom is not None
+                    and _mahalanobis_sum(pose, prior, info, info_odom) > gate
+                ):
                     # The match disagrees with the odometry by more than both claim to
                     # be uncertain: do not let it move the pose (a snap is tried later).
                     self._gated += 1
                     pose, info, gated = prior, None, True
                 else:
-                    fuse_points = (
-                        cfg.match_points_ref if cfg.fuse_points is None else cfg.fuse_points
-                    )
-                    if cfg.fuse_odometry and match_pts.shape[0] < fuse_points:
+                    if fuse and info_odom is not None:
                         pose = self._fuse(prior, pose, info, info_odom)
                     self._matched += 1
                     self._score_sum += match.mean
