@@ -332,9 +332,11 @@ def consensus(transforms: Sequence[Pose2D]) -> Pose2D | None:
     return Pose2D(float(sel[:, 0].mean()), float(sel[:, 1].mean()), theta)
 
 
-def _near(a: Pose2D, b: Pose2D) -> bool:
+def _near(a: Pose2D, b: Pose2D, m: float = CONSENSUS_M, deg: float = CONSENSUS_DEG) -> bool:
+    """Within ``m`` metres and ``deg`` degrees of each other (by default: as close as
+    rendezvous transforms of one consensus)."""
     dm, ddeg = _apart(a, b)
-    return dm <= CONSENSUS_M and ddeg <= CONSENSUS_DEG
+    return dm <= m and ddeg <= deg
 
 
 def _anchored(t: Pose2D, anchors: Sequence[Anchor]) -> bool:
@@ -345,11 +347,6 @@ def _anchored(t: Pose2D, anchors: Sequence[Anchor]) -> bool:
     p_b = np.array([a.p_b for a in anchors], np.float64)
     p_a = np.array([a.p_a for a in anchors], np.float64)
     return float(np.median(np.hypot(*(apply(t, p_b) - p_a).T))) <= ANCHOR_M
-
-
-def _confirms(new: Pose2D, held: Pose2D) -> bool:
-    dm, ddeg = _apart(new, held)
-    return dm <= CONFIRM_M and ddeg <= CONFIRM_DEG
 
 
 def _known_m2(g: OccupancyGrid) -> float:
@@ -633,7 +630,7 @@ class TeamMapService:
             if not supported and self.config.confirm:  # the maps alone: confirm it first
                 held, held_t = m.held, m.held_t
                 m.held, m.held_t = new, self._t
-                if held is None or not _confirms(new, held):
+                if held is None or not _near(new, held, CONFIRM_M, CONFIRM_DEG):
                     if rendezvous:  # a rendezvous attempt does not wait for growth
                         m.tried_at = (_known_m2(g), _known_m2(team_grid))
                     what = "first" if held is None else "a different"
