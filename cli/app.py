@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import os
 import sys
 from typing import Annotated
 
@@ -111,8 +112,6 @@ def main(*, quick_exit: bool = True) -> None:
     first = sys.argv[1] if len(sys.argv) > 1 else ""
     quick = quick_exit and first in QUICK_EXIT
     if quick:
-        import os
-
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         build((first,) if first in COMMANDS else COMMANDS)()
@@ -124,8 +123,6 @@ def main(*, quick_exit: bool = True) -> None:
         if not quick:
             return
         status = 0
-    import os
-
     try:
         sys.stdout.flush()
     except OSError:  # a closed pipe (`| head`): what Python's own exit reports
