@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D, apply, compose, wrap_angle
-from collabslam.grid import FREE, OccupancyGrid
+from collabslam.grid import FREE, FREE_MAX, OCCUPIED_MIN, OccupancyGrid
 from collabslam.io import log as runlog
 from collabslam.io.hints import Anchor, Detection, pair_hints
 from collabslam.robot import SlamLike, TeamView
@@ -262,8 +262,8 @@ class TeamMap:
         robot into it)."""
         grids, transforms = self._placed()
         if len(grids) == 1:
-            return grids[0]
-        return self._clear_bodies(teammerge.fuse(grids, transforms, ties="free"))
+            return thin_one_sided(grids[0])
+        return thin_one_sided(self._clear_bodies(teammerge.fuse(grids, transforms, ties="free")))
 
     def _placed(self, without: _Member | None = None) -> tuple[list[OccupancyGrid], list[Pose2D]]:
         """The merged members' current maps (but ``without``) and their transforms into the
@@ -299,6 +299,40 @@ class TeamMap:
             near = np.hypot(rr - r, cc - c) * grid.resolution <= m.radius + BODY_MARGIN_M
             data[rr[near], cc[near]] = FREE
         return grid.with_data(data)
+
+
+def thin_one_sided(grid: OccupancyGrid) -> OccupancyGrid:
+    """``grid`` with the free-side cell of every one-sided wall band made free.
+
+    A *band* is two or more wall cells in a row along a grid axis with free space before
+    them and no free space right behind them (unknown, or more wall): a wall seen from one
+    side, where the beams stop. A LIDAR sees only the wall's surface; the band's thickness
+    comes from pose errors that differ between the passes that drew it (a cell is a wall
+    once about a third of the beams that end near it end in it: SLAM's +0.85 per hit
+    against -0.4 per crossing, clamped at +3.5 / -2). So the cell nearest the free side
+    is the one most likely to be free space: on the hospital's and seed_meeting's team maps
+    (bench/collab_bench.py runs, docs/exploration.md, round 9) 73-83 % of those cells are
+    free in the ground truth, against 59 % of the cells behind them. One cell per band
+    and axis is cleared (not the whole band: the cell behind it is as often the wall), and
+    a wall seen from both sides (free behind it) is kept as it is.
+    """
+    d = grid.data
+    occ = d >= OCCUPIED_MIN
+    free = (d >= 0) & (d <= FREE_MAX)
+    h, w = d.shape
+    o = np.pad(occ, 2)
+    f = np.pad(free, 2)
+    front = np.zeros_like(occ)
+    for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        before = f[2 - dr : 2 - dr + h, 2 - dc : 2 - dc + w]
+        behind = o[2 + dr : 2 + dr + h, 2 + dc : 2 + dc + w]
+        beyond_free = f[2 + 2 * dr : 2 + 2 * dr + h, 2 + 2 * dc : 2 + 2 * dc + w]
+        front |= occ & before & behind & ~beyond_free
+    if not front.any():
+        return grid
+    out = d.copy()
+    out[front] = FREE
+    return grid.with_data(out)
 
 
 def _pose_json(p: Pose2D | None) -> dict[str, float] | None:

@@ -486,3 +486,74 @@ def test_coverage_of_a_growing_map_is_looked_up_by_whole_cell_shifts() -> None:
         assert tracker.teams["t"].curve[-1][1] == pytest.approx(want, abs=1e-4)
     assert tracker.teams["t"].curve[-1][1] > tracker.teams["t"].curve[0][1] > 0.0
     assert len(tracker._cells) == 1  # one lookup, then shifts
+
+
+def test_the_free_side_cell_of_a_one_sided_wall_band_is_free_in_the_estimate() -> None:
+    """A wall two or three cells thick seen from one side (free before it, unknown behind)
+    loses its cell nearest the free side; a one-cell wall, a band seen from both sides
+    and the unknown behind are kept as they are."""
+    from collabslam.sim.teammap import thin_one_sided
+
+    d = np.full((12, 20), -1, np.int8)
+    d[0:3, :8] = 0
+    d[0:3, 8:10] = 100  # two cells, unknown behind: cell 8 is the thickening
+    d[3:6, :8] = 0
+    d[3:6, 8:11] = 100  # three cells: only the free-side one goes
+    d[6:9, :8] = 0
+    d[6:9, 8] = 100  # one cell: kept
+    d[9:12, :8] = 0
+    d[9:12, 8:10] = 100
+    d[9:12, 10:] = 0  # seen from both sides: kept
+    out = thin_one_sided(OccupancyGrid(d, 0.05)).data
+    assert (out[0:3, 8] == 0).all() and (out[0:3, 9] == 100).all()
+    assert (out[3:6, 8] == 0).all() and (out[3:6, 9:11] == 100).all()
+    assert (out[6:9, 8] == 100).all()
+    assert (out[9:12, 8:10] == 100).all()
+    assert (out[d < 0] == -1).all()  # nothing unknown becomes known
+    assert (out[(d >= 0) & (d <= 19)] == 0).all()  # nothing free becomes a wall
+    # the other three directions, by symmetry
+    for k in (1, 2, 3):
+        rot = thin_one_sided(OccupancyGrid(np.ascontiguousarray(np.rot90(d, k)), 0.05)).data
+        assert (rot == np.rot90(out, k)).all()
+
+
+def test_a_wall_drawn_by_slam_at_the_true_poses_lands_on_the_truths_cells() -> None:
+    """The conventions end to end: a truth of 3.7 cm cells with one-cell walls, a robot
+    whose start is off the truth's lattice and turned a quarter turn, its SLAM map (5 cm
+    cells) drawn at the true poses from exact ranges: its wall cells sit on the true walls
+    (mean signed distance of their centres to the wall surface within 1 cm: no half-cell
+    offset from the grid origin, the cell a return is drawn in, the warp or the metric),
+    and the map scores nearly what the truth rendered at 5 cm does."""
+    import cv2
+
+    from collabslam.geometry import apply
+    from collabslam.robot import LidarConfig
+    from collabslam.sim.sensors import Lidar
+    from collabslam.sim.world import map_info
+    from collabslam.slam.mapper import Slam, SlamConfig
+
+    res = 0.037
+    d = np.zeros((120, 150), np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[60, 20:90] = 100  # a one-cell interior wall
+    d[60:100, 110] = 100
+    truth = OccupancyGrid(d, res, Pose2D(-1.013, -0.571, 0.0))
+    lidar = Lidar(LidarConfig(beams=720, fov_deg=360.0, range_std=0.0), map_info(truth))
+    start = Pose2D(1.31, 0.523, math.pi / 2)
+    slam = Slam(SlamConfig(matching=False, loop_closure=False))
+    for k in range(12):
+        p = compose(start, Pose2D(0.0, -0.17 * k, 0.1 * k))
+        ranges = lidar.true_ranges(np.array([[p.x, p.y, p.theta]]), np.array([0.2]))[0]
+        slam.update(p, ranges, lidar.angles, max_range=5.6)
+    g = slam.grid()
+    wall = truth.occupied
+    out = cv2.distanceTransform((~wall).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    inside = cv2.distanceTransform(wall.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    signed = np.where(wall, -(inside - 0.5), out - 0.5) * res
+    xy = apply(start, g.cell_to_world(np.argwhere(g.occupied)))
+    rc = truth.world_to_cell(xy)
+    assert truth.in_bounds(rc).all() and len(rc) > 300
+    assert abs(float(signed[rc[:, 0], rc[:, 1]].mean())) < 0.01
+    omega, _ = cov.team_map_truth(truth, g, start)
+    assert omega is not None and omega > 0.97
