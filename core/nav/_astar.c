@@ -123,10 +123,13 @@ static PyObject *py_goal_rings(PyObject *self, PyObject *args) {
 
 /* -- the search ----------------------------------------------------------------------- */
 
+/* ``target`` (NULL, or one byte per padded cell, ``n_targets`` of them set): a search
+ * without a goal stops once every target cell is closed; the g of a closed cell is final,
+ * so every target's g is what the full search gives. */
 static Py_ssize_t search_impl(const float *flat, Py_ssize_t h, Py_ssize_t w,
                               Py_ssize_t start, Py_ssize_t goal, int use_heuristic,
                               double *g, int32_t *parent, uint32_t *stamp, uint32_t gen,
-                              int *nomem) {
+                              const uint8_t *target, Py_ssize_t n_targets, int *nomem) {
     const uint32_t closed_mark = gen + 1u;
     const uint32_t open_mark = gen;
     const Py_ssize_t offs[8] = {-w, w, -1, 1, -w - 1, -w + 1, w - 1, w + 1};
@@ -168,6 +171,9 @@ static Py_ssize_t search_impl(const float *flat, Py_ssize_t h, Py_ssize_t w,
         stamp[cur] = closed_mark;
         expanded += 1;
         if (cur == goal) {
+            break;
+        }
+        if (target != NULL && target[cur] && --n_targets == 0) {
             break;
         }
         int root_free = 1;
@@ -286,7 +292,7 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
         Py_ssize_t expanded;
         Py_BEGIN_ALLOW_THREADS expanded = search_impl(
             (const float *)pad.buf, h, w, start, goal, use_heuristic, (double *)g.buf,
-            (int32_t *)parent.buf, (uint32_t *)stamp.buf, (uint32_t)gen, &nomem);
+            (int32_t *)parent.buf, (uint32_t *)stamp.buf, (uint32_t)gen, NULL, 0, &nomem);
         Py_END_ALLOW_THREADS if (nomem) {
             PyErr_NoMemory();
         }
@@ -295,6 +301,94 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
         }
     }
     PyBuffer_Release(&pad);
+    PyBuffer_Release(&g);
+    PyBuffer_Release(&parent);
+    PyBuffer_Release(&stamp);
+    return result;
+}
+
+static PyObject *py_dijkstra_to(PyObject *self, PyObject *args) {
+    PyObject *o_pad, *o_targets, *o_g, *o_parent, *o_stamp;
+    Py_ssize_t start;
+    unsigned long gen;
+    if (!PyArg_ParseTuple(args, "OnOOOOk", &o_pad, &start, &o_targets, &o_g, &o_parent,
+                          &o_stamp, &gen)) {
+        return NULL;
+    }
+    Py_buffer pad, targets, g, parent, stamp;
+    if (get_buffer(o_pad, &pad, 4, 2, 0, "padded") < 0) {
+        return NULL;
+    }
+    if (get_buffer(o_targets, &targets, 8, 1, 0, "targets") < 0) {
+        PyBuffer_Release(&pad);
+        return NULL;
+    }
+    if (get_buffer(o_g, &g, 8, 1, 1, "g") < 0) {
+        PyBuffer_Release(&pad);
+        PyBuffer_Release(&targets);
+        return NULL;
+    }
+    if (get_buffer(o_parent, &parent, 4, 1, 1, "parent") < 0) {
+        PyBuffer_Release(&pad);
+        PyBuffer_Release(&targets);
+        PyBuffer_Release(&g);
+        return NULL;
+    }
+    if (get_buffer(o_stamp, &stamp, 4, 1, 1, "stamp") < 0) {
+        PyBuffer_Release(&pad);
+        PyBuffer_Release(&targets);
+        PyBuffer_Release(&g);
+        PyBuffer_Release(&parent);
+        return NULL;
+    }
+    Py_ssize_t h = pad.shape[0], w = pad.shape[1], n = h * w;
+    const int64_t *tix = (const int64_t *)targets.buf;
+    Py_ssize_t nt = targets.shape[0];
+    PyObject *result = NULL;
+    uint8_t *mark = NULL;
+    if (g.shape[0] != n || parent.shape[0] != n || stamp.shape[0] != n) {
+        PyErr_SetString(PyExc_ValueError, "work arrays must have the padded grid's size");
+    } else if (start < 0 || start >= n) {
+        PyErr_SetString(PyExc_ValueError, "start outside the padded grid");
+    } else if ((mark = (uint8_t *)calloc((size_t)n, 1)) == NULL) {
+        PyErr_NoMemory();
+    } else {
+        Py_ssize_t distinct = 0;
+        int bad = 0;
+        for (Py_ssize_t i = 0; i < nt; i++) {
+            int64_t k = tix[i];
+            if (k < 0 || k >= n) {
+                bad = 1;
+                break;
+            }
+            if (!mark[k]) {
+                mark[k] = 1;
+                distinct += 1;
+            }
+        }
+        if (bad) {
+            PyErr_SetString(PyExc_ValueError, "a target outside the padded grid");
+        } else {
+            int nomem = 0;
+            Py_ssize_t expanded = 0;
+            /* no target: nothing to reach, nothing to search */
+            if (distinct > 0) {
+                Py_BEGIN_ALLOW_THREADS expanded = search_impl(
+                    (const float *)pad.buf, h, w, start, -1, 0, (double *)g.buf,
+                    (int32_t *)parent.buf, (uint32_t *)stamp.buf, (uint32_t)gen, mark,
+                    distinct, &nomem);
+                Py_END_ALLOW_THREADS
+            }
+            if (nomem) {
+                PyErr_NoMemory();
+            } else {
+                result = PyLong_FromSsize_t(expanded);
+            }
+        }
+        free(mark);
+    }
+    PyBuffer_Release(&pad);
+    PyBuffer_Release(&targets);
     PyBuffer_Release(&g);
     PyBuffer_Release(&parent);
     PyBuffer_Release(&stamp);
@@ -477,6 +571,9 @@ static PyObject *py_shortcut(PyObject *self, PyObject *args) {
 static PyMethodDef methods[] = {
     {"search", py_search, METH_VARARGS,
      "search(padded, start, goal, use_heuristic, g, parent, stamp, gen) -> expanded"},
+    {"dijkstra_to", py_dijkstra_to, METH_VARARGS,
+     "dijkstra_to(padded, start, targets, g, parent, stamp, gen) -> expanded (stops once "
+     "every target is closed)"},
     {"goal_rings", py_goal_rings, METH_VARARGS,
      "goal_rings(padded, gr, gc) -> bytes of float64 ring bounds"},
     {"chain", py_chain, METH_VARARGS, "chain(parent, goal) -> bytes of int64 flat indices"},

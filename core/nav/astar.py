@@ -91,6 +91,20 @@ class SearchWorkspace:
             _astar.search(self.padded, start, goal, heur, self.g, self.parent, self.stamp, self.gen)
         )
 
+    def run_to(self, start: int, targets: IntArray) -> int:
+        """Dijkstra on the padded grid as it is (the caller copied the cost into it) from
+        ``start`` until every padded cell index in ``targets`` is closed; returns cells
+        expanded."""
+        self.gen += 2
+        if self.gen >= 2**32 - 2:  # stamps would wrap: start over
+            self.stamp[:] = 0
+            self.gen = 1
+        return int(
+            _astar.dijkstra_to(
+                self.padded, start, targets, self.g, self.parent, self.stamp, self.gen
+            )
+        )
+
 
 _local = threading.local()
 
@@ -169,11 +183,20 @@ def distance_field(cost: NDArray[np.float32], start: tuple[int, int]) -> FloatAr
 def distance_at(
     cost: NDArray[np.float32], start: tuple[int, int], rows: IntArray, cols: IntArray
 ) -> FloatArray:
-    """:func:`distance_field` looked up at the cells ``(rows[k], cols[k])`` only (the same
-    values, without building the whole (H, W) result)."""
-    w = cost.shape[1]
-    ws = _dijkstra(cost, start)
-    idx = (np.asarray(rows, np.int64) + 1) * (w + 2) + np.asarray(cols, np.int64) + 1
+    """:func:`distance_field` looked up at the cells ``(rows[k], cols[k])`` only: the same
+    values, from a Dijkstra that stops once every one of those cells is settled (a settled
+    cell's cost is final) instead of settling the whole grid."""
+    h, w = cost.shape
+    idx = np.ascontiguousarray(
+        (np.asarray(rows, np.int64) + 1) * (w + 2) + np.asarray(cols, np.int64) + 1
+    )
+    s = (start[0] + 1) * (w + 2) + start[1] + 1
+    ws = workspace((h, w))
+    ws.padded[1:-1, 1:-1] = cost
+    # a blocked cell is never settled (only the start is, whatever its cost): waiting for
+    # one would settle the whole grid
+    reachable = np.isfinite(ws.padded.ravel()[idx]) | (idx == s)
+    ws.run_to(s, np.ascontiguousarray(idx[reachable]))
     return np.where(ws.stamp[idx] == ws.gen + 1, ws.g[idx], np.inf)
 
 

@@ -254,3 +254,32 @@ def test_distance_at_is_the_field_at_those_cells() -> None:
     rr, cc = rng.integers(0, 40, 300), rng.integers(0, 50, 300)
     np.testing.assert_array_equal(astar.distance_at(cost, start, rr, cc), field[rr, cc])
     assert np.isinf(astar.distance_at(cost, start, rr, cc)).any()  # blocked cells included
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_distance_at_stops_once_its_cells_are_settled_with_the_fields_values(seed: int) -> None:
+    """The Dijkstra behind distance_at stops when its last target cell is settled: it
+    expands fewer cells for near targets, and the values are the whole field's, for
+    unreachable and blocked targets, repeated targets, a blocked start and the start."""
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(5, 60)), int(rng.integers(5, 60))
+    cost = rng.choice([0.0, 0.5, 2.0, np.inf], size=(h, w), p=[0.6, 0.15, 0.1, 0.15])
+    cost = cost.astype(np.float32)
+    start = (int(rng.integers(h)), int(rng.integers(w)))  # may be blocked
+    field = astar.distance_field(cost, start)
+    rr, cc = rng.integers(0, h, 40), rng.integers(0, w, 40)
+    rr[:3], cc[:3] = start[0], start[1]
+    rr[5], cc[5] = rr[6], cc[6]
+    np.testing.assert_array_equal(astar.distance_at(cost, start, rr, cc), field[rr, cc])
+    assert astar.distance_at(cost, start, rr[:0], cc[:0]).shape == (0,)
+
+
+def test_distance_at_expands_only_up_to_its_farthest_target() -> None:
+    cost = np.zeros((200, 200), np.float32)
+    near = astar.distance_at(cost, (100, 100), np.array([100, 101]), np.array([101, 100]))
+    assert near.tolist() == [1.0, 1.0]
+    ws = astar.workspace(cost.shape)
+    settled = int(np.count_nonzero(ws.stamp == ws.gen + 1))
+    assert settled < 50  # the whole field would settle 40 000 cells
+    astar.distance_field(cost, (100, 100))
+    assert int(np.count_nonzero(ws.stamp == ws.gen + 1)) == 200 * 200
