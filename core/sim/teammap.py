@@ -257,9 +257,10 @@ class TeamMap:
         scores against the truth): the fusion of the merged members' current maps like
         :meth:`grid`, but a 1:1 disagreement goes to free, not to occupied (each robot's
         walls sit a cell apart where the maps are misaligned by a few centimetres, and a
-        tie to occupied keeps both bands: every wall seen by two robots got thicker).
-        Robots plan on :meth:`grid` (ties to occupied: a wall wrongly erased would send a
-        robot into it)."""
+        tie to occupied keeps both bands: every wall seen by two robots got thicker), and
+        the free-side cell of every one-sided wall band is free (:func:`thin_one_sided`:
+        SLAM draws a wall seen from one side thicker toward the observer). Robots plan on
+        :meth:`grid` (ties to occupied: a wall wrongly erased would send a robot into it)."""
         grids, transforms = self._placed()
         if len(grids) == 1:
             return thin_one_sided(grids[0])
