@@ -1273,6 +1273,7 @@ class Slam:
         self._loop_closures = 0
         self._loop_rejected = 0
         self._rebuilds = 0
+        self._map_changes = 0
         self._gated = 0
         #: Why loop searches found nothing: reason -> count (see :attr:`loop_rejections`).
         self._loop_why: dict[str, int] = {}
@@ -1345,6 +1346,13 @@ class Slam:
 
     def _why(self, reason: str) -> None:
         self._loop_why[reason] = self._loop_why.get(reason, 0) + 1
+
+    @property
+    def map_version(self) -> int:
+        """A number that changes whenever the map may have changed (a scan drawn, the grid
+        rebuilt; also a rebuild that :meth:`grid` runs itself): two :meth:`grid` calls
+        with the same number in between give equal maps, so a caller may keep the first."""
+        return self._map_changes
 
     @property
     def log_odds(self) -> Float32Grid:
@@ -1755,6 +1763,7 @@ class Slam:
         """Re-draw the grid from every node's scan at its optimised pose."""
         cfg = self.config
         self._rebuilds += 1
+        self._map_changes += 1
         self._stale_until = None
         poses = self._graph.poses
         counts = np.array([n.ends.shape[0] for n in self._nodes], dtype=np.int64)
@@ -1837,6 +1846,7 @@ class Slam:
     ) -> None:
         """Trace base-frame beam ends from the laser at ``pose``; keep the tables current."""
         cfg = self.config
+        self._map_changes += 1
         sensor = compose(pose, cfg.laser_pose)
         world = apply(pose, ends)
         self._grow(np.vstack((world, [[sensor.x, sensor.y]])))
