@@ -32,7 +32,7 @@ from collabslam.io.hints import Detection
 from collabslam.robot import Controller, PlanReporter, SlamLike, TeamView
 from collabslam.sim import coverage as cov
 from collabslam.sim.scenario import Scenario
-from collabslam.sim.teammap import TeamMapService, segment_blocked
+from collabslam.sim.teammap import KeptGrid, TeamMapService, segment_blocked
 
 FloatArray = NDArray[np.float64]
 
@@ -94,7 +94,9 @@ class TeamRun:
         self.names = [r.name for r in scenario.robots]
         self.truth = truth
         self.starts = list(starts)
-        self.slams = slams
+        # each SLAM's map is asked for many times between two scans it draws: kept
+        self.slams: list[SlamLike | None] = [None if s is None else KeptGrid(s) for s in slams]
+        slams = self.slams
         teams = scenario.teams()
         self.sharing = set(sharing_teams(scenario))
         self.anchors = {team: robots[0] for team, robots in teams.items()}

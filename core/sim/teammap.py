@@ -110,6 +110,33 @@ CONFIRM_GROWTH = 0.1
 ANCHOR_M = 0.15
 
 
+class KeptGrid:
+    """A SLAM whose :meth:`grid` is kept while the SLAM's ``map_version`` is unchanged
+    (:attr:`collabslam.slam.mapper.Slam.map_version`; a SLAM without one is asked every
+    time). The team map service and the coverage samples ask for every member's map many
+    times between two scans a robot draws (a robot draws one about every 0.3 m of travel),
+    and a SLAM map is a crop and a threshold of the whole grown log-odds grid."""
+
+    def __init__(self, slam: SlamLike) -> None:
+        self.slam = slam
+        self._kept: tuple[int, OccupancyGrid] | None = None
+
+    def update(
+        self, odom: Pose2D, ranges: FloatArray, angles: FloatArray, *, max_range: float
+    ) -> Pose2D:
+        return self.slam.update(odom, ranges, angles, max_range=max_range)
+
+    def grid(self) -> OccupancyGrid:
+        version = getattr(self.slam, "map_version", None)
+        if not isinstance(version, int):
+            return self.slam.grid()
+        if self._kept is not None and self._kept[0] == version:
+            return self._kept[1]
+        g = self.slam.grid()  # may rebuild the map, which changes the version
+        self._kept = (int(getattr(self.slam, "map_version", version)), g)
+        return g
+
+
 class VersionCache:
     """What teammates derive from one version of the team map, built once
     (:class:`collabslam.robot.SharedCache`)."""

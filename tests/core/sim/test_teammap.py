@@ -557,3 +557,52 @@ def test_a_wall_drawn_by_slam_at_the_true_poses_lands_on_the_truths_cells() -> N
     assert abs(float(signed[rc[:, 0], rc[:, 1]].mean())) < 0.01
     omega, _ = cov.team_map_truth(truth, g, start)
     assert omega is not None and omega > 0.97
+
+
+def test_a_slam_map_is_kept_while_its_version_is_unchanged() -> None:
+    """KeptGrid asks the SLAM again only after it drew a scan or rebuilt its map; a scan
+    it only dead-reckons (too little motion) keeps the map and its version, and the kept
+    map equals a fresh one."""
+    from collabslam.robot import LidarConfig
+    from collabslam.sim.sensors import Lidar
+    from collabslam.sim.teammap import KeptGrid
+    from collabslam.sim.world import map_info
+    from collabslam.slam.mapper import Slam
+
+    d = np.zeros((80, 80), np.int8)
+    d[[0, -1], :] = 100
+    d[:, [0, -1]] = 100
+    d[40, 10:50] = 100
+    truth = OccupancyGrid(d, 0.05)
+    lidar = Lidar(LidarConfig(beams=360, fov_deg=360.0, range_std=0.0), map_info(truth))
+    slam = Slam()
+    kept = KeptGrid(slam)
+    calls = 0
+    real_grid = slam.grid
+
+    def counting() -> OccupancyGrid:
+        nonlocal calls
+        calls += 1
+        return real_grid()
+
+    slam.grid = counting  # type: ignore[method-assign]
+
+    def scan(p: Pose2D) -> None:
+        r = lidar.true_ranges(np.array([[p.x, p.y, p.theta]]), np.array([0.2]))[0]
+        kept.update(p, r, lidar.angles, max_range=5.6)
+
+    scan(Pose2D(1.0, 1.0, 0.0))
+    first = kept.grid()
+    assert kept.grid() is first and calls == 1
+    v = slam.map_version
+    scan(Pose2D(1.02, 1.0, 0.0))  # 2 cm: dead-reckoned, nothing drawn
+    assert slam.map_version == v and kept.grid() is first and calls == 1
+    scan(Pose2D(1.6, 1.2, 0.3))  # far enough: a scan drawn
+    assert slam.map_version != v
+    second = kept.grid()
+    assert calls == 2 and second is not first
+    fresh = real_grid()
+    assert (second.data == fresh.data).all() and second.origin == fresh.origin
+    # a SLAM without a version is asked every time
+    plain = KeptGrid(FakeSlam(truth))
+    assert plain.grid() is truth and plain.grid() is truth
