@@ -7,7 +7,9 @@ text (``rich_markup_mode=None``): typer's rich help imports rich's Markdown rend
 doubled the CPU time of ``--help``. A command run from the shell (:func:`main`) builds an
 app with only its own subcommand (the others' modules are neither imported nor turned into
 click commands, about 20 ms of typer's work); ``app``, the whole app, is built on first
-use (``--help``, an unknown command, tests' ``CliRunner``).
+use (``--help``, an unknown command, tests' ``CliRunner``). This module imports no typer
+itself: ``collabslam merge`` from the shell runs without it when its arguments are plain
+ones (:func:`collabslam.cli.plain.merge_direct`).
 """
 
 from __future__ import annotations
@@ -16,43 +18,30 @@ import contextlib
 import importlib
 import os
 import sys
-from typing import Annotated
+from typing import TYPE_CHECKING
 
-import typer
+if TYPE_CHECKING:
+    import typer
 
 #: The subcommands, each a module of this package with ``register(app)``, in --help order.
 COMMANDS = ("simulate", "detect", "merge", "plan", "sweep", "render", "slam", "info")
 
 
-def _version(value: bool) -> None:
-    if value:
-        from collabslam import __version__
-
-        typer.echo(f"collabslam {__version__}")
-        raise typer.Exit(0)
-
-
-def _root(
-    version: Annotated[
-        bool,
-        typer.Option("--version", callback=_version, is_eager=True, help="Print the version."),
-    ] = False,
-) -> None:
-    """Multi-robot collaborative exploration and mapping in 2D simulation."""
-
-
 def build(commands: tuple[str, ...] = COMMANDS) -> typer.Typer:
     """The typer app with the given subcommands (their modules imported here)."""
+    import typer
+
+    from collabslam.cli.root import HELP, root
+
     out = typer.Typer(
         name="collabslam",
-        help="Multi-robot collaborative exploration and mapping in 2D simulation. "
-        "Subcommands read and write ROS map_server maps (YAML + PGM/PNG) and JSON logs.",
+        help=HELP,
         no_args_is_help=True,
         add_completion=False,
         rich_markup_mode=None,
         pretty_exceptions_show_locals=False,
     )
-    out.callback()(_root)
+    out.callback()(root)
     for name in commands:
         importlib.import_module(f"collabslam.cli.{name}").register(out)
     return out
@@ -101,8 +90,10 @@ def exit_status(code: object) -> int:
 
 def main(*, quick_exit: bool = True) -> None:
     """Console-script entry point. With ``quick_exit`` (the console script), a command of
-    :data:`QUICK_EXIT` ends the process at once when it returns (see there); a bug's
-    exception still propagates with its traceback."""
+    :data:`QUICK_EXIT` ends the process at once when it returns (see there), and ``merge``
+    runs without typer when :func:`collabslam.cli.plain.merge_direct` reads its arguments
+    (else the typer app parses them, as for every other command); a bug's exception still
+    propagates with its traceback."""
     import signal
 
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
@@ -113,16 +104,22 @@ def main(*, quick_exit: bool = True) -> None:
     quick = quick_exit and first in QUICK_EXIT
     if quick:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    try:
-        build((first,) if first in COMMANDS else COMMANDS)()
-    except SystemExit as exc:
-        if not quick:
-            raise
-        status = exit_status(exc.code)
-    else:  # pragma: no cover - a standalone click command always raises SystemExit
-        if not quick:
-            return
-        status = 0
+    status = None
+    if quick and first == "merge":  # the direct path: no typer when it reads the arguments
+        from collabslam.cli.plain import merge_direct
+
+        status = merge_direct(sys.argv[2:])
+    if status is None:
+        try:
+            build((first,) if first in COMMANDS else COMMANDS)()
+        except SystemExit as exc:
+            if not quick:
+                raise
+            status = exit_status(exc.code)
+        else:  # pragma: no cover - a standalone click command always raises SystemExit
+            if not quick:
+                return
+            status = 0
     try:
         sys.stdout.flush()
     except OSError:  # a closed pipe (`| head`): what Python's own exit reports

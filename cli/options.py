@@ -6,26 +6,23 @@ stdout is data (tables or JSON); progress and messages go to stderr.
 from __future__ import annotations
 
 import functools
-import json
-import math
-import sys
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, TypeVar, cast, overload
+from typing import Annotated, Any, TypeVar, cast, overload
 
 import typer
 
-if TYPE_CHECKING:
-    from collabslam.errors import CollabslamError
+# the typer-free pieces (cli/plain.py), re-exported: the command modules import them here
+from collabslam.cli.plain import EXIT_FAILURE as EXIT_FAILURE
+from collabslam.cli.plain import EXIT_NOT_FOUND as EXIT_NOT_FOUND
+from collabslam.cli.plain import EXIT_OK as EXIT_OK
+from collabslam.cli.plain import EXIT_USAGE as EXIT_USAGE
+from collabslam.cli.plain import console as console
+from collabslam.cli.plain import emit_json as emit_json
+from collabslam.cli.plain import error_line as error_line
+from collabslam.cli.plain import out_of_range
 
 F = TypeVar("F", bound=Callable[..., Any])
-
-#: Exit codes (docs/architecture.md): 0 done, 1 bad input/failure, 2 usage, 3 nothing
-#: confident found.
-EXIT_OK = 0
-EXIT_FAILURE = 1
-EXIT_USAGE = 2
-EXIT_NOT_FOUND = 3
 
 OutOpt = Annotated[
     Path | None, typer.Option("--out", "-o", help="Output file or directory.", show_default=False)
@@ -60,19 +57,9 @@ def within(
     that is valid but does not fit the input (a range beyond the logged LIDAR's) is 1."""
 
     def check(value: Any) -> Any:
-        if value is None:
-            return value
-        number = value if isinstance(value, int) else float(value)
-        if isinstance(number, float) and not math.isfinite(number):
-            raise typer.BadParameter(f"must be a finite number, got {value}")
-        for bound, ok, op in (
-            (ge, number >= (ge or 0), ">="),
-            (gt, number > (gt or 0), ">"),
-            (le, number <= (le or 0), "<="),
-            (lt, number < (lt or 0), "<"),
-        ):
-            if bound is not None and not ok:
-                raise typer.BadParameter(f"must be {op} {bound:g}, got {value:g}")
+        why = out_of_range(value, ge=ge, gt=gt, le=le, lt=lt)
+        if why is not None:
+            raise typer.BadParameter(why)
         return value
 
     return check
@@ -112,36 +99,7 @@ def guarded(func: F | None = None, *, flags: Mapping[str, str] | None = None) ->
     return decorate if func is None else decorate(func)
 
 
-def error_line(exc: CollabslamError, flags: Mapping[str, str]) -> str:
-    """``str(exc)`` with the setting named by its flag, and the flag that fixes an existing
-    output (core names no flags: it says what is wrong, the CLI says what to type)."""
-    from collabslam.errors import ImportNotAllowedError, OutputExistsError
-
-    # a key is a flag's setting only when no file set it (a scenario's own "duration" is not
-    # the --duration flag)
-    key = None if exc.key is None else flags.get(exc.key, exc.key) if exc.path is None else exc.key
-    line = exc.describe(key)
-    if isinstance(exc, OutputExistsError):
-        line += " (pass --overwrite to replace it)"
-    if isinstance(exc, ImportNotAllowedError):
-        line += " (pass --allow-imports if you trust this file)"
-    return line
-
-
 def fail(message: str, code: int = EXIT_FAILURE) -> None:
     """Print ``collabslam: error: <message>`` on stderr and exit."""
     typer.echo(f"collabslam: error: {message}", err=True)
     raise typer.Exit(code)
-
-
-def emit_json(obj: Any) -> None:
-    """One JSON object on stdout."""
-    sys.stdout.write(json.dumps(obj, separators=(", ", ": ")) + "\n")
-    sys.stdout.flush()
-
-
-def console(stderr: bool = False) -> Any:
-    """A rich Console (stdout for tables, stderr for progress)."""
-    from rich.console import Console
-
-    return Console(stderr=stderr, highlight=False)

@@ -116,7 +116,8 @@ def test_a_command_from_the_shell_builds_only_its_subcommand(args: list[str], mo
     # main() registers only the named subcommand: the other seven modules (and their click
     # commands) are not built for it
     _, loaded = loaded_by(args, code=SHELL_PROBE)
-    commands = {m.removeprefix("collabslam.cli.") for m in loaded} - {"app", "options"}
+    commands = {m.removeprefix("collabslam.cli.") for m in loaded}
+    commands -= {"app", "options", "plain", "root"}  # the shared modules
     assert commands == {module}, sorted(loaded)
 
 
