@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -292,7 +293,10 @@ def run_merge(
             hints=hintsio.read_hints(hints) if hints else (),
             method=method,
             search=SearchConfig(
-                hypotheses=hypotheses, epsilon_deg=epsilon, theta_res_deg=theta_res
+                hypotheses=hypotheses,
+                epsilon_deg=epsilon,
+                theta_res_deg=theta_res,
+                threads=min(2, os.cpu_count() or 1),  # the two maps prepared side by side
             ),
             thresholds=Thresholds(min_acceptance=min_acceptance, min_overlap=min_overlap),
             fused=out is not None,  # the fused grid only when it is written

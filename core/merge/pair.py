@@ -69,6 +69,7 @@ from collabslam.merge.search import (
     refine_finer,
     refine_starts,
 )
+from collabslam.merge.threads import both
 from collabslam.merge.types import Distorted, FloatArray, PairResult, SearchConfig, Thresholds
 
 
@@ -107,8 +108,11 @@ def merge_pair(
     load_kernels()
     start = time.perf_counter()
     res = working_resolution(a, b, max_cells=search.work_max_cells)
-    pa = prepare(a, res, label=labels[0], evidence_walls=search.evidence_walls)
-    pb = prepare(b, res, label=labels[1], evidence_walls=search.evidence_walls)
+    pa, pb = both(
+        lambda: prepare(a, res, label=labels[0], evidence_walls=search.evidence_walls),
+        lambda: prepare(b, res, label=labels[1], evidence_walls=search.evidence_walls),
+        search.threads,
+    )
     area = (res / a.resolution) ** 2  # A's cells per working cell
     dtheta = math.radians(search.theta_res_deg) / 2.0
     # 1-2. rotations and translation candidates; rendezvous starts (an even spread)

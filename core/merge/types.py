@@ -194,7 +194,15 @@ class SearchConfig:
     rival_polish_band: float = 0.15
     rival_polish_count: int = 3
 
+    # -- execution -------------------------------------------------------------------------
+    #: Threads for the independent steps of a merge (the two maps' preparation;
+    #: :mod:`collabslam.merge.threads`). Execution only: the results are the same for any
+    #: value. The command line uses two.
+    threads: int = 1
+
     def __post_init__(self) -> None:
+        if self.threads < 1:
+            raise MergeError(f"threads must be >= 1, got {self.threads}")
         if self.hypotheses < 1:
             raise MergeError(f"hypotheses must be >= 1, got {self.hypotheses}")
         if not (0.0 <= self.epsilon_deg < 90.0):
