@@ -313,19 +313,18 @@ def run_merge(
         if as_json:
             emit_json(result.to_json())
         else:
-            console().print(summary_table(result))
+            print_tables(summary_tables(result))
     return EXIT_OK if result.confident else EXIT_NOT_FOUND
 
 
-def summary_table(result: MergeResult) -> Any:
-    """A rich renderable: one row per map (transform into the first map's frame), one per
-    pair (evidence, why not confident), and the first pair's hypotheses."""
-    from rich.console import Group
-    from rich.table import Table
+#: One table of a summary: (title, column headings, rows of cells).
+TableSpec = tuple[str, tuple[str, ...], list[tuple[str, ...]]]
 
-    table = Table(title="merge: " + ("confident" if result.confident else "NOT confident"))
-    for col in ("map", "x (m)", "y (m)", "theta (deg)", "via"):
-        table.add_column(col)
+
+def summary_tables(result: MergeResult) -> list[TableSpec]:
+    """The summary's tables: one row per map (transform into the first map's frame), one
+    per pair (evidence, why not confident), and the first pair's hypotheses."""
+    maps: list[tuple[str, ...]] = []
     for k, (name, t) in enumerate(zip(result.names, result.transforms, strict=True)):
         via = (
             next(
@@ -335,38 +334,153 @@ def summary_table(result: MergeResult) -> Any:
             else "reference"
         )
         if t is None:
-            table.add_row(name, "-", "-", "-", "not joined")
+            maps.append((name, "-", "-", "-", "not joined"))
         else:
-            table.add_row(name, f"{t.x:.3f}", f"{t.y:.3f}", f"{math.degrees(t.theta):.2f}", via)
-    pairs = Table(title="pairs (best hypothesis)")
-    for col in ("pair", "omega", "overlap", "walls", "contra", "margin", "confident", "why not"):
-        pairs.add_column(col)
-    for e in result.pairs:
-        r = e.result
-        pairs.add_row(
+            maps.append((name, f"{t.x:.3f}", f"{t.y:.3f}", f"{math.degrees(t.theta):.2f}", via))
+    pairs: list[tuple[str, ...]] = [
+        (
             f"{result.names[e.i]}-{result.names[e.j]}",
-            f"{r.acceptance:.3f}",
-            str(r.overlap),
-            f"{r.wall_agreement:.2f}",
-            f"{r.contradiction:.2f}",
-            f"{r.margin:.2f}",
-            "yes" if r.confident else "no",
-            "; ".join(r.reasons),
+            f"{e.result.acceptance:.3f}",
+            str(e.result.overlap),
+            f"{e.result.wall_agreement:.2f}",
+            f"{e.result.contradiction:.2f}",
+            f"{e.result.margin:.2f}",
+            "yes" if e.result.confident else "no",
+            "; ".join(e.result.reasons),
         )
-    hyps = Table(title=f"hypotheses {result.names[0]}-{result.names[1]} (best first)")
-    for col in ("#", "x (m)", "y (m)", "theta (deg)", "omega", "score", "overlap", "source"):
-        hyps.add_column(col)
+        for e in result.pairs
+    ]
     first = result.edge(0, 1)
-    for n, h in enumerate(first.hypotheses[:10] if first else ()):
-        t = h.transform
-        hyps.add_row(
+    hyps: list[tuple[str, ...]] = [
+        (
             str(n),
-            f"{t.x:.3f}",
-            f"{t.y:.3f}",
-            f"{math.degrees(t.theta):.2f}",
+            f"{h.transform.x:.3f}",
+            f"{h.transform.y:.3f}",
+            f"{math.degrees(h.transform.theta):.2f}",
             f"{h.acceptance:.3f}",
             f"{h.score:.3f}",
             str(h.overlap),
             h.source.value,
         )
-    return Group(table, pairs, hyps)
+        for n, h in enumerate(first.hypotheses[:10] if first else ())
+    ]
+    return [
+        (
+            "merge: " + ("confident" if result.confident else "NOT confident"),
+            ("map", "x (m)", "y (m)", "theta (deg)", "via"),
+            maps,
+        ),
+        (
+            "pairs (best hypothesis)",
+            ("pair", "omega", "overlap", "walls", "contra", "margin", "confident", "why not"),
+            pairs,
+        ),
+        (
+            f"hypotheses {result.names[0]}-{result.names[1]} (best first)",
+            ("#", "x (m)", "y (m)", "theta (deg)", "omega", "score", "overlap", "source"),
+            hyps,
+        ),
+    ]
+
+
+def rich_tables(specs: list[TableSpec]) -> Any:
+    """The tables as rich renders them (``Table(title=...)``, default style)."""
+    from rich.console import Group
+    from rich.table import Table
+
+    tables = []
+    for title, heads, rows in specs:
+        table = Table(title=title)
+        for col in heads:
+            table.add_column(col)
+        for row in rows:
+            table.add_row(*row)
+        tables.append(table)
+    return Group(*tables)
+
+
+def print_tables(specs: list[TableSpec]) -> None:
+    """Print the tables on stdout: as plain text (:func:`plain_tables`, no rich import)
+    when stdout is not a terminal and the text is what rich would print, else with rich."""
+    width = _plain_width()
+    text = None if width is None else plain_tables(specs, width)
+    if text is None:
+        console().print(rich_tables(specs))
+        return
+    sys.stdout.write(text)
+    sys.stdout.flush()
+
+
+#: Environment variables by which rich treats a pipe as a terminal (styles, another width).
+_RICH_TERMINAL_ENV = ("FORCE_COLOR", "TTY_COMPATIBLE", "TTY_INTERACTIVE", "JUPYTER_COLUMNS")
+
+
+def _plain_width() -> int | None:
+    """The width rich's Console would give stdout when it would style nothing and draw
+    Unicode boxes (not a terminal, UTF-8, not forced, not Windows, not Jupyter), else
+    None. rich's rule: the first of stdin, stdout, stderr that is a terminal gives the
+    width, COLUMNS (digits) overrides it, 80 without either."""
+    import builtins
+
+    stdout = sys.stdout
+    if sys.platform == "win32" or hasattr(builtins, "get_ipython"):
+        return None
+    if any(name in os.environ for name in _RICH_TERMINAL_ENV):
+        return None
+    try:
+        if stdout.isatty():
+            return None
+    except (AttributeError, ValueError):
+        return None
+    if not (getattr(stdout, "encoding", None) or "utf-8").lower().startswith("utf"):
+        return None
+    width = None
+    for fd in (0, 1, 2):
+        try:
+            width = os.get_terminal_size(fd)[0]
+            break
+        except (AttributeError, ValueError, OSError):
+            pass
+    columns = os.environ.get("COLUMNS")
+    if columns is not None and columns.isdigit():
+        width = int(columns)
+    return width or 80
+
+
+def plain_tables(specs: list[TableSpec], width: int) -> str | None:
+    """The tables as rich prints them on a console ``width`` wide that is not a terminal
+    (its default heavy-headed box, a centred title, cells padded by one space), or None
+    when rich would lay them out otherwise: a table or a title wider than ``width`` (rich
+    wraps them), or text that is not plain printable ASCII with single inner spaces."""
+    out: list[str] = []
+    for title, heads, rows in specs:
+        cells = [*heads, *(c for row in rows for c in row), title]
+        if (
+            not title
+            or not all(_plain(c) for c in cells)
+            or any(len(r) != len(heads) for r in rows)
+        ):
+            return None
+        widths = [max(len(c) for c in col) + 2 for col in zip(heads, *rows, strict=True)]
+        total = sum(widths) + len(widths) + 1
+        if total > width or len(title) > total:
+            return None
+        left = (total - len(title)) // 2
+        out.append(" " * left + title + " " * (total - len(title) - left))
+        out.append("┏" + "┳".join("━" * w for w in widths) + "┓")
+        out.append("┃" + "┃".join(_cells(heads, widths)) + "┃")
+        out.append("┡" + "╇".join("━" * w for w in widths) + "┩")
+        out.extend("│" + "│".join(_cells(row, widths)) + "│" for row in rows)
+        out.append("└" + "┴".join("─" * w for w in widths) + "┘")
+    return "".join(line + "\n" for line in out)
+
+
+def _cells(row: tuple[str, ...], widths: list[int]) -> list[str]:
+    """Each cell left-justified in its column, one space each side."""
+    return [f" {c:<{w - 2}} " for c, w in zip(row, widths, strict=True)]
+
+
+def _plain(text: str) -> bool:
+    """Printable ASCII without leading, trailing or doubled spaces (rich lays it out as
+    one line of ``len(text)`` cells)."""
+    return text.isascii() and text.isprintable() and text == text.strip() and "  " not in text

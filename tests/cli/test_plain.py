@@ -241,3 +241,73 @@ def test_the_console_script_imports_no_typer_for_merge(maps: tuple[Path, Path, P
         cwd=REPO,
     )
     assert usage.returncode == 2 and "must be >= 1, got 0" in usage.stderr
+
+
+# -- the summary's tables without rich ------------------------------------------------------
+
+WORDS = st.text(alphabet="abcxyz0189.-;:()#<>=", min_size=0, max_size=9)
+CELL = st.lists(WORDS, min_size=1, max_size=4).map(" ".join)
+
+
+def rich_text(specs: list[plain.TableSpec], width: int) -> str:
+    import io
+
+    from rich.console import Console
+
+    buffer = io.StringIO()
+    Console(file=buffer, width=width, highlight=False).print(plain.rich_tables(specs))
+    return buffer.getvalue()
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            CELL,
+            st.integers(1, 8).flatmap(
+                lambda n: st.tuples(
+                    st.lists(CELL, min_size=n, max_size=n).map(tuple),
+                    st.lists(st.lists(CELL, min_size=n, max_size=n).map(tuple), max_size=4),
+                )
+            ),
+        ),
+        min_size=1,
+        max_size=3,
+    ),
+    st.integers(20, 140),
+)
+def test_plain_tables_are_what_rich_prints(
+    tables: list[tuple[str, tuple[tuple[str, ...], list[tuple[str, ...]]]]], width: int
+) -> None:
+    specs: list[plain.TableSpec] = [(title, heads, rows) for title, (heads, rows) in tables]
+    text = plain.plain_tables(specs, width)
+    if text is not None:
+        assert text == rich_text(specs, width)
+
+
+def test_the_summary_is_rich_s_table(maps: tuple[Path, Path, Path]) -> None:
+    from collabslam.merge import fusion
+
+    a, b, far = maps
+    for pair in ((a, b), (a, far)):
+        result = fusion.merge_maps([mapio.read(p) for p in pair], names=["r0", "r1"])
+        specs = plain.summary_tables(result)
+        text = plain.plain_tables(specs, 500)
+        assert text is not None and text == rich_text(specs, 500)
+        # a declined pair's reasons make its table wider than 80 columns: rich wraps them
+        narrow = plain.plain_tables(specs, 80)
+        assert (narrow is None) == (not result.confident)
+        assert narrow is None or narrow == rich_text(specs, 80)
+
+
+def test_the_plain_table_is_printed_only_where_rich_would_style_nothing(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv("COLUMNS", raising=False)
+    for name in ("FORCE_COLOR", "TTY_COMPATIBLE", "TTY_INTERACTIVE", "JUPYTER_COLUMNS"):
+        monkeypatch.delenv(name, raising=False)
+    assert plain._plain_width() is not None  # pytest's captured stdout is not a terminal
+    monkeypatch.setenv("COLUMNS", "123")
+    assert plain._plain_width() == 123
+    monkeypatch.setenv("FORCE_COLOR", "1")
+    assert plain._plain_width() is None
