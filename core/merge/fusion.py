@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -229,6 +230,19 @@ def warped_classes(g: OccupancyGrid, t: Pose2D, frame: FusedFrame) -> U8:
     return warp_classes(cls, _to_frame_matrix(frame.origin, frame.res, g, t), frame.shape)
 
 
+def vote(occ: NDArray[np.uint8], free: NDArray[np.uint8], ties: str) -> NDArray[np.int8]:
+    """The fused cells from the counts of maps that see each cell occupied and free: known
+    beats unknown, the majority wins, a tie goes to ``ties`` (see :func:`fuse`)."""
+    data = np.full(occ.shape, UNKNOWN, np.int8)
+    if ties == "occupied":
+        data[free > occ] = FREE
+        data[(occ > 0) & (occ >= free)] = OCCUPIED
+    else:
+        data[occ > free] = OCCUPIED
+        data[(free > 0) & (free >= occ)] = FREE
+    return data
+
+
 def fuse(
     grids: Sequence[OccupancyGrid],
     transforms: Sequence[Pose2D | None],
@@ -246,19 +260,28 @@ def fuse(
     if ties not in ("occupied", "free"):
         raise ValueError(f"ties must be 'occupied' or 'free', got {ties!r}")
     frame = fused_frame(grids, transforms)
-    occ = np.zeros(frame.shape, np.uint8)
-    free = np.zeros(frame.shape, np.uint8)
-    for g, t in zip(grids, transforms, strict=True):
-        if t is None:
-            continue
-        w = warped_classes(g, t, frame)
-        occ += w == C_OCC
-        free += w == C_FREE
-    data = np.full(frame.shape, UNKNOWN, np.int8)
-    if ties == "occupied":
-        data[free > occ] = FREE
-        data[(occ > 0) & (occ >= free)] = OCCUPIED
-    else:
-        data[occ > free] = OCCUPIED
-        data[(free > 0) & (free >= occ)] = FREE
+    placed = [(g, t) for g, t in zip(grids, transforms, strict=True) if t is not None]
+    n = len(placed)
+    if (n + 1) ** 2 > 256:  # the counts do not fit one byte's code: count them apart
+        occ = np.zeros(frame.shape, np.uint8)
+        free = np.zeros(frame.shape, np.uint8)
+        for g, t in placed:
+            w = warped_classes(g, t, frame)
+            occ += w == C_OCC
+            free += w == C_FREE
+        return OccupancyGrid(vote(occ, free, ties), frame.res, frame.origin)
+    # code = occupied count * (n + 1) + free count of every cell (at most n * (n + 1)),
+    # added map by map through a lookup table, and the vote looked up by code: the same
+    # grid as counting apart (tests: fusion.vote), without four full-size temporaries
+    # per map
+    per_map = np.zeros(256, np.uint8)
+    per_map[C_OCC], per_map[C_FREE] = n + 1, 1
+    code = np.zeros(frame.shape, np.uint8)
+    for g, t in placed:
+        code += cv2.LUT(warped_classes(g, t, frame), per_map)
+    counts = np.arange(256)
+    votes = vote(
+        (counts // (n + 1)).astype(np.uint8), (counts % (n + 1)).astype(np.uint8), ties
+    ).view(np.uint8)
+    data = np.asarray(cv2.LUT(code, votes)).view(np.int8)
     return OccupancyGrid(data, frame.res, frame.origin)

@@ -89,3 +89,37 @@ def test_fuse_resamples_and_places_a_shifted_map() -> None:
 def test_every_method_has_a_function() -> None:
     assert set(PAIR_METHODS) == set(MergeMethod)
     assert PAIR_METHODS[MergeMethod.HOUGH] is merge_pair
+
+
+def _fuse_by_counting(
+    grids: list[OccupancyGrid], transforms: list[Pose2D | None], ties: str
+) -> np.ndarray:
+    """fuse()'s rule written out: occupied and free counts per cell, then the vote."""
+    frame = fusion.fused_frame(grids, transforms)
+    occ = np.zeros(frame.shape, np.uint8)
+    free = np.zeros(frame.shape, np.uint8)
+    for g, t in zip(grids, transforms, strict=True):
+        if t is not None:
+            w = fusion.warped_classes(g, t, frame)
+            occ += w == 2
+            free += w == 1
+    return fusion.vote(occ, free, ties)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 16])
+@pytest.mark.parametrize("ties", ["occupied", "free"])
+def test_fuse_by_code_is_fuse_by_counting(n: int, ties: str) -> None:
+    rng = np.random.default_rng(n)
+    grids = [
+        OccupancyGrid(rng.choice(np.array([-1, 0, 100], np.int8), size=(40, 50)), 0.05, Pose2D())
+        for _ in range(n)
+    ]
+    transforms: list[Pose2D | None] = [
+        Pose2D(float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3)), float(k))
+        for k in range(n)
+    ]
+    if n > 2:
+        transforms[1] = None  # a map left out
+    fused = fusion.fuse(grids, transforms, ties=ties)  # type: ignore[arg-type]
+    assert np.array_equal(fused.data, _fuse_by_counting(grids, transforms, ties))
+    assert {-1, 0, 100} >= set(np.unique(fused.data).tolist())
