@@ -19,6 +19,8 @@ degrees, W = ``--size``):
   in-process: costmap + A* (``PlanResult.time_s`` is only the search)
 - ``merge``: ``collabslam merge A.yaml B.yaml --json`` (N = ``--hypotheses``), per pair;
   in-process: ``merge_maps`` on the grids already read
+- ``merge -o``: ``collabslam merge A.yaml B.yaml -o OUT.yaml --overwrite``: the summary
+  table on stdout and the merged map written (no in-process figure)
 - ``merge features``: the same with ``--method features``: the ORB pipeline run the same
   way (the ORB search plus our evidence of its answer). The ratio columns divide by this
   row; the merge target is wall <= 1.25 x it.
@@ -180,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hypotheses", type=int, default=15)
     ap.add_argument("--pairs", type=int, default=3, help=f"merge pairs (worlds {WORLDS})")
     ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--only", default="help,info,plan,merge,features,orb,orbquick")
+    ap.add_argument("--only", default="help,info,plan,merge,mergeout,features,orb,orbquick")
     ap.add_argument("--no-cold", action="store_true", help="skip the cold-cache runs")
     ap.add_argument(
         "--baseline",
@@ -253,6 +255,19 @@ def measure(
                 lambda: [fusion.merge_maps([a, b], search=search, fused=False) for a, b in grids],
             )
         )
+    if "mergeout" in only:
+        out = str(tmp / "merged.yaml")
+        commands.append(
+            (
+                "merge -o",
+                [
+                    [*cli, "merge", str(a), str(b), "-o", out, "--overwrite"]
+                    + ["--hypotheses", str(n)]
+                    for a, b in pairs
+                ],
+                None,
+            )
+        )
     if "features" in only:
         commands.append(
             (
@@ -291,7 +306,7 @@ def measure(
         path = os.pathsep.join(filter(None, (str(base), env.get("PYTHONPATH"))))
         base_env = {**env, "PYTHONPATH": path}
         for name, argvs, _ in list(commands):
-            if name in ("help", "info", "plan", "merge"):
+            if name in ("help", "info", "plan", "merge", "merge -o"):
                 commands.append((f"{name} @{args.baseline}", argvs, None))
                 envs[f"{name} @{args.baseline}"] = base_env
     cold: dict[str, float | None] = {}
@@ -406,7 +421,11 @@ def report(args: argparse.Namespace, rows: list[Row]) -> None:
             f"{r.name:<15} {wall:7.3f} {min(r.wall):6.3f} {cpu:6.3f} {inproc} {in_cpu} "
             f"{cold}{ratios}"
         )
-    merges = [r for r in rows if r.name == "merge" or r.name.startswith("merge @")]
+    merges = [
+        r
+        for r in rows
+        if r.name in ("merge", "merge -o") or r.name.startswith(("merge @", "merge -o @"))
+    ]
     for merge in merges:
         for bare_name in ("ORB pipeline", "ORB quick"):
             bare = next((r for r in rows if r.name == bare_name), None)
