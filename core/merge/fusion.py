@@ -278,7 +278,7 @@ def fuse(
     per_map[C_OCC], per_map[C_FREE] = n + 1, 1
     code = np.zeros(frame.shape, np.uint8)
     for g, t in placed:
-        code += cv2.LUT(warped_classes(g, t, frame), per_map)
+        code += np.asarray(cv2.LUT(warped_classes(g, t, frame), per_map), dtype=np.uint8)
     counts = np.arange(256)
     votes = vote(
         (counts // (n + 1)).astype(np.uint8), (counts % (n + 1)).astype(np.uint8), ties
