@@ -160,6 +160,12 @@ class TacticsConfig:
     patrol_s : once the exploration is done (Algorithm 3 found nothing left) and no enemy
         was reported for this long, the robot patrols: it drives to seeded random free
         places of its map, far from it (0 = never).
+    look_s : **look-around** while no enemy is reported (exploring or escorting): at the
+        start and then every this many seconds it stops and turns on the spot through
+        ``look_deg`` at ``max_omega`` (the LIDAR sees only its front half: the turn covers
+        the rear, and a teammate seen merges the team map at once), then goes on (0 =
+        never).
+    look_deg : how far one look-around turns, degrees.
     costmap : the approach costmap (unknown cells allowed at a cost).
     follow : the waypoint controller of the approach.
     explore : Algorithm 3, used while no enemy is reported.
@@ -204,6 +210,8 @@ class TacticsConfig:
     aim_first: bool = True
     aim_tol: float = field(default=0.15, metadata={"gt": 0.0})
     patrol_s: float = field(default=30.0, metadata={"ge": 0.0})
+    look_s: float = field(default=0.0, metadata={"ge": 0.0})
+    look_deg: float = field(default=360.0, metadata={"gt": 0.0})
     costmap: costmap.CostmapConfig = field(
         default_factory=lambda: costmap.CostmapConfig(
             robot_radius_m=0.25, unknown=costmap.UnknownPolicy.ALLOW, unknown_cost=2.0
@@ -508,6 +516,9 @@ class TacticsController:
         self._memory: dict[str, tuple[float, float, float]] = {}  # target: t, x, y
         self._turn_to: str | None = None  # the remembered enemy it turns to after a hit
         self._turn_at: tuple[float, float] | None = None  # a return in the scan (own frame)
+        self._look_t = -math.inf  # when the last look-around ended
+        self._look: tuple[float, float, float] | None = None  # a look-around: t0, turned, theta
+        self._look_sign = 1.0
         self.mode = "explore"
 
     @property
@@ -564,7 +575,11 @@ class TacticsController:
                 return self._spin(obs)
         if rep is None:
             self._target = None
+            look = self._look_around(obs)
+            if look is not None:
+                return look
             return self._escort(obs, game)
+        self._look = None
         self._target = rep.target
         dx, dy = rep.x - pose.x, rep.y - pose.y
         d = math.hypot(dx, dy)
@@ -744,6 +759,29 @@ class TacticsController:
             v = self.config.close_speed if ahead > 0.6 and abs(wrap_angle(heading)) < 0.3 else 0.0
             return self._face(heading, v)
         return None
+
+    def _look_around(self, obs: Observation) -> tuple[float, float] | None:
+        """A turn on the spot through ``look_deg`` at the start and every ``look_s``
+        seconds after the last one ended; None when none is due (or it just ended)."""
+        cfg = self.config
+        if cfg.look_s <= 0.0:
+            return None
+        theta = obs.pose.theta
+        if self._look is None:
+            if obs.t - self._look_t < cfg.look_s:
+                return None
+            self._look = (obs.t, 0.0, theta)
+        t0, turned, last = self._look
+        turned += abs(wrap_angle(theta - last))
+        span = math.radians(cfg.look_deg)
+        # (a turn that does not come round, e.g. against a wall, ends at twice its time)
+        if turned >= span - 0.05 or obs.t - t0 > 2.0 * span / cfg.max_omega + 1.0:
+            self._look, self._look_t = None, obs.t
+            self._look_sign = -self._look_sign  # the next one turns the other way
+            return None
+        self._look = (t0, turned, theta)
+        self.mode = "look"
+        return 0.0, self._look_sign * cfg.max_omega
 
     def _paired(self, obs: Observation, game: GameView) -> bool:
         """Whether a teammate in play is known within ``pair_m``."""

@@ -490,3 +490,29 @@ def test_with_clear_line_a_teammates_report_behind_it_is_also_stepped_aside_from
     c = tactics(clear_line=True)
     _, omega = c.command(obs(view(reported, teammates=(front,))))
     assert c.mode == "sidestep" and omega > 0.0  # turns left, away from the teammate
+
+
+def test_with_look_s_it_turns_round_at_the_start_and_again_after_look_s() -> None:
+    c = tactics(look_s=10.0)
+    theta, t, turns = 0.0, 0.0, []
+    while t < 30.0:  # no enemy: the turn's own commands move the heading
+        v, omega = c.command(obs(view(), t=t, pose=Pose2D(0.0, 0.0, theta)))
+        turns.append((round(t, 1), c.mode, v, omega))
+        theta += omega * 0.1
+        t += 0.1
+    looks = [x for x in turns if x[1] == "look"]
+    assert turns[0][1] == "look" and turns[0][2] == 0.0  # at the start, on the spot
+    assert turns[0][3] == pytest.approx(c.config.max_omega)
+    first = [x for x in looks if x[0] < 10.0]
+    assert 4.0 <= len(first) * 0.1 <= 4.5  # one full turn at 1.5 rad/s, then it goes on
+    end = first[-1][0]
+    assert all(x[1] != "look" for x in turns if end + 0.15 < x[0] < end + 10.0)
+    again = [x for x in looks if x[0] > end + 9.9]
+    assert again and again[0][0] == pytest.approx(end + 10.1, abs=0.15)
+    assert again[0][3] == pytest.approx(-c.config.max_omega)  # the other way round
+    seen = EnemyReport("red_0", 2.0, 1.0, t, "blue_1")  # an enemy breaks the turn off
+    c.command(obs(view(seen), t=t, pose=Pose2D(0.0, 0.0, theta)))
+    assert c.mode == "engage"
+    off = tactics()  # look_s 0: no look-around
+    off.command(obs(view(), t=0.0))
+    assert off.mode == "explore"
