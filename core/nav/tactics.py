@@ -210,7 +210,7 @@ class TacticsConfig:
     aim_first: bool = True
     aim_tol: float = field(default=0.15, metadata={"gt": 0.0})
     patrol_s: float = field(default=30.0, metadata={"ge": 0.0})
-    look_s: float = field(default=0.0, metadata={"ge": 0.0})
+    look_s: float = field(default=20.0, metadata={"ge": 0.0})
     look_deg: float = field(default=360.0, metadata={"gt": 0.0})
     costmap: costmap.CostmapConfig = field(
         default_factory=lambda: costmap.CostmapConfig(

@@ -57,6 +57,9 @@ def obs(
 
 
 def tactics(**kw: object) -> TacticsController:
+    """A tactics controller; the look-around off unless asked for (it would turn every
+    controller of these tests on the spot at its first command)."""
+    kw.setdefault("look_s", 0.0)
     return TacticsController(TacticsConfig(**kw), rng=np.random.default_rng(0))  # type: ignore[arg-type]
 
 
@@ -513,6 +516,7 @@ def test_with_look_s_it_turns_round_at_the_start_and_again_after_look_s() -> Non
     seen = EnemyReport("red_0", 2.0, 1.0, t, "blue_1")  # an enemy breaks the turn off
     c.command(obs(view(seen), t=t, pose=Pose2D(0.0, 0.0, theta)))
     assert c.mode == "engage"
-    off = tactics()  # look_s 0: no look-around
+    assert TacticsConfig().look_s == 20.0  # on by default
+    off = tactics(look_s=0.0)  # off: no look-around
     off.command(obs(view(), t=0.0))
     assert off.mode == "explore"
