@@ -425,8 +425,14 @@ def test_an_answer_the_rendezvous_consensus_agrees_with_is_adopted_at_once() -> 
 def test_the_early_wrong_hough_answer_of_battle_seed_15_is_not_adopted(tmp_path: Path) -> None:
     """battle_2v2.yaml, seed 15: at 5 s, with a few square metres of map each, the merge
     called a transform 10.8 m / 90 degrees off confident (omega 0.989) and it was adopted
-    (no detection supported it). Now it is held, and nothing wrong is adopted."""
+    (no detection supported it). Now it is held, and nothing wrong is adopted. (Blue's
+    tactics without round 9's look-around, which changes what the maps hold at 5 s.)"""
     s = replace(scenario.load("scenarios/battle_2v2.yaml"), seed=15, duration=12.0)
+    assert s.game is not None and s.game.teams is not None
+    blue_team = s.game.teams["blue"]
+    tactics = replace(blue_team.controller, params={"look_s": 0.0})
+    teams = {**s.game.teams, "blue": replace(blue_team, controller=tactics)}
+    s = replace(s, game=replace(s.game, teams=teams))
     result = loop.run(s, tmp_path / "run", overwrite=True)
     blue = result.team["team_maps"]["blue"]
     assert all(not a["wrong"] for a in blue["adopted"]), blue["adopted"]
