@@ -51,6 +51,9 @@ protocol), and
   estimated view (:func:`flank_point`, on the team map), so the enemy's back is turned;
 - **patrols** seeded random places of its map once the exploration is done and nothing
   was reported for ``patrol_s``, to hunt a last enemy down.
+- **looks around** while no enemy is reported: at the start and every ``look_s`` seconds
+  it turns once round on the spot (the LIDAR sees only the front half; an enemy coming
+  from behind would otherwise be known only by its hit).
 """
 
 from __future__ import annotations
