@@ -39,6 +39,37 @@ static int get_buffer(PyObject *obj, Py_buffer *view, Py_ssize_t itemsize, int n
     return 0;
 }
 
+/* One array argument: the object, where its view goes, and what get_buffer checks. */
+typedef struct {
+    PyObject *obj;
+    Py_buffer *view;
+    Py_ssize_t itemsize;
+    int ndim;
+    int writable;
+    const char *what;
+} BufferSpec;
+
+/* Every buffer of specs[0..count), in order; on a failure the ones already taken are
+   released and -1 returned (the error set by get_buffer). */
+static int get_buffers(const BufferSpec *specs, int count) {
+    for (int i = 0; i < count; i++) {
+        const BufferSpec *s = &specs[i];
+        if (get_buffer(s->obj, s->view, s->itemsize, s->ndim, s->writable, s->what) < 0) {
+            while (i-- > 0) {
+                PyBuffer_Release(specs[i].view);
+            }
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static void release_buffers(const BufferSpec *specs, int count) {
+    for (int i = 0; i < count; i++) {
+        PyBuffer_Release(specs[i].view);
+    }
+}
+
 /* -- the 4-ary heap ------------------------------------------------------------------- */
 
 static inline void sift_down(uint64_t *heap, Py_ssize_t size, uint64_t key) {
@@ -263,22 +294,12 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
         return NULL;
     }
     Py_buffer pad, g, parent, stamp;
-    if (get_buffer(o_pad, &pad, 4, 2, 0, "padded") < 0) {
-        return NULL;
-    }
-    if (get_buffer(o_g, &g, 8, 1, 1, "g") < 0) {
-        PyBuffer_Release(&pad);
-        return NULL;
-    }
-    if (get_buffer(o_parent, &parent, 4, 1, 1, "parent") < 0) {
-        PyBuffer_Release(&pad);
-        PyBuffer_Release(&g);
-        return NULL;
-    }
-    if (get_buffer(o_stamp, &stamp, 4, 1, 1, "stamp") < 0) {
-        PyBuffer_Release(&pad);
-        PyBuffer_Release(&g);
-        PyBuffer_Release(&parent);
+    const BufferSpec specs[] = {{o_pad, &pad, 4, 2, 0, "padded"},
+                                {o_g, &g, 8, 1, 1, "g"},
+                                {o_parent, &parent, 4, 1, 1, "parent"},
+                                {o_stamp, &stamp, 4, 1, 1, "stamp"}};
+    const int nspecs = (int)(sizeof specs / sizeof specs[0]);
+    if (get_buffers(specs, nspecs) < 0) {
         return NULL;
     }
     Py_ssize_t h = pad.shape[0], w = pad.shape[1], n = h * w;
@@ -300,10 +321,7 @@ static PyObject *py_search(PyObject *self, PyObject *args) {
             result = PyLong_FromSsize_t(expanded);
         }
     }
-    PyBuffer_Release(&pad);
-    PyBuffer_Release(&g);
-    PyBuffer_Release(&parent);
-    PyBuffer_Release(&stamp);
+    release_buffers(specs, nspecs);
     return result;
 }
 
@@ -316,29 +334,13 @@ static PyObject *py_dijkstra_to(PyObject *self, PyObject *args) {
         return NULL;
     }
     Py_buffer pad, targets, g, parent, stamp;
-    if (get_buffer(o_pad, &pad, 4, 2, 0, "padded") < 0) {
-        return NULL;
-    }
-    if (get_buffer(o_targets, &targets, 8, 1, 0, "targets") < 0) {
-        PyBuffer_Release(&pad);
-        return NULL;
-    }
-    if (get_buffer(o_g, &g, 8, 1, 1, "g") < 0) {
-        PyBuffer_Release(&pad);
-        PyBuffer_Release(&targets);
-        return NULL;
-    }
-    if (get_buffer(o_parent, &parent, 4, 1, 1, "parent") < 0) {
-        PyBuffer_Release(&pad);
-        PyBuffer_Release(&targets);
-        PyBuffer_Release(&g);
-        return NULL;
-    }
-    if (get_buffer(o_stamp, &stamp, 4, 1, 1, "stamp") < 0) {
-        PyBuffer_Release(&pad);
-        PyBuffer_Release(&targets);
-        PyBuffer_Release(&g);
-        PyBuffer_Release(&parent);
+    const BufferSpec specs[] = {{o_pad, &pad, 4, 2, 0, "padded"},
+                                {o_targets, &targets, 8, 1, 0, "targets"},
+                                {o_g, &g, 8, 1, 1, "g"},
+                                {o_parent, &parent, 4, 1, 1, "parent"},
+                                {o_stamp, &stamp, 4, 1, 1, "stamp"}};
+    const int nspecs = (int)(sizeof specs / sizeof specs[0]);
+    if (get_buffers(specs, nspecs) < 0) {
         return NULL;
     }
     Py_ssize_t h = pad.shape[0], w = pad.shape[1], n = h * w;
@@ -387,11 +389,7 @@ static PyObject *py_dijkstra_to(PyObject *self, PyObject *args) {
         }
         free(mark);
     }
-    PyBuffer_Release(&pad);
-    PyBuffer_Release(&targets);
-    PyBuffer_Release(&g);
-    PyBuffer_Release(&parent);
-    PyBuffer_Release(&stamp);
+    release_buffers(specs, nspecs);
     return result;
 }
 
@@ -512,16 +510,11 @@ static PyObject *py_shortcut(PyObject *self, PyObject *args) {
         return NULL;
     }
     Py_buffer cost, path, cum;
-    if (get_buffer(o_cost, &cost, 4, 2, 0, "cost") < 0) {
-        return NULL;
-    }
-    if (get_buffer(o_path, &path, 8, 2, 0, "path") < 0) {
-        PyBuffer_Release(&cost);
-        return NULL;
-    }
-    if (get_buffer(o_cum, &cum, 8, 1, 0, "cum") < 0) {
-        PyBuffer_Release(&cost);
-        PyBuffer_Release(&path);
+    const BufferSpec specs[] = {{o_cost, &cost, 4, 2, 0, "cost"},
+                                {o_path, &path, 8, 2, 0, "path"},
+                                {o_cum, &cum, 8, 1, 0, "cum"}};
+    const int nspecs = (int)(sizeof specs / sizeof specs[0]);
+    if (get_buffers(specs, nspecs) < 0) {
         return NULL;
     }
     Py_ssize_t h = cost.shape[0], w = cost.shape[1], n = path.shape[0];
@@ -560,9 +553,7 @@ static PyObject *py_shortcut(PyObject *self, PyObject *args) {
             free(keep);
         }
     }
-    PyBuffer_Release(&cost);
-    PyBuffer_Release(&path);
-    PyBuffer_Release(&cum);
+    release_buffers(specs, nspecs);
     return out;
 }
 
