@@ -23,6 +23,7 @@ from collabslam.cli.app import build
 from collabslam.geometry import Pose2D
 from collabslam.io import mapio
 from tests.conftest import REPO
+from tests.helpers.docs import without_times
 from tests.helpers.maps import OFFICE, partial_view
 
 MERGE_APP = build(("merge",))
@@ -152,17 +153,6 @@ def run(code: str, argv: list[str]) -> tuple[int, str, str, bool]:
     return doc["status"], "".join(out), proc.stderr, doc["typer"]
 
 
-def without_times(text: str) -> object:
-    def strip(d: object) -> object:
-        if isinstance(d, dict):
-            return {k: strip(v) for k, v in d.items() if k != "time_s"}
-        if isinstance(d, list):
-            return [strip(x) for x in d]
-        return d
-
-    return strip(json.loads(text))
-
-
 @pytest.fixture(scope="module")
 def maps(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
     world = mapio.read(OFFICE)
@@ -192,7 +182,7 @@ def test_direct_and_typer_give_the_same_answers(
             status, out, err, used_typer = run(code, [t.format(d=d) for t in template])
             assert used_typer == (way == "typer"), name
             files = sorted(p.name for p in d.iterdir())
-            body = without_times(out) if "--json" in template else out
+            body = without_times(json.loads(out)) if "--json" in template else out
             pgm = (d / "m.pgm").read_bytes() if (d / "m.pgm").exists() else None
             outcomes.append((status, body, err, files, pgm))
         assert outcomes[0] == outcomes[1], name

@@ -15,15 +15,8 @@ from collabslam.merge import fusion
 from collabslam.merge.pair import merge_pair
 from collabslam.merge.threads import both
 from collabslam.merge.types import SearchConfig
+from tests.helpers.docs import without_times
 from tests.helpers.maps import OFFICE, partial_view
-
-
-def without_times(doc: object) -> object:
-    if isinstance(doc, dict):
-        return {k: without_times(v) for k, v in doc.items() if k != "time_s"}
-    if isinstance(doc, list):
-        return [without_times(x) for x in doc]
-    return doc
 
 
 @pytest.mark.parametrize(
