@@ -173,6 +173,14 @@ class SlamConfig:
     snap_chi2 : a front-end match this far (Mahalanobis, under the odometry covariance)
         from the prediction snapped onto older map parts: it is tried as a loop closure
         first (the sequential edge then carries the odometry only).
+    submap_nodes : ``K``; 0 (default) matches every scan against the whole grid. ``K > 0``
+        matches it against a *local submap* instead (Cartographer-style): the map drawn
+        from recent nodes only, two overlapping submaps of ``2 K`` nodes, a new one started
+        every ``K`` nodes, the scan matched against the older (between ``K`` and ``2 K``
+        nodes), so the sequential edge is a local constraint that cannot snap onto old,
+        differently drifted map parts. The loop search (the *global* constraints) then
+        draws its candidates from finished submaps only, one block of ``2 K`` nodes a
+        chain. The grid (:meth:`Slam.grid`, navigation) stays the global map.
     rebuild_shift, rebuild_now, rebuild_every : after an optimisation that moved a node
         more than ``rebuild_shift`` cells (rotation counted at 5 m) the grid is stale: it
         is rebuilt from the node poses at once if the current node moved more than
@@ -245,6 +253,7 @@ class SlamConfig:
     rebuild_shift: float = 0.5
     rebuild_now: float = 3.0
     rebuild_every: float = 5.0
+    submap_nodes: int = 0
 
     def __post_init__(self) -> None:
         positive = {
@@ -306,6 +315,8 @@ class SlamConfig:
             raise ValueError(
                 f"SlamConfig.match_gate_chi2 must be a positive number, got {self.match_gate_chi2}"
             )
+        if self.submap_nodes < 0:
+            raise ValueError(f"SlamConfig.submap_nodes must be >= 0, got {self.submap_nodes}")
         if self.sigma_hit / self.resolution > 7.0:
             raise ValueError("SlamConfig.sigma_hit must be at most 7 cells")
 
@@ -1095,6 +1106,22 @@ class _Node:
     normals: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 2), np.float32))
 
 
+class _Submap:
+    """A local map of the nodes from ``first`` on (``SlamConfig.submap_nodes``): its own
+    log odds and lookup tables, in the global grid's cell layout (same corner, grown
+    with it), drawn at the nodes' poses as they were inserted (redrawn after an
+    optimisation moved them)."""
+
+    __slots__ = ("first", "log_odds", "occ", "fine", "coarse")
+
+    def __init__(self, first: int, shape: tuple[int, int]) -> None:
+        self.first = first
+        self.log_odds: Float32Grid = np.zeros(shape, np.float32)
+        self.occ: NDArray[np.uint8] = np.zeros(shape, np.uint8)
+        self.fine: Float32Grid = np.zeros(shape, np.float32)
+        self.coarse: Float32Grid = np.zeros(shape, np.float32)
+
+
 def surface_normals(points: FloatArray, sensor: FloatArray, *, max_gap: float) -> FloatArray:
     """Unit normals of a scan's returns (in beam order), each facing the sensor.
 
@@ -1278,6 +1305,8 @@ class Slam:
         self._loop_why: dict[str, int] = {}
         #: Path length at which a stale grid (poses moved by an optimisation) is redrawn.
         self._stale_until: float | None = None
+        #: Active local submaps, oldest first (the front end matches against the first).
+        self._submaps: list[_Submap] = []
 
     # -- results ---------------------------------------------------------------------------
     @property
@@ -1453,7 +1482,11 @@ class Slam:
         elif hit_base.shape[0] < cfg.min_match_points:
             self._skipped += 1
         else:
-            match = self._match(prior, hit_base)
+            if self._submaps:
+                local = self._submaps[0]
+                match = self._match(prior, hit_base, local.fine, local.coarse)
+            else:
+                match = self._match(prior, hit_base, self._fine, self._coarse)
             if match is None:
                 self._skipped += 1
             elif match.mean < cfg.min_match_score:
@@ -1493,6 +1526,8 @@ class Slam:
                     self._matched += 1
                     self._score_sum += match.mean
 
+        if cfg.submap_nodes > 0:
+            self._roll_submaps(len(self._nodes))
         self._integrate(pose, ends, is_hit)
         if self._nodes:
             prev = self._nodes[-1]
@@ -1593,6 +1628,9 @@ class Slam:
         here = poses[k]
         path = np.array([n.path for n in self._nodes])
         old = np.flatnonzero(path <= path[k] - cfg.loop_min_path)
+        if self._submaps:
+            # global constraints only against finished submaps (no active submap's node)
+            old = old[old < self._submaps[0].first]
         if old.size:
             near = np.hypot(poses[old, 0] - here[0], poses[old, 1] - here[1]) <= cfg.loop_radius
             old = old[near]
@@ -1617,8 +1655,19 @@ class Slam:
             pts = pts[:: int(math.ceil(pts.shape[0] / cfg.loop_max_points))]
         # Candidate chains (runs of consecutive old nodes), oldest first: a place seen
         # early, before the drift the closure is to remove, anchors best.
-        splits = np.flatnonzero(np.diff(old) > 3) + 1
-        chains = [c for c in np.split(old, splits) if c.size >= cfg.loop_min_nodes]
+        if cfg.submap_nodes > 0:
+            # one chain per finished submap (blocks of 2 K nodes) with a node near here:
+            # all its finished nodes, so the table is the whole submap, not a sliver
+            block = 2 * cfg.submap_nodes
+            end = self._submaps[0].first if self._submaps else k
+            chains = [
+                np.arange(b * block, min((b + 1) * block, end), dtype=np.int64)
+                for b in np.unique(old // block)
+            ]
+            chains = [c for c in chains if c.size >= cfg.loop_min_nodes]
+        else:
+            splits = np.flatnonzero(np.diff(old) > 3) + 1
+            chains = [c for c in np.split(old, splits) if c.size >= cfg.loop_min_nodes]
         for chain in chains[: cfg.loop_chains]:
             found = self._match_chain(here, chain, pts, win_xy, win_t)
             if found is not None and self._add_loop(k, chain, *found):
@@ -1745,6 +1794,8 @@ class Slam:
         turn = np.abs(np.remainder(moved[:, 2] - saved[:, 2] + math.pi, 2 * math.pi) - math.pi)
         self._pose = Pose2D(*moved[k])
         moved_cells = (shift + 5.0 * turn) / res
+        if self._submaps and float(moved_cells[self._submaps[0].first :].max()) > cfg.rebuild_shift:
+            self._redraw_submaps()
         if moved_cells[k] > cfg.rebuild_now:
             self._rebuild()
         elif float(moved_cells.max()) > cfg.rebuild_shift and self._stale_until is None:
@@ -1791,7 +1842,11 @@ class Slam:
         )
 
     # -- internals -------------------------------------------------------------------------
-    def _match(self, prior: Pose2D, points: FloatArray) -> _Match | None:
+    def _match(
+        self, prior: Pose2D, points: FloatArray, fine: Float32Grid, coarse: Float32Grid
+    ) -> _Match | None:
+        """Correlative match of base-frame ``points`` around ``prior`` against the tables
+        ``fine`` / ``coarse`` (the global grid's or a submap's, same cell layout)."""
         cfg = self.config
         res = cfg.resolution
         k = cfg.coarse_factor
@@ -1809,25 +1864,23 @@ class Slam:
         inv_2sxy2 = 0.5 * (res / cfg.prior_sigma_xy) ** 2
         inv_2st2 = 0.5 / cfg.prior_sigma_theta**2
         j, i, dl, _score, best_mean = _match_kernel(
-            self._fine, self._coarse, pts_cells, prior_cells, n_theta, theta_step, n_xy, k,
+            fine, coarse, pts_cells, prior_cells, n_theta, theta_step, n_xy, k,
             inv_2sxy2, inv_2st2,
         )  # fmt: skip
         if best_mean <= 0.0:
             return None  # no wall near the scan
         start = np.array([prior_cells[0] + i, prior_cells[1] + dl, prior.theta + j * theta_step])
         x, y, t, mean = _refine_kernel(
-            self._fine, pts_cells, start, prior_cells, 0.5, 0.5 * theta_step, cfg.refine_levels,
+            fine, pts_cells, start, prior_cells, 0.5, 0.5 * theta_step, cfg.refine_levels,
             inv_2sxy2, inv_2st2,
         )  # fmt: skip
         temperature = self._temperature(points.shape[0])
         if points.shape[0] < cfg.joint_points:
-            vol = _response3_kernel(
-                self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
-            )
+            vol = _response3_kernel(fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step)
             cov = joint_response_covariance(vol, res, theta_step, temperature)
         else:
             xy_s, t_s = _response_kernel(
-                self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
+                fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
             )
             cov = response_covariance(xy_s, t_s, res, theta_step, temperature)
         return _Match(Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), mean, cov)
@@ -1851,12 +1904,66 @@ class Slam:
             self._log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
             cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
         )  # fmt: skip
+        off_r, off_c, off_w = self._offsets
         if tables:
-            off_r, off_c, off_w = self._offsets
             _refresh_tables(
                 self._log_odds, self._occ, self._fine, self._coarse, tr, tc, count,
                 cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
             )  # fmt: skip
+        for sub in self._submaps:
+            tr, tc, count = _integrate_cells(
+                sub.log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
+                cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
+            )  # fmt: skip
+            _refresh_tables(
+                sub.log_odds, sub.occ, sub.fine, sub.coarse, tr, tc, count,
+                cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
+            )  # fmt: skip
+
+    def _roll_submaps(self, k: int) -> None:
+        """Before node ``k`` is inserted: start a submap every ``submap_nodes`` nodes and
+        finish (drop) the one that holds ``2 submap_nodes`` nodes."""
+        n = self.config.submap_nodes
+        if k % n == 0:
+            self._submaps = [s for s in self._submaps if s.first > k - 2 * n]
+            self._submaps.append(_Submap(k, self._log_odds.shape))
+
+    def _redraw_submaps(self) -> None:
+        """Redraw the active submaps from their nodes at their current (optimised) poses."""
+        cfg = self.config
+        poses = self._graph.poses
+        res = cfg.resolution
+        corner = self._corner
+        lp = cfg.laser_pose
+        for sub in self._submaps:
+            fresh = _Submap(sub.first, self._log_odds.shape)
+            idx = range(sub.first, len(self._nodes))
+            if len(idx):
+                ends = [
+                    apply(Pose2D(*poses[i]), self._nodes[i].ends.astype(np.float64)) for i in idx
+                ]
+                sensors = np.array([compose(Pose2D(*poses[i]), lp).as_array()[:2] for i in idx])
+                counts = np.array([e.shape[0] for e in ends], dtype=np.int64)
+                bounds = np.concatenate(([0], np.cumsum(counts)))
+                world = np.vstack(ends)
+                _integrate_many(
+                    fresh.log_odds, self._mark,
+                    np.ascontiguousarray((sensors[:, ::-1] - corner[::-1]) / res),
+                    np.ascontiguousarray((world[:, ::-1] - corner[::-1]) / res),
+                    np.ascontiguousarray(np.concatenate([self._nodes[i].hit for i in idx])),
+                    bounds, cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
+                )  # fmt: skip
+                occupied = fresh.log_odds > cfg.match_occupied_above
+                fresh.occ = occupied.astype(np.uint8)
+                fresh.fine, fresh.coarse = lookup_tables(
+                    occupied, res, cfg.sigma_hit, cfg.coarse_factor
+                )
+            sub.log_odds, sub.occ, sub.fine, sub.coarse = (
+                fresh.log_odds,
+                fresh.occ,
+                fresh.fine,
+                fresh.coarse,
+            )
 
     def _cell_of(self, x: float, y: float) -> tuple[int, int]:
         res = self.config.resolution
@@ -1895,5 +2002,10 @@ class Slam:
         self._fine = pad(self._fine)  # type: ignore[assignment]
         # a block reaching over the old low edges now covers real cells: recompute
         self._coarse = coarse_table(self._fine, self.config.coarse_factor)
+        for sub in self._submaps:
+            sub.log_odds = pad(sub.log_odds)  # type: ignore[assignment]
+            sub.occ = pad(sub.occ)  # type: ignore[assignment]
+            sub.fine = pad(sub.fine)  # type: ignore[assignment]
+            sub.coarse = coarse_table(sub.fine, self.config.coarse_factor)
         self._mark = np.zeros(shape, np.uint8)
         self._corner = self._corner - np.array([add_left * res, add_bottom * res])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from collabslam.errors import OutputExistsError
-from collabslam.geometry import Pose2D, compose, relative
+from collabslam.geometry import Pose2D, compose, relative, wrap_angle
 from collabslam.grid import OccupancyGrid
 from collabslam.io import mapio
 from collabslam.raycast import cast_rays
@@ -622,3 +622,93 @@ def test_a_short_wall_to_the_side_does_not_move_the_pose_with_the_joint_covarian
     else:
         # the two slices claim the offset to 3.5 cm: the look-alike drags the pose
         assert out.y < -0.08
+
+
+# -- local submaps ----------------------------------------------------------------------------
+def _wall_and_stub(stub_x: float) -> np.ndarray:
+    """A 40 m hall holding a long wall along x (y 17, x 5-35) and a 2.5 m stub wall across
+    it at ``stub_x`` (y 17-19.5): the long wall pins y and the heading, only the stub pins x."""
+    n = int(40.0 / RES)
+    blocked = np.zeros((n, n), bool)
+    r = int(17.0 / RES)
+    blocked[r : r + 3, int(5.0 / RES) : int(35.0 / RES)] = True
+    c = int(round(stub_x / RES))
+    blocked[r : int(19.5 / RES), c : c + 3] = True
+    return blocked
+
+
+def _drive_past_a_moved_stub(submap_nodes: int) -> tuple[Slam, Pose2D]:
+    """Exact odometry, along y 20.5. Out from x 13 (the stub in view) to x 26 and back;
+    from x 18.5 on (the stub out of range) it stands 0.15 m further on: the map drawn on
+    the way out is an old, shifted copy, as if drawn from differently drifted poses.
+    Returns the SLAM and the true final pose in the SLAM frame."""
+    cfg = replace(SIM_ODOMETRY, loop_closure=False, submap_nodes=submap_nodes)
+    slam = Slam(cfg)
+    worlds = {False: _wall_and_stub(12.0), True: _wall_and_stub(12.15)}
+    start = Pose2D(13.0, 20.5, 0.0)
+    true = start
+    moved = False
+    steps = [Pose2D(0.3, 0.0, 0.0)] * 43 + [Pose2D(0.0, 0.0, math.pi / 16)] * 16
+    steps += [Pose2D(0.3, 0.0, 0.0)] * 40
+    for k, step in enumerate([Pose2D()] + steps):
+        if k:
+            true = compose(true, step)
+        moved = moved or true.x >= 18.5
+        r = cast_rays(worlds[moved], RES, Pose2D(), true, ANGLES, MAX_RANGE)
+        slam.update(true, r, ANGLES, max_range=MAX_RANGE)
+    return slam, relative(start, true)
+
+
+@pytest.mark.parametrize("submap_nodes", [0, 5])
+def test_a_local_submap_does_not_snap_onto_an_old_shifted_copy_of_a_wall(
+    submap_nodes: int,
+) -> None:
+    slam, truth = _drive_past_a_moved_stub(submap_nodes)
+    err = abs(slam.pose.x - truth.x)
+    if submap_nodes:
+        # the recent submap never held the old copy: the stub pins x where it stands now
+        # (within the map drawing's half-cell)
+        assert err < 0.04
+    else:
+        # the whole grid holds the old copy: the pose snaps onto it, about 0.15 m off
+        assert err > 0.12
+
+
+def test_a_frozen_submap_constraint_recovers_a_known_offset() -> None:
+    """Out along a room and back with a 4 % heading bias in the odometry, matched against
+    local submaps of 5 / 10 nodes. The global constraints come from finished submaps only
+    (never from a node an active submap holds), and the graph ends on the truth."""
+    occ = room(8.0)
+    cfg = SlamConfig(submap_nodes=5, loop_min_path=3.0, loop_every=0.5, search_theta=0.05)
+    slam = Slam(cfg)
+    start = Pose2D(1.5, 2.0, 0.0)
+    true, odom = start, Pose2D()
+    steps = [Pose2D(0.1, 0.0, 0.0)] * 45 + [Pose2D(0.0, 0.0, math.pi / 20)] * 20
+    steps += [Pose2D(0.1, 0.0, 0.0)] * 45
+    for k, step in enumerate([Pose2D()] + steps):
+        if k:
+            true = compose(true, step)
+            odom = compose(odom, Pose2D(step.x, step.y, step.theta * 1.04))
+        slam.update(odom, scan(occ, true), ANGLES, max_range=MAX_RANGE)
+    graph = slam._graph
+    loops = [(a, b) for a, b in zip(graph._ei, graph._ej, strict=True) if b - a != 1]
+    assert loops
+    # the older end of every global constraint lay in a submap finished before node b
+    # (the active submaps then started at the last two multiples of K up to b)
+    n = cfg.submap_nodes
+    assert all(a < (b // n - 1) * n for a, b in loops)
+    end = relative(start, true)
+    assert math.hypot(slam.pose.x - end.x, slam.pose.y - end.y) < 0.05
+    # a finished submap (drawn at the first nodes' poses, which the odometry's heading bias
+    # has not reached yet), searched from a pose 0.3 m and 0.1 rad off, gives the truth
+    k = slam.node_poses.shape[0] - 1
+    here = slam.node_poses[k]
+    node = slam._nodes[k]
+    pts = node.ends[node.hit].astype(np.float64)
+    old = np.arange(0, 2 * cfg.submap_nodes, dtype=np.int64)
+    off = here + np.array([0.25, -0.15, 0.1])
+    found = slam._match_chain(off, old, pts, 0.5, 0.15)
+    assert found is not None
+    matched, _info = found
+    assert math.hypot(matched.x - end.x, matched.y - end.y) < 0.02
+    assert abs(wrap_angle(matched.theta - end.theta)) < 0.01
