@@ -1110,12 +1110,14 @@ class _Submap:
     """A local map of the nodes from ``first`` on (``SlamConfig.submap_nodes``): its own
     log odds and lookup tables, in the global grid's cell layout (same corner, grown
     with it), drawn at the nodes' poses as they were inserted (redrawn after an
-    optimisation moved them)."""
+    optimisation moved them). Only the submap matched against keeps its tables current
+    (``tables``); the newer one gets them when it becomes the matched one."""
 
-    __slots__ = ("first", "log_odds", "occ", "fine", "coarse")
+    __slots__ = ("first", "tables", "log_odds", "occ", "fine", "coarse")
 
     def __init__(self, first: int, shape: tuple[int, int]) -> None:
         self.first = first
+        self.tables = False
         self.log_odds: Float32Grid = np.zeros(shape, np.float32)
         self.occ: NDArray[np.uint8] = np.zeros(shape, np.uint8)
         self.fine: Float32Grid = np.zeros(shape, np.float32)
@@ -1835,6 +1837,8 @@ class Slam:
             np.ascontiguousarray((world[:, ::-1] - corner[::-1]) / res),
             np.ascontiguousarray(is_hit), bounds, cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
         )  # fmt: skip
+        if self._submaps:
+            return  # the front end matches against a submap: no global tables to redraw
         occupied = self._log_odds > self.config.match_occupied_above
         self._occ = occupied.astype(np.uint8)
         self._fine, self._coarse = lookup_tables(
@@ -1905,7 +1909,8 @@ class Slam:
             cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
         )  # fmt: skip
         off_r, off_c, off_w = self._offsets
-        if tables:
+        if tables and not self._submaps:
+            # (with submaps the front end matches against a submap's tables, not these)
             _refresh_tables(
                 self._log_odds, self._occ, self._fine, self._coarse, tr, tc, count,
                 cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
@@ -1915,6 +1920,8 @@ class Slam:
                 sub.log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
                 cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
             )  # fmt: skip
+            if not sub.tables:
+                continue
             _refresh_tables(
                 sub.log_odds, sub.occ, sub.fine, sub.coarse, tr, tc, count,
                 cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
@@ -1927,6 +1934,19 @@ class Slam:
         if k % n == 0:
             self._submaps = [s for s in self._submaps if s.first > k - 2 * n]
             self._submaps.append(_Submap(k, self._log_odds.shape))
+            self._submap_tables(self._submaps[0])
+
+    def _submap_tables(self, sub: _Submap) -> None:
+        """Give ``sub`` (now the one matched against) lookup tables of its walls."""
+        if sub.tables:
+            return
+        cfg = self.config
+        occupied = sub.log_odds > cfg.match_occupied_above
+        sub.occ = occupied.astype(np.uint8)
+        sub.fine, sub.coarse = lookup_tables(
+            occupied, cfg.resolution, cfg.sigma_hit, cfg.coarse_factor
+        )
+        sub.tables = True
 
     def _redraw_submaps(self) -> None:
         """Redraw the active submaps from their nodes at their current (optimised) poses."""
@@ -1953,17 +1973,8 @@ class Slam:
                     np.ascontiguousarray(np.concatenate([self._nodes[i].hit for i in idx])),
                     bounds, cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
                 )  # fmt: skip
-                occupied = fresh.log_odds > cfg.match_occupied_above
-                fresh.occ = occupied.astype(np.uint8)
-                fresh.fine, fresh.coarse = lookup_tables(
-                    occupied, res, cfg.sigma_hit, cfg.coarse_factor
-                )
-            sub.log_odds, sub.occ, sub.fine, sub.coarse = (
-                fresh.log_odds,
-                fresh.occ,
-                fresh.fine,
-                fresh.coarse,
-            )
+            sub.log_odds, sub.tables = fresh.log_odds, False
+        self._submap_tables(self._submaps[0])
 
     def _cell_of(self, x: float, y: float) -> tuple[int, int]:
         res = self.config.resolution
@@ -1998,14 +2009,21 @@ class Slam:
             return grown
 
         self._log_odds = pad(self._log_odds)  # type: ignore[assignment]
-        self._occ = pad(self._occ)  # type: ignore[assignment]
-        self._fine = pad(self._fine)  # type: ignore[assignment]
-        # a block reaching over the old low edges now covers real cells: recompute
-        self._coarse = coarse_table(self._fine, self.config.coarse_factor)
+        k = self.config.coarse_factor
+        if self.config.submap_nodes == 0:
+            self._occ = pad(self._occ)  # type: ignore[assignment]
+            self._fine = pad(self._fine)  # type: ignore[assignment]
+            # a block reaching over the old low edges now covers real cells: recompute
+            self._coarse = coarse_table(self._fine, k)
         for sub in self._submaps:
             sub.log_odds = pad(sub.log_odds)  # type: ignore[assignment]
-            sub.occ = pad(sub.occ)  # type: ignore[assignment]
-            sub.fine = pad(sub.fine)  # type: ignore[assignment]
-            sub.coarse = coarse_table(sub.fine, self.config.coarse_factor)
+            if sub.tables:
+                sub.occ = pad(sub.occ)  # type: ignore[assignment]
+                sub.fine = pad(sub.fine)  # type: ignore[assignment]
+                sub.coarse = coarse_table(sub.fine, k)
+            else:  # drawn when the submap becomes the matched one
+                sub.occ = np.zeros(shape, np.uint8)
+                sub.fine = np.zeros(shape, np.float32)
+                sub.coarse = np.zeros(shape, np.float32)
         self._mark = np.zeros(shape, np.uint8)
         self._corner = self._corner - np.array([add_left * res, add_bottom * res])
