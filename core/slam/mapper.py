@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.errors import MapFormatError
-from collabslam.geometry import Pose2D, apply, compose, relative, wrap_angle
+from collabslam.geometry import Pose2D, apply, compose, invert, relative, wrap_angle
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from collabslam.io.mapio import map_files
 from collabslam.io.outputs import OutputSet
@@ -1093,6 +1093,13 @@ def _rotate_information(info: FloatArray, theta: float) -> FloatArray:
     return np.asarray(r.T @ info @ r, dtype=np.float64)
 
 
+def _rotate_covariance(cov: FloatArray, theta: float) -> FloatArray:
+    """An (x, y, theta) covariance expressed in a frame rotated by ``theta``."""
+    c, s = math.cos(theta), math.sin(theta)
+    r = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(r @ cov @ r.T, dtype=np.float64)
+
+
 @dataclass(slots=True)
 class _Node:
     """One fused scan: beam ends in the base frame (float32), which of them are returns,
@@ -1109,15 +1116,20 @@ class _Node:
 class _Submap:
     """A local map of the nodes from ``first`` on (``SlamConfig.submap_nodes``): its own
     log odds and lookup tables, in the global grid's cell layout (same corner, grown
-    with it), drawn at the nodes' poses as they were inserted (redrawn after an
-    optimisation moved them). Only the submap matched against keeps its tables current
-    (``tables``); the newer one gets them when it becomes the matched one."""
+    with it), in its own *drawing frame*: the nodes' poses as they were inserted. An
+    optimisation moves the nodes, not the submap: the submap's frame in the map follows
+    its newest node (``last``, drawn at ``drawn_last``), so matching against it stays a
+    local constraint, as Cartographer's local SLAM. Only the submap matched against keeps
+    its tables current (``tables``); the newer one gets them when it becomes the matched
+    one."""
 
-    __slots__ = ("first", "tables", "log_odds", "occ", "fine", "coarse")
+    __slots__ = ("first", "tables", "last", "drawn_last", "log_odds", "occ", "fine", "coarse")
 
     def __init__(self, first: int, shape: tuple[int, int]) -> None:
         self.first = first
         self.tables = False
+        self.last = -1
+        self.drawn_last: Pose2D | None = None
         self.log_odds: Float32Grid = np.zeros(shape, np.float32)
         self.occ: NDArray[np.uint8] = np.zeros(shape, np.uint8)
         self.fine: Float32Grid = np.zeros(shape, np.float32)
@@ -1486,7 +1498,16 @@ class Slam:
         else:
             if self._submaps:
                 local = self._submaps[0]
-                match = self._match(prior, hit_base, local.fine, local.coarse)
+                frame = self._frame(local)
+                match = self._match(
+                    compose(invert(frame), prior), hit_base, local.fine, local.coarse
+                )
+                if match is not None:
+                    match = _Match(
+                        compose(frame, match.pose),
+                        match.mean,
+                        _rotate_covariance(match.covariance, frame.theta),
+                    )
             else:
                 match = self._match(prior, hit_base, self._fine, self._coarse)
             if match is None:
@@ -1796,8 +1817,6 @@ class Slam:
         turn = np.abs(np.remainder(moved[:, 2] - saved[:, 2] + math.pi, 2 * math.pi) - math.pi)
         self._pose = Pose2D(*moved[k])
         moved_cells = (shift + 5.0 * turn) / res
-        if self._submaps and float(moved_cells[self._submaps[0].first :].max()) > cfg.rebuild_shift:
-            self._redraw_submaps()
         if moved_cells[k] > cfg.rebuild_now:
             self._rebuild()
         elif float(moved_cells.max()) > cfg.rebuild_shift and self._stale_until is None:
@@ -1915,11 +1934,23 @@ class Slam:
                 self._log_odds, self._occ, self._fine, self._coarse, tr, tc, count,
                 cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
             )  # fmt: skip
+        k = len(self._nodes)  # the node this scan becomes
         for sub in self._submaps:
+            drawn = compose(invert(self._frame(sub)), pose)
+            d_sensor = compose(drawn, cfg.laser_pose)
+            d_world = apply(drawn, ends)
+            self._grow(np.vstack((d_world, [[d_sensor.x, d_sensor.y]])))
+            d_start = np.array(
+                [(d_sensor.y - self._corner[1]) / res, (d_sensor.x - self._corner[0]) / res]
+            )
+            d_end = np.column_stack(
+                ((d_world[:, 1] - self._corner[1]) / res, (d_world[:, 0] - self._corner[0]) / res)
+            )
             tr, tc, count = _integrate_cells(
-                sub.log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
+                sub.log_odds, self._mark, d_start, d_end, np.ascontiguousarray(is_hit),
                 cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
             )  # fmt: skip
+            sub.last, sub.drawn_last = k, drawn
             if not sub.tables:
                 continue
             _refresh_tables(
@@ -1948,33 +1979,12 @@ class Slam:
         )
         sub.tables = True
 
-    def _redraw_submaps(self) -> None:
-        """Redraw the active submaps from their nodes at their current (optimised) poses."""
-        cfg = self.config
-        poses = self._graph.poses
-        res = cfg.resolution
-        corner = self._corner
-        lp = cfg.laser_pose
-        for sub in self._submaps:
-            fresh = _Submap(sub.first, self._log_odds.shape)
-            idx = range(sub.first, len(self._nodes))
-            if len(idx):
-                ends = [
-                    apply(Pose2D(*poses[i]), self._nodes[i].ends.astype(np.float64)) for i in idx
-                ]
-                sensors = np.array([compose(Pose2D(*poses[i]), lp).as_array()[:2] for i in idx])
-                counts = np.array([e.shape[0] for e in ends], dtype=np.int64)
-                bounds = np.concatenate(([0], np.cumsum(counts)))
-                world = np.vstack(ends)
-                _integrate_many(
-                    fresh.log_odds, self._mark,
-                    np.ascontiguousarray((sensors[:, ::-1] - corner[::-1]) / res),
-                    np.ascontiguousarray((world[:, ::-1] - corner[::-1]) / res),
-                    np.ascontiguousarray(np.concatenate([self._nodes[i].hit for i in idx])),
-                    bounds, cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
-                )  # fmt: skip
-            sub.log_odds, sub.tables = fresh.log_odds, False
-        self._submap_tables(self._submaps[0])
+    def _frame(self, sub: _Submap) -> Pose2D:
+        """Map-frame pose of ``sub``'s drawing frame: identity until an optimisation moved
+        its newest node, then that node's move."""
+        if sub.drawn_last is None:
+            return Pose2D()
+        return compose(Pose2D(*self._graph.poses[sub.last]), invert(sub.drawn_last))
 
     def _cell_of(self, x: float, y: float) -> tuple[int, int]:
         res = self.config.resolution
