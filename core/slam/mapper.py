@@ -1392,10 +1392,14 @@ class Slam:
     @property
     def log_odds(self) -> Float32Grid:
         """The whole (grown) log-odds grid, nav layout; a copy. See :meth:`log_odds_origin`."""
+        if self._stale_until is not None:
+            self._rebuild()
         return self._log_odds.copy()
 
     def log_odds_origin(self) -> Pose2D:
         """SLAM-frame pose of the lower-left corner of :attr:`log_odds`' cell (0, 0)."""
+        if self._stale_until is not None:
+            self._rebuild()
         return Pose2D(float(self._corner[0]), float(self._corner[1]), 0.0)
 
     def _known_window(self) -> tuple[slice, slice, Pose2D]:
@@ -1817,7 +1821,12 @@ class Slam:
         turn = np.abs(np.remainder(moved[:, 2] - saved[:, 2] + math.pi, 2 * math.pi) - math.pi)
         self._pose = Pose2D(*moved[k])
         moved_cells = (shift + 5.0 * turn) / res
-        if moved_cells[k] > cfg.rebuild_now:
+        if self._submaps:
+            # the front end matches against submaps: the grid is only read by its users,
+            # so it is redrawn when next read (mapping into a stale grid is skipped)
+            if float(moved_cells.max()) > cfg.rebuild_shift:
+                self._stale_until = math.inf
+        elif moved_cells[k] > cfg.rebuild_now:
             self._rebuild()
         elif float(moved_cells.max()) > cfg.rebuild_shift and self._stale_until is None:
             self._stale_until = self._path + cfg.rebuild_every
@@ -1923,10 +1932,12 @@ class Slam:
         end_rc = np.column_stack(
             ((world[:, 1] - self._corner[1]) / res, (world[:, 0] - self._corner[0]) / res)
         )
-        tr, tc, count = _integrate_cells(
-            self._log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
-            cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
-        )  # fmt: skip
+        if not (self._submaps and self._stale_until is not None):
+            # (a stale grid with submaps on is redrawn from every node when next read)
+            tr, tc, count = _integrate_cells(
+                self._log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
+                cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
+            )  # fmt: skip
         off_r, off_c, off_w = self._offsets
         if tables and not self._submaps:
             # (with submaps the front end matches against a submap's tables, not these)
