@@ -1321,6 +1321,10 @@ class Slam:
         self._stale_until: float | None = None
         #: Active local submaps, oldest first (the front end matches against the first).
         self._submaps: list[_Submap] = []
+        if cfg.submap_nodes > 0:
+            # nothing in the update reads the grid then: it is drawn when first read (from
+            # every node) and kept current from then on
+            self._stale_until = math.inf
 
     # -- results ---------------------------------------------------------------------------
     @property
@@ -1835,8 +1839,10 @@ class Slam:
     def _rebuild(self) -> None:
         """Re-draw the grid from every node's scan at its optimised pose."""
         cfg = self.config
-        self._rebuilds += 1
         self._stale_until = None
+        if not self._nodes:
+            return
+        self._rebuilds += 1
         poses = self._graph.poses
         counts = np.array([n.ends.shape[0] for n in self._nodes], dtype=np.int64)
         bounds = np.concatenate(([0], np.cumsum(counts)))
