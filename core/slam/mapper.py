@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.errors import MapFormatError
-from collabslam.geometry import Pose2D, apply, compose, relative, wrap_angle
+from collabslam.geometry import Pose2D, apply, compose, invert, relative, wrap_angle
 from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from collabslam.io.mapio import map_files
 from collabslam.io.outputs import OutputSet
@@ -173,6 +173,14 @@ class SlamConfig:
     snap_chi2 : a front-end match this far (Mahalanobis, under the odometry covariance)
         from the prediction snapped onto older map parts: it is tried as a loop closure
         first (the sequential edge then carries the odometry only).
+    submap_nodes : ``K``; 0 (default) matches every scan against the whole grid. ``K > 0``
+        matches it against a *local submap* instead (Cartographer-style): the map drawn
+        from recent nodes only, two overlapping submaps of ``2 K`` nodes, a new one started
+        every ``K`` nodes, the scan matched against the older (between ``K`` and ``2 K``
+        nodes), so the sequential edge is a local constraint that cannot snap onto old,
+        differently drifted map parts. The loop search (the *global* constraints) then
+        draws its candidates from finished submaps only, one block of ``2 K`` nodes a
+        chain. The grid (:meth:`Slam.grid`, navigation) stays the global map.
     rebuild_shift, rebuild_now, rebuild_every : after an optimisation that moved a node
         more than ``rebuild_shift`` cells (rotation counted at 5 m) the grid is stale: it
         is rebuilt from the node poses at once if the current node moved more than
@@ -245,6 +253,7 @@ class SlamConfig:
     rebuild_shift: float = 0.5
     rebuild_now: float = 3.0
     rebuild_every: float = 5.0
+    submap_nodes: int = 0
 
     def __post_init__(self) -> None:
         positive = {
@@ -306,6 +315,8 @@ class SlamConfig:
             raise ValueError(
                 f"SlamConfig.match_gate_chi2 must be a positive number, got {self.match_gate_chi2}"
             )
+        if self.submap_nodes < 0:
+            raise ValueError(f"SlamConfig.submap_nodes must be >= 0, got {self.submap_nodes}")
         if self.sigma_hit / self.resolution > 7.0:
             raise ValueError("SlamConfig.sigma_hit must be at most 7 cells")
 
@@ -1082,6 +1093,13 @@ def _rotate_information(info: FloatArray, theta: float) -> FloatArray:
     return np.asarray(r.T @ info @ r, dtype=np.float64)
 
 
+def _rotate_covariance(cov: FloatArray, theta: float) -> FloatArray:
+    """An (x, y, theta) covariance expressed in a frame rotated by ``theta``."""
+    c, s = math.cos(theta), math.sin(theta)
+    r = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(r @ cov @ r.T, dtype=np.float64)
+
+
 @dataclass(slots=True)
 class _Node:
     """One fused scan: beam ends in the base frame (float32), which of them are returns,
@@ -1093,6 +1111,29 @@ class _Node:
     odom: Pose2D
     path: float
     normals: NDArray[np.float32] = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+
+
+class _Submap:
+    """A local map of the nodes from ``first`` on (``SlamConfig.submap_nodes``): its own
+    log odds and lookup tables, in the global grid's cell layout (same corner, grown
+    with it), in its own *drawing frame*: the nodes' poses as they were inserted. An
+    optimisation moves the nodes, not the submap: the submap's frame in the map follows
+    its newest node (``last``, drawn at ``drawn_last``), so matching against it stays a
+    local constraint, as Cartographer's local SLAM. Only the submap matched against keeps
+    its tables current (``tables``); the newer one gets them when it becomes the matched
+    one."""
+
+    __slots__ = ("first", "tables", "last", "drawn_last", "log_odds", "occ", "fine", "coarse")
+
+    def __init__(self, first: int, shape: tuple[int, int]) -> None:
+        self.first = first
+        self.tables = False
+        self.last = -1
+        self.drawn_last: Pose2D | None = None
+        self.log_odds: Float32Grid = np.zeros(shape, np.float32)
+        self.occ: NDArray[np.uint8] = np.zeros(shape, np.uint8)
+        self.fine: Float32Grid = np.zeros(shape, np.float32)
+        self.coarse: Float32Grid = np.zeros(shape, np.float32)
 
 
 def surface_normals(points: FloatArray, sensor: FloatArray, *, max_gap: float) -> FloatArray:
@@ -1279,6 +1320,12 @@ class Slam:
         self._loop_why: dict[str, int] = {}
         #: Path length at which a stale grid (poses moved by an optimisation) is redrawn.
         self._stale_until: float | None = None
+        #: Active local submaps, oldest first (the front end matches against the first).
+        self._submaps: list[_Submap] = []
+        if cfg.submap_nodes > 0:
+            # nothing in the update reads the grid then: it is drawn when first read (from
+            # every node) and kept current from then on
+            self._stale_until = math.inf
 
     # -- results ---------------------------------------------------------------------------
     @property
@@ -1357,10 +1404,14 @@ class Slam:
     @property
     def log_odds(self) -> Float32Grid:
         """The whole (grown) log-odds grid, nav layout; a copy. See :meth:`log_odds_origin`."""
+        if self._stale_until is not None:
+            self._rebuild()
         return self._log_odds.copy()
 
     def log_odds_origin(self) -> Pose2D:
         """SLAM-frame pose of the lower-left corner of :attr:`log_odds`' cell (0, 0)."""
+        if self._stale_until is not None:
+            self._rebuild()
         return Pose2D(float(self._corner[0]), float(self._corner[1]), 0.0)
 
     def _known_window(self) -> tuple[slice, slice, Pose2D]:
@@ -1461,7 +1512,20 @@ class Slam:
         elif hit_base.shape[0] < cfg.min_match_points:
             self._skipped += 1
         else:
-            match = self._match(prior, hit_base)
+            if self._submaps:
+                local = self._submaps[0]
+                frame = self._frame(local)
+                match = self._match(
+                    compose(invert(frame), prior), hit_base, local.fine, local.coarse
+                )
+                if match is not None:
+                    match = _Match(
+                        compose(frame, match.pose),
+                        match.mean,
+                        _rotate_covariance(match.covariance, frame.theta),
+                    )
+            else:
+                match = self._match(prior, hit_base, self._fine, self._coarse)
             if match is None:
                 self._skipped += 1
             elif match.mean < cfg.min_match_score:
@@ -1501,6 +1565,8 @@ class Slam:
                     self._matched += 1
                     self._score_sum += match.mean
 
+        if cfg.submap_nodes > 0:
+            self._roll_submaps(len(self._nodes))
         self._integrate(pose, ends, is_hit)
         if self._nodes:
             prev = self._nodes[-1]
@@ -1601,6 +1667,9 @@ class Slam:
         here = poses[k]
         path = np.array([n.path for n in self._nodes])
         old = np.flatnonzero(path <= path[k] - cfg.loop_min_path)
+        if self._submaps:
+            # global constraints only against finished submaps (no active submap's node)
+            old = old[old < self._submaps[0].first]
         if old.size:
             near = np.hypot(poses[old, 0] - here[0], poses[old, 1] - here[1]) <= cfg.loop_radius
             old = old[near]
@@ -1625,8 +1694,19 @@ class Slam:
             pts = pts[:: int(math.ceil(pts.shape[0] / cfg.loop_max_points))]
         # Candidate chains (runs of consecutive old nodes), oldest first: a place seen
         # early, before the drift the closure is to remove, anchors best.
-        splits = np.flatnonzero(np.diff(old) > 3) + 1
-        chains = [c for c in np.split(old, splits) if c.size >= cfg.loop_min_nodes]
+        if cfg.submap_nodes > 0:
+            # one chain per finished submap (blocks of 2 K nodes) with a node near here:
+            # all its finished nodes, so the table is the whole submap, not a sliver
+            block = 2 * cfg.submap_nodes
+            end = self._submaps[0].first if self._submaps else k
+            chains = [
+                np.arange(b * block, min((b + 1) * block, end), dtype=np.int64)
+                for b in np.unique(old // block)
+            ]
+            chains = [c for c in chains if c.size >= cfg.loop_min_nodes]
+        else:
+            splits = np.flatnonzero(np.diff(old) > 3) + 1
+            chains = [c for c in np.split(old, splits) if c.size >= cfg.loop_min_nodes]
         for chain in chains[: cfg.loop_chains]:
             found = self._match_chain(here, chain, pts, win_xy, win_t)
             if found is not None and self._add_loop(k, chain, *found):
@@ -1753,7 +1833,12 @@ class Slam:
         turn = np.abs(np.remainder(moved[:, 2] - saved[:, 2] + math.pi, 2 * math.pi) - math.pi)
         self._pose = Pose2D(*moved[k])
         moved_cells = (shift + 5.0 * turn) / res
-        if moved_cells[k] > cfg.rebuild_now:
+        if self._submaps:
+            # the front end matches against submaps: the grid is only read by its users,
+            # so it is redrawn when next read (mapping into a stale grid is skipped)
+            if float(moved_cells.max()) > cfg.rebuild_shift:
+                self._stale_until = math.inf
+        elif moved_cells[k] > cfg.rebuild_now:
             self._rebuild()
         elif float(moved_cells.max()) > cfg.rebuild_shift and self._stale_until is None:
             self._stale_until = self._path + cfg.rebuild_every
@@ -1762,9 +1847,11 @@ class Slam:
     def _rebuild(self) -> None:
         """Re-draw the grid from every node's scan at its optimised pose."""
         cfg = self.config
+        self._stale_until = None
+        if not self._nodes:
+            return
         self._rebuilds += 1
         self._map_changes += 1
-        self._stale_until = None
         poses = self._graph.poses
         counts = np.array([n.ends.shape[0] for n in self._nodes], dtype=np.int64)
         bounds = np.concatenate(([0], np.cumsum(counts)))
@@ -1793,6 +1880,8 @@ class Slam:
             np.ascontiguousarray((world[:, ::-1] - corner[::-1]) / res),
             np.ascontiguousarray(is_hit), bounds, cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
         )  # fmt: skip
+        if self._submaps:
+            return  # the front end matches against a submap: no global tables to redraw
         occupied = self._log_odds > self.config.match_occupied_above
         self._occ = occupied.astype(np.uint8)
         self._fine, self._coarse = lookup_tables(
@@ -1800,7 +1889,11 @@ class Slam:
         )
 
     # -- internals -------------------------------------------------------------------------
-    def _match(self, prior: Pose2D, points: FloatArray) -> _Match | None:
+    def _match(
+        self, prior: Pose2D, points: FloatArray, fine: Float32Grid, coarse: Float32Grid
+    ) -> _Match | None:
+        """Correlative match of base-frame ``points`` around ``prior`` against the tables
+        ``fine`` / ``coarse`` (the global grid's or a submap's, same cell layout)."""
         cfg = self.config
         res = cfg.resolution
         k = cfg.coarse_factor
@@ -1818,25 +1911,23 @@ class Slam:
         inv_2sxy2 = 0.5 * (res / cfg.prior_sigma_xy) ** 2
         inv_2st2 = 0.5 / cfg.prior_sigma_theta**2
         j, i, dl, _score, best_mean = _match_kernel(
-            self._fine, self._coarse, pts_cells, prior_cells, n_theta, theta_step, n_xy, k,
+            fine, coarse, pts_cells, prior_cells, n_theta, theta_step, n_xy, k,
             inv_2sxy2, inv_2st2,
         )  # fmt: skip
         if best_mean <= 0.0:
             return None  # no wall near the scan
         start = np.array([prior_cells[0] + i, prior_cells[1] + dl, prior.theta + j * theta_step])
         x, y, t, mean = _refine_kernel(
-            self._fine, pts_cells, start, prior_cells, 0.5, 0.5 * theta_step, cfg.refine_levels,
+            fine, pts_cells, start, prior_cells, 0.5, 0.5 * theta_step, cfg.refine_levels,
             inv_2sxy2, inv_2st2,
         )  # fmt: skip
         temperature = self._temperature(points.shape[0])
         if points.shape[0] < cfg.joint_points:
-            vol = _response3_kernel(
-                self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
-            )
+            vol = _response3_kernel(fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step)
             cov = joint_response_covariance(vol, res, theta_step, temperature)
         else:
             xy_s, t_s = _response_kernel(
-                self._fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
+                fine, pts_cells, np.array([x, y, t]), n_xy, n_theta, theta_step
             )
             cov = response_covariance(xy_s, t_s, res, theta_step, temperature)
         return _Match(Pose2D(cx0 + x * res, cy0 + y * res, wrap_angle(t)), mean, cov)
@@ -1857,16 +1948,70 @@ class Slam:
         end_rc = np.column_stack(
             ((world[:, 1] - self._corner[1]) / res, (world[:, 0] - self._corner[0]) / res)
         )
-        tr, tc, count = _integrate_cells(
-            self._log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
-            cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
-        )  # fmt: skip
-        if tables:
-            off_r, off_c, off_w = self._offsets
+        if not (self._submaps and self._stale_until is not None):
+            # (a stale grid with submaps on is redrawn from every node when next read)
+            tr, tc, count = _integrate_cells(
+                self._log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
+                cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
+            )  # fmt: skip
+        off_r, off_c, off_w = self._offsets
+        if tables and not self._submaps:
+            # (with submaps the front end matches against a submap's tables, not these)
             _refresh_tables(
                 self._log_odds, self._occ, self._fine, self._coarse, tr, tc, count,
                 cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
             )  # fmt: skip
+        k = len(self._nodes)  # the node this scan becomes
+        for sub in self._submaps:
+            drawn = compose(invert(self._frame(sub)), pose)
+            d_sensor = compose(drawn, cfg.laser_pose)
+            d_world = apply(drawn, ends)
+            self._grow(np.vstack((d_world, [[d_sensor.x, d_sensor.y]])))
+            d_start = np.array(
+                [(d_sensor.y - self._corner[1]) / res, (d_sensor.x - self._corner[0]) / res]
+            )
+            d_end = np.column_stack(
+                ((d_world[:, 1] - self._corner[1]) / res, (d_world[:, 0] - self._corner[0]) / res)
+            )
+            tr, tc, count = _integrate_cells(
+                sub.log_odds, self._mark, d_start, d_end, np.ascontiguousarray(is_hit),
+                cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
+            )  # fmt: skip
+            sub.last, sub.drawn_last = k, drawn
+            if not sub.tables:
+                continue
+            _refresh_tables(
+                sub.log_odds, sub.occ, sub.fine, sub.coarse, tr, tc, count,
+                cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
+            )  # fmt: skip
+
+    def _roll_submaps(self, k: int) -> None:
+        """Before node ``k`` is inserted: start a submap every ``submap_nodes`` nodes and
+        finish (drop) the one that holds ``2 submap_nodes`` nodes."""
+        n = self.config.submap_nodes
+        if k % n == 0:
+            self._submaps = [s for s in self._submaps if s.first > k - 2 * n]
+            self._submaps.append(_Submap(k, self._log_odds.shape))
+            self._submap_tables(self._submaps[0])
+
+    def _submap_tables(self, sub: _Submap) -> None:
+        """Give ``sub`` (now the one matched against) lookup tables of its walls."""
+        if sub.tables:
+            return
+        cfg = self.config
+        occupied = sub.log_odds > cfg.match_occupied_above
+        sub.occ = occupied.astype(np.uint8)
+        sub.fine, sub.coarse = lookup_tables(
+            occupied, cfg.resolution, cfg.sigma_hit, cfg.coarse_factor
+        )
+        sub.tables = True
+
+    def _frame(self, sub: _Submap) -> Pose2D:
+        """Map-frame pose of ``sub``'s drawing frame: identity until an optimisation moved
+        its newest node, then that node's move."""
+        if sub.drawn_last is None:
+            return Pose2D()
+        return compose(Pose2D(*self._graph.poses[sub.last]), invert(sub.drawn_last))
 
     def _cell_of(self, x: float, y: float) -> tuple[int, int]:
         res = self.config.resolution
@@ -1901,9 +2046,21 @@ class Slam:
             return grown
 
         self._log_odds = pad(self._log_odds)  # type: ignore[assignment]
-        self._occ = pad(self._occ)  # type: ignore[assignment]
-        self._fine = pad(self._fine)  # type: ignore[assignment]
-        # a block reaching over the old low edges now covers real cells: recompute
-        self._coarse = coarse_table(self._fine, self.config.coarse_factor)
+        k = self.config.coarse_factor
+        if self.config.submap_nodes == 0:
+            self._occ = pad(self._occ)  # type: ignore[assignment]
+            self._fine = pad(self._fine)  # type: ignore[assignment]
+            # a block reaching over the old low edges now covers real cells: recompute
+            self._coarse = coarse_table(self._fine, k)
+        for sub in self._submaps:
+            sub.log_odds = pad(sub.log_odds)  # type: ignore[assignment]
+            if sub.tables:
+                sub.occ = pad(sub.occ)  # type: ignore[assignment]
+                sub.fine = pad(sub.fine)  # type: ignore[assignment]
+                sub.coarse = coarse_table(sub.fine, k)
+            else:  # drawn when the submap becomes the matched one
+                sub.occ = np.zeros(shape, np.uint8)
+                sub.fine = np.zeros(shape, np.float32)
+                sub.coarse = np.zeros(shape, np.float32)
         self._mark = np.zeros(shape, np.uint8)
         self._corner = self._corner - np.array([add_left * res, add_bottom * res])
