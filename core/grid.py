@@ -244,3 +244,27 @@ def grid_stats(grid: OccupancyGrid) -> GridStats:
         known_cells=bbox,
         known_world=world,
     )
+
+
+def euclidean_distance(src: NDArray[np.uint8]) -> NDArray[np.float32]:
+    """(H, W) float32 exact Euclidean distance, in cells, from each nonzero pixel of
+    ``src`` to the nearest zero pixel (0 on zero pixels): OpenCV's
+    ``distanceTransform(DIST_L2, DIST_MASK_PRECISE)`` with its last bit made reproducible.
+
+    OpenCV's exact transform returns the square root of the integer squared distance, but
+    that root is off by one unit in the last place in some cells depending on where the
+    output buffer lands relative to a 32-byte boundary and on its thread count (measured
+    with OpenCV 5.1 on AVX2: 9 different outputs for one hospital map over 16 buffer
+    offsets and 1, 2 or 4 threads, about 1 200 cells apart). Memory layout changes from
+    run to run, so a run's results did too. Rounding the square back to its integer and
+    taking a correctly rounded root gives one answer every time (exact while distances
+    stay below 2048 cells, where one unit in the last place cannot change the integer).
+    """
+    import cv2  # (lazy: the ground floor's import time stays small)
+
+    dist = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    square = dist.astype(np.float64)
+    np.square(square, out=square)
+    np.rint(square, out=square)
+    np.sqrt(square, out=square)
+    return square.astype(np.float32)

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D
-from collabslam.grid import OccupancyGrid
+from collabslam.grid import OccupancyGrid, euclidean_distance
 from collabslam.io.config import check_bounds
 
 FloatGrid = NDArray[np.float32]
@@ -136,8 +136,8 @@ def clearance(blocked: BoolGrid, resolution: float) -> FloatGrid:
     h, w = blocked.shape
     padded = np.zeros((h + 2, w + 2), np.uint8)
     padded[1:-1, 1:-1] = ~blocked
-    # DIST_MASK_PRECISE is the exact Euclidean transform (Felzenszwalb & Huttenlocher).
-    dist = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    # the exact Euclidean transform (Felzenszwalb & Huttenlocher), reproducible to the bit
+    dist = euclidean_distance(padded)
     return np.ascontiguousarray(dist[1:-1, 1:-1] * np.float32(resolution))
 
 

@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from collabslam.geometry import Pose2D, compose, relative
+from collabslam.grid import euclidean_distance
 from collabslam.raycast import traversal_start
 from collabslam.robot import LidarConfig
 from collabslam.sim.scenario import OdometryNoise
@@ -162,7 +162,7 @@ def free_radius(blocked: NDArray[np.bool_]) -> NDArray[np.float32]:
     for the nearest point of the blocked cell. 0 on blocked cells.
     """
     passable = np.pad((~blocked).astype(np.uint8), 1, constant_values=0)
-    dist = cv2.distanceTransform(passable, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    dist = euclidean_distance(passable)[1:-1, 1:-1]
     return np.maximum(dist - np.float32(math.sqrt(2.0)) - np.float32(1e-4), 0.0).astype(np.float32)
 
 

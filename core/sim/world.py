@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from collabslam.errors import MapFormatError, ScenarioError
 from collabslam.geometry import Pose2D
-from collabslam.grid import OccupancyGrid
+from collabslam.grid import OccupancyGrid, euclidean_distance
 from collabslam.io import mapio
 from collabslam.robot import RobotSpec
 from collabslam.sim.scenario import Floorplan, Scenario
@@ -136,7 +136,7 @@ def map_info(grid: OccupancyGrid, *, unknown_is_free: bool = False, path: str = 
     """Blocked mask and clearance for an in-memory grid."""
     blocked = blocked_mask(grid, unknown_is_free=unknown_is_free)
     passable = np.pad((~blocked).astype(np.uint8), 1, constant_values=0)
-    dist = cv2.distanceTransform(passable, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    dist = euclidean_distance(passable)[1:-1, 1:-1]
     # Distance from a cell centre to the nearest blocked cell centre, minus half a cell: the
     # free space around the centre to the blocked cell's near face (conservative on axes).
     clearance = np.maximum(dist - 0.5, 0.0) * np.float32(grid.resolution)

@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 
 from collabslam.errors import MapFormatError
 from collabslam.geometry import Pose2D, apply, compose, invert, relative, wrap_angle
-from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from collabslam.grid import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, euclidean_distance
 from collabslam.io.mapio import map_files
 from collabslam.io.outputs import OutputSet
 from collabslam.raycast import traversal_start
@@ -1241,8 +1241,11 @@ def lookup_tables(
         r0, r1 = max(rows[0] - radius, 0), min(rows[-1] + radius + 1, h)
         c0, c1 = max(cols[0] - radius, 0), min(cols[-1] + radius + 1, w)
         src = np.where(occupied[r0:r1, c0:c1], 0, 255).astype(np.uint8)
-        mask = cv2.DIST_MASK_PRECISE if exact else cv2.DIST_MASK_5
-        dist = cv2.distanceTransform(src, cv2.DIST_L2, mask)
+        dist = (
+            euclidean_distance(src)
+            if exact
+            else cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_5)
+        )
         index = cv2.convertScaleAbs(dist, alpha=_LUT_STEPS)
         fine[r0:r1, c0:c1] = cv2.LUT(index, table).reshape(r1 - r0, c1 - c0)
     return fine, coarse_table(fine, coarse_factor)

@@ -2,12 +2,13 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
 from collabslam.geometry import Pose2D
-from collabslam.grid import OccupancyGrid, grid_stats
+from collabslam.grid import OccupancyGrid, euclidean_distance, grid_stats
 
 
 def test_cell_centre_formula_with_nonzero_origin() -> None:
@@ -79,3 +80,27 @@ def test_known_bbox_is_the_box_of_the_nonnegative_cells(
     rows, cols = np.nonzero(data >= 0)
     want = None if rows.size == 0 else (rows.min(), cols.min(), rows.max(), cols.max())
     assert OccupancyGrid(data, 1.0).known_bbox() == want
+
+
+def test_euclidean_distance_is_exact_whatever_the_thread_count() -> None:
+    # OpenCV 5.1's DIST_MASK_PRECISE root is off by one unit in the last place in some
+    # cells on one thread (and with the output buffer's alignment): on this mask about
+    # 9 600 cells single-threaded, 0 on two threads. The result must be the correctly
+    # rounded root of the integer squared distance every time (scipy's exact transform).
+    from scipy import ndimage
+
+    rng = np.random.default_rng(3)
+    src = (rng.random((240, 330)) > 0.01).astype(np.uint8)
+    exact = ndimage.distance_transform_edt(src).astype(np.float32)
+    before = cv2.getNumThreads()
+    try:
+        for threads in (1, 2):
+            cv2.setNumThreads(threads)
+            for offset in range(0, 32, 4):  # output buffers at each 4-byte offset
+                pad = np.empty(offset // 4 + 1, np.float32)  # moves the next allocation
+                got = euclidean_distance(src)
+                assert got.dtype == np.float32
+                assert np.array_equal(got, exact), (threads, offset)
+                del pad
+    finally:
+        cv2.setNumThreads(before)
