@@ -305,6 +305,20 @@ def test_a_corridor_match_constrains_across_but_not_along_the_corridor() -> None
     assert not room_flat and np.linalg.matrix_rank(room_info) == 3
 
 
+def drive_out_and_back(slam: Slam, occ: np.ndarray, start: Pose2D) -> Pose2D:
+    """Drive 4.5 m along x from ``start``, turn round on the spot, drive 4.5 m back, with
+    odometry that over-turns by 4 %, scanning ``occ`` at every step; the true end pose."""
+    true, odom = start, Pose2D()
+    steps = [Pose2D(0.1, 0.0, 0.0)] * 45 + [Pose2D(0.0, 0.0, math.pi / 20)] * 20
+    steps += [Pose2D(0.1, 0.0, 0.0)] * 45
+    for k, step in enumerate([Pose2D()] + steps):
+        if k:
+            true = compose(true, step)
+            odom = compose(odom, Pose2D(step.x, step.y, step.theta * 1.04))
+        slam.update(odom, scan(occ, true), ANGLES, max_range=MAX_RANGE)
+    return true
+
+
 def test_in_a_featureless_corridor_slam_keeps_odometry_along_it_instead_of_sliding() -> None:
     occ = corridor(length_m=30.0)
     slam = Slam(SlamConfig(loop_closure=False))
@@ -333,14 +347,7 @@ def test_loop_closure_pulls_a_drifted_return_back_onto_the_start() -> None:
         cfg = SlamConfig(loop_closure=closure, loop_min_path=3.0, loop_every=0.5,
                          search_theta=0.05)  # fmt: skip
         slam = Slam(cfg)
-        true, odom = Pose2D(1.5, 2.0, 0.0), Pose2D()
-        steps = [Pose2D(0.1, 0.0, 0.0)] * 45 + [Pose2D(0.0, 0.0, math.pi / 20)] * 20
-        steps += [Pose2D(0.1, 0.0, 0.0)] * 45
-        for k, step in enumerate([Pose2D()] + steps):
-            if k:
-                true = compose(true, step)
-                odom = compose(odom, Pose2D(step.x, step.y, step.theta * 1.04))
-            slam.update(odom, scan(occ, true), ANGLES, max_range=MAX_RANGE)
+        true = drive_out_and_back(slam, occ, Pose2D(1.5, 2.0, 0.0))
         truth = relative(Pose2D(1.5, 2.0, 0.0), true)
         ends[closure] = math.hypot(slam.pose.x - truth.x, slam.pose.y - truth.y)
         if closure:
@@ -682,14 +689,7 @@ def test_a_frozen_submap_constraint_recovers_a_known_offset() -> None:
     cfg = SlamConfig(submap_nodes=5, loop_min_path=3.0, loop_every=0.5, search_theta=0.05)
     slam = Slam(cfg)
     start = Pose2D(1.5, 2.0, 0.0)
-    true, odom = start, Pose2D()
-    steps = [Pose2D(0.1, 0.0, 0.0)] * 45 + [Pose2D(0.0, 0.0, math.pi / 20)] * 20
-    steps += [Pose2D(0.1, 0.0, 0.0)] * 45
-    for k, step in enumerate([Pose2D()] + steps):
-        if k:
-            true = compose(true, step)
-            odom = compose(odom, Pose2D(step.x, step.y, step.theta * 1.04))
-        slam.update(odom, scan(occ, true), ANGLES, max_range=MAX_RANGE)
+    true = drive_out_and_back(slam, occ, start)
     graph = slam._graph
     loops = [(a, b) for a, b in zip(graph._ei, graph._ej, strict=True) if b - a != 1]
     assert loops
