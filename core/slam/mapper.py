@@ -651,6 +651,35 @@ def _refresh_tables(
 
 
 @numba.njit(cache=True, nogil=True)
+def _add_shifts(
+    fine: Float32Grid,
+    points: FloatArray,
+    x: float,
+    y: float,
+    ct: float,
+    st: float,
+    n_xy: int,
+    out: FloatArray,
+) -> None:
+    """Add to ``out[l + n_xy, i + n_xy]`` the table values (nearest cell) of the points
+    rotated by (``ct``, ``st``), placed at (``x``, ``y``) and shifted by whole cells
+    (i, l), ``|i|, |l| <= n_xy`` (cells off the table count nothing): one rotation's
+    x-y slice of the response, summed over points in order."""
+    h, w = fine.shape
+    for p in range(points.shape[0]):
+        c0 = int(math.floor(x + ct * points[p, 0] - st * points[p, 1]))
+        r0 = int(math.floor(y + st * points[p, 0] + ct * points[p, 1]))
+        for l in range(-n_xy, n_xy + 1):  # noqa: E741
+            r = r0 + l
+            if not 0 <= r < h:
+                continue
+            for i in range(-n_xy, n_xy + 1):
+                c = c0 + i
+                if 0 <= c < w:
+                    out[l + n_xy, i + n_xy] += fine[r, c]
+
+
+@numba.njit(cache=True, nogil=True)
 def _response_kernel(
     fine: Float32Grid,
     points: FloatArray,
@@ -669,19 +698,7 @@ def _response_kernel(
     xy = np.zeros((side, side))
     ct = math.cos(pose[2])
     st = math.sin(pose[2])
-    for p in range(n):
-        u = pose[0] + ct * points[p, 0] - st * points[p, 1]
-        v = pose[1] + st * points[p, 0] + ct * points[p, 1]
-        c0 = int(math.floor(u))
-        r0 = int(math.floor(v))
-        for l in range(-n_xy, n_xy + 1):  # noqa: E741
-            r = r0 + l
-            if not 0 <= r < h:
-                continue
-            for i in range(-n_xy, n_xy + 1):
-                c = c0 + i
-                if 0 <= c < w:
-                    xy[l + n_xy, i + n_xy] += fine[r, c]
+    _add_shifts(fine, points, pose[0], pose[1], ct, st, n_xy, xy)
     rot = np.zeros(2 * n_theta + 1)
     for j in range(-n_theta, n_theta + 1):
         th = pose[2] + j * theta_step
@@ -711,7 +728,6 @@ def _response3_kernel(
     ``(i, l)``, ``|i|, |l| <= n_xy``; indexed ``[j + n_theta, l + n_xy, i + n_xy]``. Units
     as :func:`_match_kernel`. Unlike :func:`_response_kernel`'s two slices it shows how a
     rotation can be traded for a shift (a few far walls), so its covariance is joint."""
-    h, w = fine.shape
     n = points.shape[0]
     side = 2 * n_xy + 1
     out = np.zeros((2 * n_theta + 1, side, side))
@@ -719,17 +735,7 @@ def _response3_kernel(
         th = pose[2] + j * theta_step
         ct = math.cos(th)
         st = math.sin(th)
-        for p in range(n):
-            c0 = int(math.floor(pose[0] + ct * points[p, 0] - st * points[p, 1]))
-            r0 = int(math.floor(pose[1] + st * points[p, 0] + ct * points[p, 1]))
-            for l in range(-n_xy, n_xy + 1):  # noqa: E741
-                r = r0 + l
-                if not 0 <= r < h:
-                    continue
-                for i in range(-n_xy, n_xy + 1):
-                    c = c0 + i
-                    if 0 <= c < w:
-                        out[j + n_theta, l + n_xy, i + n_xy] += fine[r, c]
+        _add_shifts(fine, points, pose[0], pose[1], ct, st, n_xy, out[j + n_theta])
     return out / n
 
 
