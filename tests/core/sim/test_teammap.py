@@ -309,17 +309,24 @@ def test_team_coverage_is_the_union_of_each_members_free_cells(seed: int) -> Non
         assert tracker.teams["t"].curve[-1][1] == float(seen.mean())
 
 
+def walls_a_cell_apart(shape: tuple[int, int], col: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two maps of ``shape`` seeing one wall across every row from the left: free up to it,
+    unknown behind it; in the first the wall is column ``col``, in the second ``col + 1``."""
+    maps = []
+    for wall in (col, col + 1):
+        m = np.full(shape, -1, np.int8)
+        m[:, :wall] = 0
+        m[:, wall] = 100
+        maps.append(m)
+    return maps[0], maps[1]
+
+
 def test_a_wall_two_robots_see_a_cell_apart_is_one_wall_in_the_estimate() -> None:
     """Map b sees the wall one cell further than map a (a few centimetres of
     misalignment). Planning fusion (ties to occupied) keeps both cells as wall; the best
     estimate (ties to free) keeps only b's, where a saw nothing, and frees a's, which b's
     beams crossed."""
-    a = np.full((5, 20), -1, np.int8)
-    a[:, :10] = 0
-    a[:, 10] = 100
-    b = np.full((5, 20), -1, np.int8)
-    b[:, :11] = 0
-    b[:, 11] = 100
+    a, b = walls_a_cell_apart((5, 20), 10)
     ga, gb = OccupancyGrid(a, 0.05), OccupancyGrid(b, 0.05)
     plan = teammerge.fuse([ga, gb], [Pose2D(), Pose2D()])
     best = teammerge.fuse([ga, gb], [Pose2D(), Pose2D()], ties="free")
@@ -338,12 +345,7 @@ def test_the_saved_team_map_is_the_estimate_and_robots_plan_on_ties_to_occupied(
     """Two merged robots whose maps put one wall a cell apart: the team map the robots
     plan on (and its version cache) keeps both cells as wall, the saved map (the best
     estimate) only the one nobody's beams crossed."""
-    a = np.full((6, 30), -1, np.int8)
-    a[:, :15] = 0
-    a[:, 15] = 100
-    b = np.full((6, 30), -1, np.int8)
-    b[:, :16] = 0
-    b[:, 16] = 100
+    a, b = walls_a_cell_apart((6, 30), 15)
     slams: list[SlamLike | None] = [
         FakeSlam(OccupancyGrid(a, 0.05)),
         FakeSlam(OccupancyGrid(b, 0.05)),
