@@ -1945,8 +1945,25 @@ class Slam:
         self, pose: Pose2D, ends: FloatArray, is_hit: NDArray[np.bool_], *, tables: bool = True
     ) -> None:
         """Trace base-frame beam ends from the laser at ``pose``; keep the tables current."""
-        cfg = self.config
         self._map_changes += 1
+        start_rc, end_rc = self._beam_cells(pose, ends)
+        if not (self._submaps and self._stale_until is not None):
+            # (a stale grid with submaps on is redrawn from every node when next read; with
+            # submaps the front end matches against a submap's tables, not these)
+            own = (self._occ, self._fine, self._coarse) if tables and not self._submaps else None
+            self._trace(self._log_odds, own, start_rc, end_rc, is_hit)
+        k = len(self._nodes)  # the node this scan becomes
+        for sub in self._submaps:
+            drawn = compose(invert(self._frame(sub)), pose)
+            d_start, d_end = self._beam_cells(drawn, ends)
+            subs = (sub.occ, sub.fine, sub.coarse) if sub.tables else None
+            self._trace(sub.log_odds, subs, d_start, d_end, is_hit)
+            sub.last, sub.drawn_last = k, drawn
+
+    def _beam_cells(self, pose: Pose2D, ends: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The laser's position and the beam ends of a scan at ``pose`` (base-frame
+        ``ends``) in fractional (row, col) cells of the grid, grown to hold them first."""
+        cfg = self.config
         sensor = compose(pose, cfg.laser_pose)
         world = apply(pose, ends)
         self._grow(np.vstack((world, [[sensor.x, sensor.y]])))
@@ -1957,42 +1974,31 @@ class Slam:
         end_rc = np.column_stack(
             ((world[:, 1] - self._corner[1]) / res, (world[:, 0] - self._corner[0]) / res)
         )
-        if not (self._submaps and self._stale_until is not None):
-            # (a stale grid with submaps on is redrawn from every node when next read)
-            tr, tc, count = _integrate_cells(
-                self._log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
-                cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
-            )  # fmt: skip
+        return start_rc, end_rc
+
+    def _trace(
+        self,
+        log_odds: Float32Grid,
+        tables: tuple[NDArray[np.uint8], Float32Grid, Float32Grid] | None,
+        start_rc: FloatArray,
+        end_rc: FloatArray,
+        is_hit: NDArray[np.bool_],
+    ) -> None:
+        """Trace the beams into ``log_odds`` (the global grid's or a submap's) and, given
+        its (occupied, fine, coarse) ``tables``, re-stamp them where a wall came or went."""
+        cfg = self.config
+        tr, tc, count = _integrate_cells(
+            log_odds, self._mark, start_rc, end_rc, np.ascontiguousarray(is_hit),
+            cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
+        )  # fmt: skip
+        if tables is None:
+            return
+        occ, fine, coarse = tables
         off_r, off_c, off_w = self._offsets
-        if tables and not self._submaps:
-            # (with submaps the front end matches against a submap's tables, not these)
-            _refresh_tables(
-                self._log_odds, self._occ, self._fine, self._coarse, tr, tc, count,
-                cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
-            )  # fmt: skip
-        k = len(self._nodes)  # the node this scan becomes
-        for sub in self._submaps:
-            drawn = compose(invert(self._frame(sub)), pose)
-            d_sensor = compose(drawn, cfg.laser_pose)
-            d_world = apply(drawn, ends)
-            self._grow(np.vstack((d_world, [[d_sensor.x, d_sensor.y]])))
-            d_start = np.array(
-                [(d_sensor.y - self._corner[1]) / res, (d_sensor.x - self._corner[0]) / res]
-            )
-            d_end = np.column_stack(
-                ((d_world[:, 1] - self._corner[1]) / res, (d_world[:, 0] - self._corner[0]) / res)
-            )
-            tr, tc, count = _integrate_cells(
-                sub.log_odds, self._mark, d_start, d_end, np.ascontiguousarray(is_hit),
-                cfg.l_free, cfg.l_occ, cfg.l_min, cfg.l_max,
-            )  # fmt: skip
-            sub.last, sub.drawn_last = k, drawn
-            if not sub.tables:
-                continue
-            _refresh_tables(
-                sub.log_odds, sub.occ, sub.fine, sub.coarse, tr, tc, count,
-                cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
-            )  # fmt: skip
+        _refresh_tables(
+            log_odds, occ, fine, coarse, tr, tc, count,
+            cfg.match_occupied_above, off_r, off_c, off_w, cfg.coarse_factor, self._mark,
+        )  # fmt: skip
 
     def _roll_submaps(self, k: int) -> None:
         """Before node ``k`` is inserted: start a submap every ``submap_nodes`` nodes and
